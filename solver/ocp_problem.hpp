@@ -1,0 +1,131 @@
+#pragma once
+// OcpProblem: the discretised optimal control problem handed to the solver, independent of the
+// file format it came from (task/) and of the NLP method that solves it (solver/ipopt_*).
+//
+// Time grid: J shooting intervals of equal length T / J, nodes t_j = j T / J, j = 0..J.
+// Controls are piecewise constant: u_j acts on [t_j, t_j+1).
+// Free parameters p_free: the horizon T and/or model parameters (event times, ...), each with
+// bounds; everything else in `model_parameters` is fixed.
+#include <limits>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+namespace qtraj {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+enum class IntegratorType { kRk4, kCvodes };
+enum class HessianApproximation { kExact, kLimitedMemory };
+
+struct IntegratorOptions {
+  IntegratorType type = IntegratorType::kRk4;
+  int substeps = 4;        // RK4 steps per shooting interval
+  double rtol = 1e-8;      // CVODES relative tolerance
+  double atol = 1e-8;      // CVODES absolute tolerance
+  int max_steps = 20000;   // CVODES steps per interval
+};
+
+// Ellipsoid obstacle: the vehicle position p (state entries 0..2) must satisfy
+// (p - center)^T A (p - center) >= 1 at every node.
+struct Ellipsoid {
+  Eigen::Vector3d center = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d A = Eigen::Matrix3d::Identity();
+};
+
+// The paper's l1 relaxation of obstacle constraints: h + s >= 0, s >= 0, penalty * sum(s) in the
+// cost; after each solve the penalty grows until the slacks vanish, then a final solve with the
+// slacks fixed at zero enforces the exact constraints.
+struct ObstacleRelaxation {
+  bool enabled = false;
+  double penalty = 10.0;
+  double growth = 10.0;
+  int max_rounds = 4;
+};
+
+// Gaussian time window on a model point (the paper's pick-and-place cost):
+//   rho / sqrt(2 pi) exp(-rho^2 (t - t_c)^2 / 2) * (|point - target|^2_W + |point_dot|^2_V)
+// t_c is a fixed time or a free parameter (free_index >= 0). Used by the aerial manipulator.
+struct TimeWindowCost {
+  int point = 0;                      // index into the model's points()
+  Eigen::Vector3d target = Eigen::Vector3d::Zero();
+  Eigen::Vector3d position_weights = Eigen::Vector3d::Ones();
+  Eigen::Vector3d velocity_weights = Eigen::Vector3d::Zero();
+  double rho = 2.0;
+  double center_time = 0.0;           // used when free_index < 0
+  int free_index = -1;                // index into OcpProblem::free_parameters
+};
+
+struct CostTerms {
+  // Running cost, integrated over the horizon: sum_i w_i (x_i - r_i)^2 + sum_k c_k u_k^2.
+  Eigen::VectorXd state_weights;      // nx, zeros when unused
+  Eigen::VectorXd state_reference;    // nx
+  Eigen::VectorXd control_weights;    // nu, integrated (scaled by the interval length)
+  // Discrete control cost sum_j sum_k c_k u_jk^2 (not scaled by the interval length).
+  Eigen::VectorXd control_sum_weights;  // nu
+  // Terminal cost sum_i w_i (x_J,i - r_i)^2.
+  Eigen::VectorXd terminal_weights;   // nx
+  Eigen::VectorXd terminal_reference; // nx
+  double time_weight = 0.0;           // time_weight * T
+  std::vector<TimeWindowCost> time_windows;
+};
+
+struct FreeParameter {
+  std::string name;       // "T" or a model parameter's name
+  int model_index = -1;   // index into model_parameters, -1 for the horizon T
+  double initial = 0.0;
+  double lower = -kInf;
+  double upper = kInf;
+};
+
+struct SolverOptions {
+  double tol = 1e-8;
+  double constr_viol_tol = 1e-8;
+  double acceptable_tol = 1e-6;
+  int max_iter = 3000;
+  HessianApproximation hessian = HessianApproximation::kLimitedMemory;
+  int limited_memory_max_history = 20;
+  double max_wall_time = 0.0;   // seconds; 0 means no limit (TIME_LIMIT status when reached)
+  int print_level = 0;
+  std::string mu_strategy = "adaptive";
+  bool warm_start = false;      // use the guess's multipliers (MPC)
+};
+
+struct InitialGuess {
+  Eigen::MatrixXd x;   // (J+1) x nx
+  Eigen::MatrixXd u;   // J x nu
+  Eigen::VectorXd free_parameters;  // n_free
+};
+
+struct OcpProblem {
+  std::string model;                 // registry name, see solver/model_registry.hpp
+  Eigen::VectorXd model_parameters;  // full parameter vector of the model, free ones at initial values
+  int intervals = 20;                // J
+  double horizon = 8.0;              // T when it is not free
+  std::vector<FreeParameter> free_parameters;
+
+  IntegratorOptions integrator;
+
+  // Bounds. Initial and terminal bounds apply to x_0 and x_J (equal bounds = fixed);
+  // state bounds to every node, control bounds to every interval. +-inf where unbounded.
+  Eigen::VectorXd initial_lower, initial_upper;
+  Eigen::VectorXd terminal_lower, terminal_upper;
+  Eigen::VectorXd state_lower, state_upper;
+  Eigen::VectorXd control_lower, control_upper;
+
+  std::vector<Ellipsoid> obstacles;
+  ObstacleRelaxation relaxation;
+  CostTerms cost;
+  InitialGuess guess;
+  SolverOptions solver;
+  double sample_rate = 100.0;        // Hz, for the trajectory's dense samples
+
+  int free_horizon_index() const {
+    for (size_t i = 0; i < free_parameters.size(); ++i)
+      if (free_parameters[i].model_index < 0) return static_cast<int>(i);
+    return -1;
+  }
+};
+
+}  // namespace qtraj

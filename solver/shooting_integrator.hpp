@@ -1,0 +1,122 @@
+#pragma once
+// ShootingIntegrator: the map of one shooting interval, behind which the transcription sees no
+// model and no integration scheme (acados' sim_solver in spirit).
+//
+// Interval j maps z = [x_j (nx), u_j (nu), p_free (np)] to
+//   F(z) = x(t_j+1; x_j, u_j, p)            (nx)   end state of the interval
+//   l(z) = int_{t_j}^{t_j+1} L(x, u, t) dt   (1)    running cost, integrated with the state
+// with t_j = j T / J; T is a free parameter or the fixed horizon.
+//
+// Implementations: Rk4Integrator (fixed-step, derivatives by forward AD of the discrete scheme,
+// exact Hessian available) and CvodesIntegrator (adaptive, error-controlled, derivatives by
+// CVODES forward sensitivities). Both are templated on the model and made by make_integrator().
+// An integrator owns all its scratch memory; one per worker, never shared between threads.
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "solver/ocp_problem.hpp"
+
+namespace qtraj {
+
+class ShootingIntegrator {
+ public:
+  virtual ~ShootingIntegrator() = default;
+  virtual int nx() const = 0;
+  virtual int nu() const = 0;
+  virtual int np() const = 0;  // number of free parameters
+  int nz() const { return nx() + nu() + np(); }
+
+  // Values. Returns false if the integration failed (the caller reports it to the NLP solver).
+  virtual bool evaluate(int j, const double* x, const double* u, const double* p_free,
+                        double* x_next, double* cost) = 0;
+  // Values and first derivatives: jac is (nx + 1) x nz, rows 0..nx-1 = dF/dz, row nx = dl/dz.
+  virtual bool evaluate_jacobian(int j, const double* x, const double* u, const double* p_free,
+                                 double* x_next, double* cost, Eigen::Ref<Eigen::MatrixXd> jac) = 0;
+  // Second derivatives: H = sum_i lambda_i d2F_i/dz2 + sigma d2l/dz2, nz x nz, symmetric.
+  virtual bool supports_hessian() const { return false; }
+  virtual bool evaluate_hessian(int /*j*/, const double* /*x*/, const double* /*u*/,
+                                const double* /*p_free*/, const double* /*lambda*/,
+                                double /*sigma*/, Eigen::Ref<Eigen::MatrixXd> /*H*/) {
+    return false;
+  }
+  virtual std::string name() const = 0;
+};
+
+// Everything an interval needs from the problem besides the model: grid, parameters, running cost.
+struct IntervalSetup {
+  int intervals = 20;
+  double horizon = 8.0;                 // used when T is not free
+  Eigen::VectorXd model_parameters;     // full vector; free entries overwritten from p_free
+  std::vector<int> free_model_index;    // per free parameter: model parameter index, -1 for T
+  CostTerms cost;                       // running terms only are used here
+  IntegratorOptions integrator;
+
+  static IntervalSetup from_problem(const OcpProblem& ocp) {
+    IntervalSetup s;
+    s.intervals = ocp.intervals;
+    s.horizon = ocp.horizon;
+    s.model_parameters = ocp.model_parameters;
+    for (const auto& f : ocp.free_parameters) s.free_model_index.push_back(f.model_index);
+    s.cost = ocp.cost;
+    s.integrator = ocp.integrator;
+    return s;
+  }
+  bool has_running_state_cost() const { return cost.state_weights.size() > 0 && cost.state_weights.any() ; }
+};
+
+// Substitutes the free parameters into the model parameter vector and the horizon, in any scalar.
+template <class S>
+void bind_parameters(const IntervalSetup& s, const S* p_free, S& T, S* p_model) {
+  const int n = static_cast<int>(s.model_parameters.size());
+  for (int i = 0; i < n; ++i) p_model[i] = S(s.model_parameters[i]);
+  T = S(s.horizon);
+  for (size_t k = 0; k < s.free_model_index.size(); ++k) {
+    if (s.free_model_index[k] < 0) T = p_free[k];
+    else p_model[s.free_model_index[k]] = p_free[k];
+  }
+}
+
+// Running cost L(x, u, t) in any scalar (see CostTerms). Time windows need the model's
+// point kinematics: template <class S> void point_kinematics(int i, const S* x, const S* p,
+// S* pos, S* vel) const.
+template <class Model, class S>
+S running_cost(const Model& model, const IntervalSetup& s, const S* x, const S* u, const S* p,
+               const S* p_free, const S& t) {
+  S L = S(0.0 * t);
+  const auto& c = s.cost;
+  for (int i = 0; i < static_cast<int>(c.state_weights.size()); ++i) {
+    if (c.state_weights[i] == 0.0) continue;
+    const S e = x[i] - c.state_reference[i];
+    L += c.state_weights[i] * e * e;
+  }
+  for (int k = 0; k < static_cast<int>(c.control_weights.size()); ++k) {
+    if (c.control_weights[k] == 0.0) continue;
+    L += c.control_weights[k] * u[k] * u[k];
+  }
+  if constexpr (Model::kHasPointKinematics) {
+    using std::exp;
+    for (const auto& w : c.time_windows) {
+      S pos[3], vel[3];
+      model.point_kinematics(w.point, x, p, pos, vel);
+      const S tc = w.free_index >= 0 ? p_free[w.free_index] : S(w.center_time + 0.0 * t);
+      const S dt = t - tc;
+      const S g = (w.rho / 2.5066282746310002) * exp(-0.5 * w.rho * w.rho * dt * dt);
+      S q = S(0.0 * t);
+      for (int a = 0; a < 3; ++a) {
+        const S e = pos[a] - w.target[a];
+        q += w.position_weights[a] * e * e + w.velocity_weights[a] * vel[a] * vel[a];
+      }
+      L += g * q;
+    }
+  } else {
+    (void)model;
+    (void)p;
+    (void)p_free;
+  }
+  return L;
+}
+
+}  // namespace qtraj

@@ -1,0 +1,15 @@
+# One executable per tests/test_*.cpp, registered with CTest through gtest_discover_tests.
+find_package(GTest REQUIRED)
+include(GoogleTest)
+file(GLOB QTRAJ_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
+foreach(src ${QTRAJ_TEST_SOURCES})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE qtraj_task qtraj_solver GTest::gtest GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE QTRAJ_SOURCE_DIR="${QTRAJ_SOURCE_DIR}")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT
+    "CYCLONEDDS_URI=file://${QTRAJ_SOURCE_DIR}/deploy/cyclonedds-loopback.xml")
+endforeach()
+if(QTRAJ_WITH_DDS AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/dds/CMakeLists.txt)
+  add_subdirectory(dds)
+endif()
