@@ -4,6 +4,7 @@
 //   Dual : one extra forward direction on top of any scalar; Dual<Ad> gives second derivatives
 //          (forward over forward), used for the exact Hessian of the Lagrangian.
 #include <cmath>
+#include <Eigen/Core>
 #include <unsupported/Eigen/AutoDiff>
 
 namespace qtraj {

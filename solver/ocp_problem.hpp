@@ -72,8 +72,10 @@ struct CostTerms {
 };
 
 struct FreeParameter {
-  std::string name;       // "T" or a model parameter's name
-  int model_index = -1;   // index into model_parameters, -1 for the horizon T
+  static constexpr int kHorizon = -1;   // the free parameter is the horizon T
+  static constexpr int kCostOnly = -2;  // used by cost terms only (e.g. T_pick of a time window)
+  std::string name;       // "T", a model parameter's name, or a cost parameter's name
+  int model_index = kHorizon;  // index into model_parameters, or kHorizon / kCostOnly
   double initial = 0.0;
   double lower = -kInf;
   double upper = kInf;
@@ -85,7 +87,7 @@ struct SolverOptions {
   double acceptable_tol = 1e-6;
   int max_iter = 3000;
   HessianApproximation hessian = HessianApproximation::kLimitedMemory;
-  int limited_memory_max_history = 20;
+  int limited_memory_max_history = 6;
   double max_wall_time = 0.0;   // seconds; 0 means no limit (TIME_LIMIT status when reached)
   int print_level = 0;
   std::string mu_strategy = "adaptive";
@@ -96,6 +98,9 @@ struct InitialGuess {
   Eigen::MatrixXd x;   // (J+1) x nx
   Eigen::MatrixXd u;   // J x nu
   Eigen::VectorXd free_parameters;  // n_free
+  // Optional multipliers for a warm start (SolverOptions::warm_start), in the NLP's own layout
+  // (as returned in Solution::lambda, z_lower, z_upper). Empty: no multiplier warm start.
+  Eigen::VectorXd lambda, z_lower, z_upper;
 };
 
 struct OcpProblem {
@@ -123,7 +128,7 @@ struct OcpProblem {
 
   int free_horizon_index() const {
     for (size_t i = 0; i < free_parameters.size(); ++i)
-      if (free_parameters[i].model_index < 0) return static_cast<int>(i);
+      if (free_parameters[i].model_index == FreeParameter::kHorizon) return static_cast<int>(i);
     return -1;
   }
 };

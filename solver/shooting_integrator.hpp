@@ -50,7 +50,7 @@ struct IntervalSetup {
   int intervals = 20;
   double horizon = 8.0;                 // used when T is not free
   Eigen::VectorXd model_parameters;     // full vector; free entries overwritten from p_free
-  std::vector<int> free_model_index;    // per free parameter: model parameter index, -1 for T
+  std::vector<int> free_model_index;    // per free parameter: model parameter index, or kHorizon / kCostOnly
   CostTerms cost;                       // running terms only are used here
   IntegratorOptions integrator;
 
@@ -74,8 +74,8 @@ void bind_parameters(const IntervalSetup& s, const S* p_free, S& T, S* p_model) 
   for (int i = 0; i < n; ++i) p_model[i] = S(s.model_parameters[i]);
   T = S(s.horizon);
   for (size_t k = 0; k < s.free_model_index.size(); ++k) {
-    if (s.free_model_index[k] < 0) T = p_free[k];
-    else p_model[s.free_model_index[k]] = p_free[k];
+    if (s.free_model_index[k] == FreeParameter::kHorizon) T = p_free[k];
+    else if (s.free_model_index[k] >= 0) p_model[s.free_model_index[k]] = p_free[k];
   }
 }
 

@@ -1,0 +1,137 @@
+#pragma once
+// Fixed-step explicit Runge-Kutta 4 on each shooting interval, with the running cost integrated as
+// an extra state by the same scheme. Derivatives are those of the discrete map itself (forward AD
+// through the steps), so Jacobians and Hessians are exact for what the NLP sees.
+#include <array>
+
+#include "solver/autodiff.hpp"
+#include "solver/shooting_integrator.hpp"
+
+namespace qtraj {
+
+template <class Model>
+class Rk4Integrator final : public ShootingIntegrator {
+ public:
+  static constexpr int kNx = Model::nx;
+  static constexpr int kNu = Model::nu;
+  static constexpr int kMaxParams = 48;
+
+  Rk4Integrator(const Model& model, const IntervalSetup& setup)
+      : model_(model), setup_(setup), np_(static_cast<int>(setup.free_model_index.size())) {}
+
+  int nx() const override { return kNx; }
+  int nu() const override { return kNu; }
+  int np() const override { return np_; }
+  std::string name() const override { return "rk4"; }
+  bool supports_hessian() const override { return true; }
+
+  bool evaluate(int j, const double* x, const double* u, const double* pf, double* x_next,
+                double* cost) override {
+    double c = 0.0;
+    propagate<double>(j, x, u, pf, x_next, c);
+    *cost = c;
+    return all_finite(x_next, c);
+  }
+
+  bool evaluate_jacobian(int j, const double* x, const double* u, const double* pf, double* x_next,
+                         double* cost, Eigen::Ref<Eigen::MatrixXd> jac) override {
+    const int nz = kNx + kNu + np_;
+    std::array<Ad, kNx> xa;
+    std::array<Ad, kNu> ua;
+    std::array<Ad, kMaxParams> pa;
+    for (int i = 0; i < kNx; ++i) xa[i] = Ad(x[i], nz, i);
+    for (int i = 0; i < kNu; ++i) ua[i] = Ad(u[i], nz, kNx + i);
+    for (int i = 0; i < np_; ++i) pa[i] = Ad(pf[i], nz, kNx + kNu + i);
+    std::array<Ad, kNx> xn;
+    Ad c;
+    propagate<Ad>(j, xa.data(), ua.data(), pa.data(), xn.data(), c);
+    for (int i = 0; i < kNx; ++i) {
+      x_next[i] = xn[i].value();
+      copy_derivatives(xn[i], nz, jac.row(i));
+    }
+    *cost = c.value();
+    copy_derivatives(c, nz, jac.row(kNx));
+    return all_finite(x_next, *cost) && jac.allFinite();
+  }
+
+  // Forward over forward: one pass per direction e_k gives row k of every output's Hessian.
+  bool evaluate_hessian(int j, const double* x, const double* u, const double* pf,
+                        const double* lambda, double sigma, Eigen::Ref<Eigen::MatrixXd> H) override {
+    const int nz = kNx + kNu + np_;
+    std::array<Ad2, kNx> xa;
+    std::array<Ad2, kNu> ua;
+    std::array<Ad2, kMaxParams> pa;
+    std::array<Ad2, kNx> xn;
+    for (int k = 0; k < nz; ++k) {
+      auto seed = [&](double v, int idx) {
+        return Ad2(Ad(v, nz, idx), Ad(idx == k ? 1.0 : 0.0, AdVector::Zero(nz)));
+      };
+      for (int i = 0; i < kNx; ++i) xa[i] = seed(x[i], i);
+      for (int i = 0; i < kNu; ++i) ua[i] = seed(u[i], kNx + i);
+      for (int i = 0; i < np_; ++i) pa[i] = seed(pf[i], kNx + kNu + i);
+      Ad2 c;
+      propagate<Ad2>(j, xa.data(), ua.data(), pa.data(), xn.data(), c);
+      AdVector row = AdVector::Zero(nz);
+      for (int i = 0; i < kNx; ++i) {
+        if (lambda[i] != 0.0 && xn[i].d.derivatives().size() == nz)
+          row += lambda[i] * xn[i].d.derivatives();
+      }
+      if (sigma != 0.0 && c.d.derivatives().size() == nz) row += sigma * c.d.derivatives();
+      H.row(k) = row.transpose();
+    }
+    // Symmetrise away round-off.
+    H = 0.5 * (H + H.transpose()).eval();
+    return H.allFinite();
+  }
+
+  // The discrete map in any scalar: RK4 on [x; c] with M substeps over [t_j, t_j+1].
+  template <class S>
+  void propagate(int j, const S* x, const S* u, const S* pf, S* x_next, S& cost) const {
+    std::array<S, kMaxParams> p;
+    S T;
+    bind_parameters(setup_, pf, T, p.data());
+    const int M = setup_.integrator.substeps;
+    const S h = T / static_cast<double>(setup_.intervals * M);
+    std::array<S, kNx> z, zs, k1, k2, k3, k4;
+    S c = S(0.0 * h), l1, l2, l3, l4;
+    for (int i = 0; i < kNx; ++i) z[i] = x[i];
+    for (int s = 0; s < M; ++s) {
+      const S t = h * static_cast<double>(j * M + s);
+      rhs(z.data(), u, p.data(), pf, t, k1.data(), l1);
+      for (int i = 0; i < kNx; ++i) zs[i] = z[i] + 0.5 * h * k1[i];
+      rhs(zs.data(), u, p.data(), pf, S(t + 0.5 * h), k2.data(), l2);
+      for (int i = 0; i < kNx; ++i) zs[i] = z[i] + 0.5 * h * k2[i];
+      rhs(zs.data(), u, p.data(), pf, S(t + 0.5 * h), k3.data(), l3);
+      for (int i = 0; i < kNx; ++i) zs[i] = z[i] + h * k3[i];
+      rhs(zs.data(), u, p.data(), pf, S(t + h), k4.data(), l4);
+      for (int i = 0; i < kNx; ++i) z[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+      c += (h / 6.0) * (l1 + 2.0 * l2 + 2.0 * l3 + l4);
+    }
+    for (int i = 0; i < kNx; ++i) x_next[i] = z[i];
+    cost = c;
+  }
+
+ private:
+  template <class S>
+  void rhs(const S* x, const S* u, const S* p, const S* pf, const S& t, S* xdot, S& ldot) const {
+    model_.dynamics(x, u, p, t, xdot);
+    ldot = running_cost(model_, setup_, x, u, p, pf, t);
+  }
+
+  template <class Row>
+  static void copy_derivatives(const Ad& a, int nz, Row&& row) {
+    if (a.derivatives().size() == nz) row = a.derivatives().transpose();
+    else row.setZero();
+  }
+  static bool all_finite(const double* x, double c) {
+    for (int i = 0; i < kNx; ++i)
+      if (!std::isfinite(x[i])) return false;
+    return std::isfinite(c);
+  }
+
+  Model model_;
+  IntervalSetup setup_;
+  int np_;
+};
+
+}  // namespace qtraj

@@ -1,0 +1,273 @@
+#include "solver/solve.hpp"
+
+#include <IpIpoptApplication.hpp>
+
+#include <cmath>
+#include <sstream>
+#include <stdexcept>
+
+#include "solver/model_registry.hpp"
+#include "solver/shooting_nlp.hpp"
+
+namespace qtraj {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+std::string check_problem(const OcpProblem& ocp, const ModelInfo& model) {
+  std::ostringstream err;
+  const int nx = model.nx, nu = model.nu, J = ocp.intervals;
+  auto vec = [&](const Eigen::VectorXd& v, int n, const char* name) {
+    if (v.size() != n) err << name << " has " << v.size() << " entries, expected " << n << "; ";
+  };
+  if (J < 1) err << "intervals must be >= 1; ";
+  vec(ocp.model_parameters, static_cast<int>(model.parameters.size()), "model_parameters");
+  vec(ocp.initial_lower, nx, "initial_lower");
+  vec(ocp.initial_upper, nx, "initial_upper");
+  vec(ocp.terminal_lower, nx, "terminal_lower");
+  vec(ocp.terminal_upper, nx, "terminal_upper");
+  vec(ocp.state_lower, nx, "state_lower");
+  vec(ocp.state_upper, nx, "state_upper");
+  vec(ocp.control_lower, nu, "control_lower");
+  vec(ocp.control_upper, nu, "control_upper");
+  if (ocp.guess.x.rows() != J + 1 || ocp.guess.x.cols() != nx) err << "guess.x must be (J+1) x nx; ";
+  if (ocp.guess.u.rows() != J || ocp.guess.u.cols() != nu) err << "guess.u must be J x nu; ";
+  if (ocp.guess.free_parameters.size() != static_cast<int>(ocp.free_parameters.size()))
+    err << "guess.free_parameters has the wrong size; ";
+  const auto& c = ocp.cost;
+  if (c.state_weights.size() != 0 && (c.state_weights.size() != nx || c.state_reference.size() != nx))
+    err << "cost.state weights/reference must have nx entries; ";
+  if (c.terminal_weights.size() != 0 &&
+      (c.terminal_weights.size() != nx || c.terminal_reference.size() != nx))
+    err << "cost.terminal weights/reference must have nx entries; ";
+  if (c.control_weights.size() != 0 && c.control_weights.size() != nu)
+    err << "cost.control weights must have nu entries; ";
+  if (c.control_sum_weights.size() != 0 && c.control_sum_weights.size() != nu)
+    err << "cost.control_sum weights must have nu entries; ";
+  if (c.time_weight != 0.0 && ocp.free_horizon_index() < 0) err << "a time cost needs a free T; ";
+  if (ocp.free_horizon_index() < 0 && !(ocp.horizon > 0.0)) err << "horizon must be > 0; ";
+  if (ocp.integrator.type == IntegratorType::kRk4 && ocp.integrator.substeps < 1)
+    err << "integrator.substeps must be >= 1; ";
+  if (ocp.solver.hessian == HessianApproximation::kExact &&
+      ocp.integrator.type != IntegratorType::kRk4)
+    err << "the exact Hessian needs the rk4 integrator (CVODES gives first-order sensitivities "
+           "only): use hessian limited-memory; ";
+  for (size_t k = 0; k < ocp.free_parameters.size(); ++k) {
+    const auto& f = ocp.free_parameters[k];
+    if (f.model_index >= static_cast<int>(model.parameters.size()) ||
+        f.model_index < FreeParameter::kCostOnly)
+      err << "free parameter " << f.name << " has no valid index; ";
+    if (f.model_index == FreeParameter::kHorizon && !(f.lower > 0.0))
+      err << "the lower bound of a free T must be > 0; ";
+  }
+  for (int i = 0; i < nx && ocp.initial_lower.size() == nx && ocp.state_lower.size() == nx; ++i) {
+    if (std::max(ocp.initial_lower[i], ocp.state_lower[i]) >
+        std::min(ocp.initial_upper[i], ocp.state_upper[i]))
+      err << "initial state " << model.state_names[i] << " is outside its bounds; ";
+    if (ocp.terminal_lower.size() == nx &&
+        std::max(ocp.terminal_lower[i], ocp.state_lower[i]) >
+            std::min(ocp.terminal_upper[i], ocp.state_upper[i]))
+      err << "terminal state " << model.state_names[i] << " is outside its bounds; ";
+  }
+  bool finite = ocp.guess.x.allFinite() && ocp.guess.u.allFinite() &&
+                ocp.guess.free_parameters.allFinite() && ocp.model_parameters.allFinite();
+  if (!finite) err << "the guess and model parameters must be finite; ";
+  return err.str();
+}
+
+SolveStatus map_status(Ipopt::ApplicationReturnStatus app, const ShootingNlp& nlp) {
+  switch (nlp.stop_reason()) {
+    case ShootingNlp::StopReason::kCanceled: return SolveStatus::kCanceled;
+    case ShootingNlp::StopReason::kTimeLimit: return SolveStatus::kTimeLimit;
+    case ShootingNlp::StopReason::kNone: break;
+  }
+  switch (app) {
+    case Ipopt::Solve_Succeeded: return SolveStatus::kOk;
+    case Ipopt::Solved_To_Acceptable_Level: return SolveStatus::kAcceptable;
+    case Ipopt::Infeasible_Problem_Detected: return SolveStatus::kInfeasible;
+    case Ipopt::Maximum_Iterations_Exceeded: return SolveStatus::kMaxIterations;
+    case Ipopt::Maximum_CpuTime_Exceeded: return SolveStatus::kTimeLimit;
+    case Ipopt::User_Requested_Stop: return SolveStatus::kCanceled;
+    case Ipopt::Invalid_Problem_Definition:
+    case Ipopt::Invalid_Option:
+    case Ipopt::Invalid_Number_Detected: return SolveStatus::kInvalidRequest;
+    case Ipopt::Internal_Error:
+    case Ipopt::Insufficient_Memory:
+    case Ipopt::Unrecoverable_Exception:
+    case Ipopt::NonIpopt_Exception_Thrown: return SolveStatus::kInternalError;
+    default: return SolveStatus::kSolverFailure;
+  }
+}
+
+void set_options(Ipopt::IpoptApplication& app, const SolverOptions& o, bool warm) {
+  auto& opt = *app.Options();
+  opt.SetStringValue("sb", "yes");
+  opt.SetIntegerValue("print_level", o.print_level);
+  opt.SetStringValue("linear_solver", "mumps");
+  opt.SetNumericValue("tol", o.tol);
+  opt.SetNumericValue("constr_viol_tol", o.constr_viol_tol);
+  opt.SetNumericValue("acceptable_tol", o.acceptable_tol);
+  opt.SetIntegerValue("max_iter", o.max_iter);
+  opt.SetStringValue("mu_strategy", o.mu_strategy);
+  opt.SetStringValue("hessian_approximation",
+                     o.hessian == HessianApproximation::kExact ? "exact" : "limited-memory");
+  opt.SetIntegerValue("limited_memory_max_history", o.limited_memory_max_history);
+  if (warm) {
+    opt.SetStringValue("warm_start_init_point", "yes");
+    opt.SetNumericValue("warm_start_bound_push", 1e-9);
+    opt.SetNumericValue("warm_start_bound_frac", 1e-9);
+    opt.SetNumericValue("warm_start_slack_bound_frac", 1e-9);
+    opt.SetNumericValue("warm_start_slack_bound_push", 1e-9);
+    opt.SetNumericValue("warm_start_mult_bound_push", 1e-9);
+    opt.SetNumericValue("mu_init", 1e-6);
+  } else {
+    opt.SetStringValue("warm_start_init_point", "no");
+  }
+}
+
+// True constraint violation at w: continuity, obstacles (without slack) and bounds.
+double violation(const OcpProblem& ocp, ShootingIntegrator& integ, const ShootingNlp& nlp,
+                 const Eigen::VectorXd& w, double* max_slack) {
+  const int nx = integ.nx(), J = ocp.intervals;
+  double v = 0.0;
+  Eigen::VectorXd xn(nx);
+  double c = 0.0;
+  for (int j = 0; j < J; ++j) {
+    if (!integ.evaluate(j, w.data() + nlp.x_index(j), w.data() + nlp.u_index(j),
+                        w.data() + nlp.p_index(), xn.data(), &c))
+      return kInf;
+    v = std::max(v, (xn - w.segment(nlp.x_index(j + 1), nx)).cwiseAbs().maxCoeff());
+  }
+  *max_slack = 0.0;
+  for (int j = 0; j <= J; ++j) {
+    const Eigen::Vector3d pos = w.segment<3>(nlp.x_index(j));
+    for (size_t k = 0; k < ocp.obstacles.size(); ++k) {
+      const auto& o = ocp.obstacles[k];
+      const double h = (pos - o.center).dot(o.A * (pos - o.center)) - 1.0;
+      v = std::max(v, -h);
+      *max_slack = std::max(*max_slack, w[nlp.s_index(j, static_cast<int>(k))]);
+    }
+    for (int i = 0; i < nx; ++i) {
+      const double x = w[nlp.x_index(j) + i];
+      double lo = ocp.state_lower[i], hi = ocp.state_upper[i];
+      if (j == 0) lo = std::max(lo, ocp.initial_lower[i]), hi = std::min(hi, ocp.initial_upper[i]);
+      if (j == J) lo = std::max(lo, ocp.terminal_lower[i]), hi = std::min(hi, ocp.terminal_upper[i]);
+      v = std::max({v, lo - x, x - hi});
+    }
+  }
+  for (int j = 0; j < J; ++j)
+    for (int i = 0; i < integ.nu(); ++i) {
+      const double u = w[nlp.u_index(j) + i];
+      v = std::max({v, ocp.control_lower[i] - u, u - ocp.control_upper[i]});
+    }
+  return v;
+}
+
+}  // namespace
+
+Solution solve(const OcpProblem& problem, const SolveCallbacks& callbacks) {
+  const auto start = Clock::now();
+  Solution sol;
+  const ModelInfo* model = find_model(problem.model);
+  if (model == nullptr) {
+    sol.status = SolveStatus::kInvalidRequest;
+    sol.message = "unknown model '" + problem.model + "'";
+    return sol;
+  }
+  const std::string problems = check_problem(problem, *model);
+  if (!problems.empty()) {
+    sol.status = SolveStatus::kInvalidRequest;
+    sol.message = problems.substr(0, problems.size() - 2);
+    return sol;
+  }
+  try {
+    std::unique_ptr<ShootingIntegrator> integ = make_integrator(problem);
+    Ipopt::SmartPtr<Ipopt::IpoptApplication> app = IpoptApplicationFactory();
+    app->RethrowNonIpoptException(false);
+    const bool warm = problem.solver.warm_start && problem.guess.lambda.size() > 0;
+    set_options(*app, problem.solver, warm);
+    if (app->Initialize() != Ipopt::Solve_Succeeded) {
+      sol.status = SolveStatus::kInternalError;
+      sol.message = "Ipopt failed to initialise";
+      return sol;
+    }
+    const bool relax = problem.relaxation.enabled && !problem.obstacles.empty();
+    double penalty = problem.relaxation.penalty;
+    const int rounds = relax ? std::max(1, problem.relaxation.max_rounds) : 0;
+    Eigen::VectorXd w, lam, zl, zu;
+    if (warm) {
+      lam = problem.guess.lambda;
+      zl = problem.guess.z_lower;
+      zu = problem.guess.z_upper;
+    }
+    int total_iter = 0;
+    Ipopt::ApplicationReturnStatus app_status = Ipopt::Internal_Error;
+    Ipopt::SmartPtr<ShootingNlp> nlp;
+    // Relaxed rounds (penalty grows while slacks remain), then the exact problem.
+    for (int round = 0; round <= rounds; ++round) {
+      const bool relaxed_round = round < rounds;
+      nlp = new ShootingNlp(problem, *integ, relaxed_round, penalty, callbacks, start, round,
+                            total_iter);
+      if (w.size() == nlp->num_variables()) {
+        Eigen::VectorXd ws = w;
+        if (!relaxed_round)  // slacks fixed at zero in the exact round
+          ws.tail(ws.size() - nlp->p_index() - integ->np()).setZero();
+        nlp->set_start(ws, lam, zl, zu);
+      } else if (warm) {
+        nlp->set_start(nlp->guess_vector(), lam, zl, zu);
+      }
+      if (round > 0) set_options(*app, problem.solver, false);
+      app_status = app->OptimizeTNLP(Ipopt::SmartPtr<Ipopt::TNLP>(GetRawPtr(nlp)));
+      total_iter += nlp->iterations();
+      if (nlp->w().size() != nlp->num_variables()) break;  // no iterate came back
+      w = nlp->w();
+      lam = nlp->lambda();
+      zl = nlp->z_lower();
+      zu = nlp->z_upper();
+      if (nlp->stop_reason() != ShootingNlp::StopReason::kNone) break;
+      if (relaxed_round) {
+        double max_slack = 0.0;
+        for (int s = nlp->p_index() + integ->np(); s < w.size(); ++s) max_slack = std::max(max_slack, w[s]);
+        if (max_slack > 1e-9 && round + 1 < rounds) penalty *= problem.relaxation.growth;
+      }
+    }
+    sol.status = map_status(app_status, *nlp);
+    sol.iterations = total_iter;
+    if (w.size() != nlp->num_variables()) {
+      if (sol.status == SolveStatus::kOk) sol.status = SolveStatus::kInternalError;
+      sol.message = "the NLP solver returned no iterate";
+      sol.solve_time_s = std::chrono::duration<double>(Clock::now() - start).count();
+      return sol;
+    }
+    const int nx = model->nx, nu = model->nu, J = problem.intervals, np = integ->np();
+    sol.x.resize(J + 1, nx);
+    sol.u.resize(J, nu);
+    for (int j = 0; j <= J; ++j) sol.x.row(j) = w.segment(nlp->x_index(j), nx).transpose();
+    for (int j = 0; j < J; ++j) sol.u.row(j) = w.segment(nlp->u_index(j), nu).transpose();
+    sol.free_parameters = w.segment(nlp->p_index(), np);
+    sol.model_parameters = problem.model_parameters;
+    sol.horizon = problem.horizon;
+    for (int k = 0; k < np; ++k) {
+      const int mi = problem.free_parameters[k].model_index;
+      if (mi == FreeParameter::kHorizon) sol.horizon = sol.free_parameters[k];
+      else if (mi >= 0) sol.model_parameters[mi] = sol.free_parameters[k];
+    }
+    sol.objective = nlp->objective();
+    sol.constraint_violation = violation(problem, *integ, *nlp, w, &sol.max_obstacle_slack);
+    sol.lambda = lam;
+    sol.z_lower = zl;
+    sol.z_upper = zu;
+    std::ostringstream msg;
+    msg << "Ipopt: " << static_cast<int>(app_status);
+    if (nlp->evaluation_failed()) msg << " (an integration failed during the solve)";
+    if (relax) msg << "; obstacle relaxation: " << rounds << " relaxed round(s), final exact round";
+    sol.message = msg.str();
+  } catch (const std::exception& e) {
+    sol.status = SolveStatus::kInternalError;
+    sol.message = e.what();
+  }
+  sol.solve_time_s = std::chrono::duration<double>(Clock::now() - start).count();
+  return sol;
+}
+
+}  // namespace qtraj
