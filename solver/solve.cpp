@@ -104,6 +104,9 @@ void set_options(Ipopt::IpoptApplication& app, const SolverOptions& o, bool warm
   opt.SetStringValue("sb", "yes");
   opt.SetIntegerValue("print_level", o.print_level);
   opt.SetStringValue("linear_solver", "mumps");
+  // Bounds are physical limits (rotor speeds, joint limits): never relax them, so that the
+  // returned iterate satisfies them without the projection that would break continuity.
+  opt.SetNumericValue("bound_relax_factor", 0.0);
   opt.SetNumericValue("tol", o.tol);
   opt.SetNumericValue("constr_viol_tol", o.constr_viol_tol);
   opt.SetNumericValue("acceptable_tol", o.acceptable_tol);

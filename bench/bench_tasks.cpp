@@ -1,0 +1,115 @@
+// bench_tasks: solves example tasks several times and prints, per task, the median solve time,
+// iterations and objective beside the published figures (the paper's Table I, and the CasADi +
+// Ipopt measurements of the reference formulation on this machine kind).
+//
+//   bench_tasks [--reps N] [--only SUBSTRING] [--method ipopt|...]
+//
+// Groups:
+//   paper      examples/paper/*.json as written (adaptive CVODES, L-BFGS), vs the paper (ACADO).
+//   reference  examples/reference/*.json (RK4 x4), L-BFGS and exact Hessian, vs CasADi RK4.
+//   reference-cvodes  the same tasks with the CVODES integrator (rtol = atol = 1e-8), vs CasADi
+//              with CVODES.
+#include <algorithm>
+#include <cstdio>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include "solver/solve.hpp"
+#include "solver/trajectory_check.hpp"
+#include "task/task.hpp"
+
+using namespace qtraj;
+
+namespace {
+
+struct Entry {
+  std::string group;
+  std::string file;
+  std::string label;
+  double published_s;      // published time for this task
+  int published_iter;      // -1 when unknown
+  std::string published;   // who published it
+  std::string variant;     // "", "exact", "cvodes"
+};
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  int reps = 5;
+  std::string only;
+  for (int i = 1; i < argc; ++i) {
+    if (!std::strcmp(argv[i], "--reps") && i + 1 < argc) reps = std::max(1, std::atoi(argv[++i]));
+    else if (!std::strcmp(argv[i], "--only") && i + 1 < argc) only = argv[++i];
+    else {
+      std::fprintf(stderr, "usage: bench_tasks [--reps N] [--only SUBSTRING]\n");
+      return 2;
+    }
+  }
+  const std::vector<Entry> entries = {
+      {"paper", "paper/quadrotor_horizontal_10m.json", "quadrotor 10 m", 0.35, 4, "paper", ""},
+      {"paper", "paper/quadrotor_horizontal_30m.json", "quadrotor 30 m", 0.46, 5, "paper", ""},
+      {"paper", "paper/quadrotor_vertical_10m_obstacles.json", "vertical 10 m + obstacles", 0.51, 6, "paper", ""},
+      {"paper", "paper/pendulum_stabilization.json", "pendulum stabilisation", 0.78, 4, "paper", ""},
+      {"paper", "paper/pendulum_inverted_horizontal_10m.json", "inverted pendulum 10 m", 0.76, 4, "paper", ""},
+      {"paper", "paper/pendulum_swing_up.json", "pendulum swing-up", 1.99, 7, "paper", ""},
+      {"paper", "paper/quadrotor_time_optimal_6m.json", "time-optimal 6 m", 57.0, 373, "paper", ""},
+      {"reference", "reference/h10.json", "h10", 0.032, 9, "CasADi", ""},
+      {"reference", "reference/h10.json", "h10", 0.032, 9, "CasADi", "exact"},
+      {"reference", "reference/h30.json", "h30", 0.051, 14, "CasADi", ""},
+      {"reference", "reference/h30.json", "h30", 0.051, 14, "CasADi", "exact"},
+      {"reference", "reference/v10obs.json", "v10obs", 0.113, 25, "CasADi(L-BFGS)", ""},
+      {"reference", "reference/topt6.json", "topt6", 0.073, 24, "CasADi", ""},
+      {"reference", "reference/topt6.json", "topt6", 0.073, 24, "CasADi", "exact"},
+      {"reference-cvodes", "reference/h10.json", "h10", 0.95, -1, "CasADi CVODES", "cvodes"},
+      {"reference-cvodes", "reference/h30.json", "h30", 1.22, -1, "CasADi CVODES", "cvodes"},
+      {"reference-cvodes", "reference/v10obs.json", "v10obs", 2.22, -1, "CasADi CVODES", "cvodes"},
+      {"reference-cvodes", "reference/topt6.json", "topt6", 4.69, -1, "CasADi CVODES", "cvodes"},
+  };
+  std::printf("qtraj bench_tasks: %d repetitions per task, median wall time of solve()\n", reps);
+  std::printf("%-17s %-26s %-7s %-6s %10s %6s %14s %11s | %-15s %9s %5s %8s\n", "group", "task",
+              "integ", "hess", "median_s", "iter", "objective", "continuity", "published", "time_s",
+              "iter", "speedup");
+  for (const Entry& e : entries) {
+    const std::string id = e.group + "/" + e.label + (e.variant.empty() ? "" : "/" + e.variant);
+    if (!only.empty() && id.find(only) == std::string::npos) continue;
+    Task task;
+    try {
+      task = load_task_file(std::string(QTRAJ_SOURCE_DIR) + "/examples/" + e.file);
+    } catch (const std::exception& ex) {
+      std::printf("%-17s %-26s cannot load: %s\n", e.group.c_str(), e.label.c_str(), ex.what());
+      continue;
+    }
+    if (e.variant == "exact") task.problem.solver.hessian = HessianApproximation::kExact;
+    if (e.variant == "cvodes") {
+      task.problem.integrator.type = IntegratorType::kCvodes;
+      task.problem.integrator.rtol = task.problem.integrator.atol = 1e-8;
+    }
+    std::vector<double> times;
+    Solution s;
+    for (int r = 0; r < reps; ++r) {
+      s = solve(task.problem);
+      times.push_back(s.solve_time_s);
+    }
+    const CheckReport check = check_solution(task.problem, s);
+    const double t = median(times);
+    std::printf("%-17s %-26s %-7s %-6s %10.4f %6d %14.8e %11.2e | %-15s %9.3f %5s %7.1fx  %s\n",
+                e.group.c_str(), e.label.c_str(),
+                task.problem.integrator.type == IntegratorType::kRk4 ? "rk4" : "cvodes",
+                task.problem.solver.hessian == HessianApproximation::kExact ? "exact" : "lbfgs", t,
+                s.iterations, s.objective, check.ok ? check.max_continuity_error : -1.0,
+                e.published.c_str(), e.published_s,
+                e.published_iter < 0 ? "-" : std::to_string(e.published_iter).c_str(),
+                e.published_s / t, is_success(s.status) ? "" : to_string(s.status));
+    if (task.problem.free_horizon_index() >= 0)
+      std::printf("%-17s %-26s T* = %.6f s\n", "", "", s.horizon);
+    std::fflush(stdout);
+  }
+  return 0;
+}

@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Installs what is missing (Debian 12, as root), then configures and builds qtraj in build/.
+# Used by the README's two commands and by CI. Idempotent.
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+packages=(build-essential cmake pkg-config libeigen3-dev coinor-libipopt-dev libsundials-dev
+  cyclonedds-dev cyclonedds-tools libcycloneddsidl0 libgtest-dev libgmock-dev libbenchmark-dev
+  nlohmann-json3-dev libcli11-dev liburdfdom-dev liborocos-kdl-dev)
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "qtraj setup: installing ${missing[*]}"
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get update -qq
+  apt-get install -y -qq "${missing[@]}"
+fi
+build="${QTRAJ_BUILD_DIR:-$here/build}"
+werror=OFF
+[ "${CI:-}" = "true" ] && werror=ON
+cmake -S "$here" -B "$build" -DCMAKE_BUILD_TYPE=Release -DQTRAJ_WERROR="$werror" >/dev/null
+cmake --build "$build" -j"$(nproc)"

@@ -1,0 +1,65 @@
+#include "solver/trajectory_check.hpp"
+
+#include <algorithm>
+
+#include "solver/model_registry.hpp"
+#include "solver/reference_integrator.hpp"
+
+namespace qtraj {
+
+CheckReport check_solution(const OcpProblem& ocp, const Solution& s, double rtol, double atol) {
+  CheckReport r;
+  const ModelInfo* model = find_model(ocp.model);
+  if (model == nullptr) {
+    r.message = "unknown model " + ocp.model;
+    return r;
+  }
+  const int J = ocp.intervals, nx = model->nx, nu = model->nu;
+  if (s.x.rows() != J + 1 || s.x.cols() != nx || s.u.rows() != J || s.u.cols() != nu) {
+    r.message = "the solution has the wrong dimensions";
+    return r;
+  }
+  ReferenceSimulator sim(*model, s.model_parameters, rtol, atol);
+  const double T = s.horizon;
+  Eigen::VectorXd x_end(nx);
+  for (int j = 0; j < J; ++j) {
+    const double t0 = T * j / J, t1 = T * (j + 1) / J;
+    if (!sim.simulate(s.x.row(j).transpose(), s.u.row(j).transpose(), t0, t1, {}, nullptr,
+                      &x_end)) {
+      r.message = "reference integration failed on interval " + std::to_string(j) + ": " +
+                  sim.message();
+      return r;
+    }
+    const Eigen::VectorXd next = s.x.row(j + 1).transpose();
+    const double e = (x_end - next).cwiseAbs().maxCoeff() / std::max(1.0, next.cwiseAbs().maxCoeff());
+    if (e > r.max_continuity_error) {
+      r.max_continuity_error = e;
+      r.worst_interval = j;
+    }
+  }
+  for (int j = 0; j <= J; ++j) {
+    for (int i = 0; i < nx; ++i) {
+      const double x = s.x(j, i);
+      r.max_bound_violation =
+          std::max({r.max_bound_violation, ocp.state_lower[i] - x, x - ocp.state_upper[i]});
+      if (j == 0)
+        r.max_boundary_violation = std::max(
+            {r.max_boundary_violation, ocp.initial_lower[i] - x, x - ocp.initial_upper[i]});
+      if (j == J)
+        r.max_boundary_violation = std::max(
+            {r.max_boundary_violation, ocp.terminal_lower[i] - x, x - ocp.terminal_upper[i]});
+    }
+    const Eigen::Vector3d pos = s.x.row(j).head<3>().transpose();
+    for (const auto& o : ocp.obstacles)
+      r.min_obstacle_margin =
+          std::min(r.min_obstacle_margin, (pos - o.center).dot(o.A * (pos - o.center)) - 1.0);
+  }
+  for (int j = 0; j < J; ++j)
+    for (int i = 0; i < nu; ++i)
+      r.max_bound_violation = std::max(
+          {r.max_bound_violation, ocp.control_lower[i] - s.u(j, i), s.u(j, i) - ocp.control_upper[i]});
+  r.ok = true;
+  return r;
+}
+
+}  // namespace qtraj

@@ -1,0 +1,74 @@
+// Every example task solves, and its result passes the independent check: re-integrating each
+// node's control from that node with the reference integrator (ARKODE Verner 8(5)6, not the
+// solver's) lands on the next node; bounds hold, obstacles are cleared at the nodes, boundary
+// conditions are met.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <string>
+
+#include "solver/solve.hpp"
+#include "solver/trajectory_check.hpp"
+#include "task/task.hpp"
+#include "task/trajectory_io.hpp"
+
+using namespace qtraj;
+
+namespace {
+
+struct Case {
+  const char* file;
+};
+
+void solve_and_check(const std::string& rel) {
+  const std::string path = std::string(QTRAJ_SOURCE_DIR) + "/examples/" + rel;
+  Task task = load_task_file(path);
+  const Solution s = solve(task.problem);
+  ASSERT_TRUE(is_success(s.status)) << rel << ": " << to_string(s.status) << " " << s.message;
+  const CheckReport r = check_solution(task.problem, s);
+  ASSERT_TRUE(r.ok) << r.message;
+  const bool adaptive = task.problem.integrator.type == IntegratorType::kCvodes;
+  std::printf("[ check    ] %-40s %-6s iter %4d  %.3f s  obj %.6e  continuity %.2e (interval %d)"
+              "  bounds %.1e  obstacle margin %.3g\n",
+              rel.c_str(), adaptive ? "cvodes" : "rk4", s.iterations, s.solve_time_s, s.objective,
+              r.max_continuity_error, r.worst_interval, r.max_bound_violation,
+              task.problem.obstacles.empty() ? 0.0 : r.min_obstacle_margin);
+  EXPECT_LT(r.max_continuity_error, adaptive ? 1e-6 : 1e-4) << rel;
+  EXPECT_LT(r.max_bound_violation, 1e-7) << rel;
+  EXPECT_LT(r.max_boundary_violation, 1e-7) << rel;
+  if (!task.problem.obstacles.empty()) EXPECT_GT(r.min_obstacle_margin, -1e-7) << rel;
+  EXPECT_LT(s.constraint_violation, 1e-6) << rel;
+  // The trajectory file is complete and consistent with the nodes.
+  const nlohmann::json out = trajectory_to_json(task, s);
+  ASSERT_EQ(out["nodes"]["x"].size(), static_cast<size_t>(task.problem.intervals + 1));
+  ASSERT_GT(out["samples"]["t"].size(), out["nodes"]["t"].size());
+  EXPECT_NEAR(out["parameters"]["T"].get<double>(), s.horizon, 1e-12);
+}
+
+}  // namespace
+
+class Example : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(Example, SolvesAndPassesTheIndependentCheck) { solve_and_check(GetParam()); }
+
+INSTANTIATE_TEST_SUITE_P(
+    Paper, Example,
+    ::testing::Values("paper/quadrotor_horizontal_10m.json", "paper/quadrotor_horizontal_30m.json",
+                      "paper/quadrotor_vertical_10m_obstacles.json",
+                      "paper/pendulum_stabilization.json",
+                      "paper/pendulum_inverted_horizontal_10m.json",
+                      "paper/pendulum_swing_up.json", "paper/quadrotor_time_optimal_6m.json"),
+    [](const auto& info) {
+      std::string n = info.param;
+      n = n.substr(n.find('/') + 1);
+      return n.substr(0, n.find('.'));
+    });
+
+INSTANTIATE_TEST_SUITE_P(Reference, Example,
+                         ::testing::Values("reference/h10.json", "reference/h30.json",
+                                           "reference/v10obs.json", "reference/topt6.json"),
+                         [](const auto& info) {
+                           std::string n = info.param;
+                           n = n.substr(n.find('/') + 1);
+                           return n.substr(0, n.find('.'));
+                         });
