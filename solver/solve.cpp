@@ -90,7 +90,8 @@ SolveStatus map_status(Ipopt::ApplicationReturnStatus app, const ShootingNlp& nl
     case Ipopt::User_Requested_Stop: return SolveStatus::kCanceled;
     case Ipopt::Invalid_Problem_Definition:
     case Ipopt::Invalid_Option:
-    case Ipopt::Invalid_Number_Detected: return SolveStatus::kInvalidRequest;
+      return SolveStatus::kInvalidRequest;
+    case Ipopt::Invalid_Number_Detected: return SolveStatus::kSolverFailure;  // NaN from the model or an integration
     case Ipopt::Internal_Error:
     case Ipopt::Insufficient_Memory:
     case Ipopt::Unrecoverable_Exception:

@@ -1,0 +1,41 @@
+#pragma once
+// The task: a validated description of one trajectory-optimization request, and the one place
+// that knows the task file format (docs/task-format.md). A Task comes out of a JSON task file
+// here, or out of an IDL request on the server side; both carry the same OcpProblem.
+#include <stdexcept>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "solver/model_registry.hpp"
+#include "solver/ocp_problem.hpp"
+
+namespace qtraj {
+
+// A malformed task. `field` is the dotted path of the offending entry, e.g.
+// "bounds.state.rol" or "obstacles[1].A"; "<json>" when the text is not JSON at all.
+// what() is "<field>: <problem>".
+struct TaskError : std::runtime_error {
+  TaskError(std::string field_path, const std::string& problem)
+      : std::runtime_error(field_path + ": " + problem), field(std::move(field_path)) {}
+  std::string field;
+};
+
+struct Task {
+  std::string name;             // "name" of the task, or the file's stem
+  std::string path;             // task file, empty when the task did not come from a file
+  std::string base_dir;         // relative paths inside the task (initial_guess.path) start here
+  const ModelInfo* model = nullptr;  // from the registry; never null in a parsed Task
+  OcpProblem problem;
+  nlohmann::json json;          // the task as given
+};
+
+// Reads and parses a JSON task file; base_dir is the file's directory. Throws TaskError.
+Task load_task_file(const std::string& path);
+// Parses a task; relative paths are resolved against base_dir. Throws TaskError (also when j
+// is not an object).
+Task parse_task(const nlohmann::json& j, const std::string& base_dir);
+// Parses JSON text; syntax errors are TaskErrors with field "<json>".
+Task parse_task_text(const std::string& text, const std::string& base_dir);
+
+}  // namespace qtraj

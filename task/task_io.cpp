@@ -1,0 +1,1021 @@
+// Task file parsing and validation (docs/task-format.md). Every check throws a TaskError that
+// names the offending field; nothing here asserts or aborts on bad input.
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <initializer_list>
+#include <set>
+#include <sstream>
+#include <vector>
+
+#include <Eigen/Eigenvalues>
+
+#include "task/task.hpp"
+#include "task/trajectory_io.hpp"
+
+namespace qtraj {
+namespace {
+
+using json = nlohmann::json;
+
+// Limits of the format; documented in docs/task-format.md.
+constexpr double kMaxMagnitude = 1e12;   // any number in a task
+constexpr int kMaxIntervals = 500;
+constexpr double kMaxHorizon = 3600.0;   // s, fixed T or the upper bound of a free T
+constexpr double kMaxSampleRate = 10000.0;
+constexpr double kMaxSamples = 1e6;      // T_max * sample_rate
+
+[[noreturn]] void fail(const std::string& field, const std::string& problem) {
+  throw TaskError(field, problem);
+}
+
+std::string join(const std::vector<std::string>& v) {
+  std::string s;
+  for (size_t i = 0; i < v.size(); ++i) s += (i ? ", " : "") + v[i];
+  return s.empty() ? "none" : s;
+}
+
+std::string num(double v) {
+  std::ostringstream o;
+  o.precision(12);
+  o << v;
+  return o.str();
+}
+
+std::string child(const std::string& parent, const std::string& key) {
+  return parent.empty() ? key : parent + "." + key;
+}
+std::string item(const std::string& parent, size_t i) {
+  return parent + "[" + std::to_string(i) + "]";
+}
+
+std::string describe(const json& v) {
+  std::string d = v.type_name();
+  if (v.is_string() || v.is_boolean()) {
+    std::string s = v.dump();
+    if (s.size() > 40) s = s.substr(0, 37) + "...";
+    d += " " + s;
+  }
+  return d;
+}
+
+void require_object(const json& v, const std::string& field) {
+  if (!v.is_object()) fail(field, std::string("expected an object, got ") + describe(v));
+}
+
+void check_keys(const json& obj, const std::string& field,
+                const std::vector<std::string>& allowed) {
+  for (auto it = obj.begin(); it != obj.end(); ++it) {
+    if (std::find(allowed.begin(), allowed.end(), it.key()) == allowed.end())
+      fail(child(field, it.key()), "unknown key (" + (field.empty() ? "a task" : field) +
+                                       " accepts " + join(allowed) + ")");
+  }
+}
+
+const json* find(const json& obj, const char* key) {
+  auto it = obj.find(key);
+  return it == obj.end() ? nullptr : &*it;
+}
+
+double number(const json& v, const std::string& field) {
+  if (!v.is_number()) fail(field, "expected a number, got " + describe(v));
+  const double d = v.get<double>();
+  if (!std::isfinite(d)) fail(field, "not a finite number");
+  if (std::abs(d) > kMaxMagnitude)
+    fail(field, num(d) + " is out of range (|value| <= 1e12; use null for an unbounded side)");
+  return d;
+}
+
+double positive(const json& v, const std::string& field) {
+  const double d = number(v, field);
+  if (!(d > 0)) fail(field, "must be > 0, got " + num(d));
+  return d;
+}
+
+double nonnegative(const json& v, const std::string& field) {
+  const double d = number(v, field);
+  if (d < 0) fail(field, "must be >= 0, got " + num(d));
+  return d;
+}
+
+long integer(const json& v, const std::string& field, long lo, long hi) {
+  if (!v.is_number()) fail(field, "expected an integer, got " + describe(v));
+  const double d = v.get<double>();
+  if (!std::isfinite(d) || d != std::floor(d)) fail(field, "expected an integer, got " + v.dump());
+  if (d < static_cast<double>(lo) || d > static_cast<double>(hi))
+    fail(field, "must be in " + std::to_string(lo) + ".." + std::to_string(hi) + ", got " +
+                    v.dump());
+  return static_cast<long>(d);
+}
+
+bool boolean(const json& v, const std::string& field) {
+  if (!v.is_boolean()) fail(field, "expected true or false, got " + describe(v));
+  return v.get<bool>();
+}
+
+std::string string(const json& v, const std::string& field) {
+  if (!v.is_string()) fail(field, "expected a string, got " + describe(v));
+  return v.get<std::string>();
+}
+
+std::string choice(const json& v, const std::string& field, const std::vector<std::string>& options) {
+  const std::string s = string(v, field);
+  if (std::find(options.begin(), options.end(), s) == options.end())
+    fail(field, "unknown value \"" + s + "\" (expected one of " + join(options) + ")");
+  return s;
+}
+
+Eigen::Vector3d vec3(const json& v, const std::string& field) {
+  if (!v.is_array() || v.size() != 3) fail(field, "expected an array of 3 numbers");
+  Eigen::Vector3d r;
+  for (int i = 0; i < 3; ++i) r[i] = number(v[i], item(field, i));
+  return r;
+}
+
+// [lo, hi]; null on either side means unbounded. lo <= hi.
+std::pair<double, double> range(const json& v, const std::string& field) {
+  if (!v.is_array() || v.size() != 2)
+    fail(field, "expected a range [lower, upper] (null for an unbounded side)");
+  const double lo = v[0].is_null() ? -kInf : number(v[0], item(field, 0));
+  const double hi = v[1].is_null() ? kInf : number(v[1], item(field, 1));
+  if (lo > hi) fail(field, "lower bound " + num(lo) + " > upper bound " + num(hi));
+  return {lo, hi};
+}
+
+// A finite range [lo, hi] for a free parameter.
+std::pair<double, double> finite_range(const json& v, const std::string& field) {
+  if (!v.is_array() || v.size() != 2) fail(field, "expected a range [lower, upper]");
+  const double lo = number(v[0], item(field, 0));
+  const double hi = number(v[1], item(field, 1));
+  if (lo > hi) fail(field, "lower bound " + num(lo) + " > upper bound " + num(hi));
+  return {lo, hi};
+}
+
+int index_of(const std::vector<std::string>& names, const std::string& n) {
+  auto it = std::find(names.begin(), names.end(), n);
+  return it == names.end() ? -1 : static_cast<int>(it - names.begin());
+}
+
+std::vector<std::string> parameter_names(const ModelInfo& m) {
+  std::vector<std::string> v;
+  for (const auto& p : m.parameters) v.push_back(p.name);
+  return v;
+}
+
+class TaskParser {
+ public:
+  TaskParser(const json& j, std::string base_dir, std::string default_name)
+      : j_(j), default_name_(std::move(default_name)) {
+    task_.base_dir = std::move(base_dir);
+  }
+
+  Task parse() {
+    if (!j_.is_object()) fail("<task>", std::string("a task is a JSON object, got ") + describe(j_));
+    check_keys(j_, "", {"name", "description", "model", "model_parameters", "horizon",
+                        "free_parameters", "integrator", "initial_state", "terminal_state",
+                        "bounds", "cost", "obstacles", "obstacle_relaxation", "initial_guess",
+                        "solver", "output"});
+    task_.json = j_;
+    parse_name();
+    parse_model();
+    parse_model_parameters();
+    parse_horizon();
+    parse_free_parameters();
+    check_model_at_hover();
+    parse_integrator();
+    parse_bounds();
+    parse_endpoint_states();
+    parse_cost();
+    check_cost_parameters();
+    parse_obstacles();
+    parse_relaxation();
+    parse_solver();
+    parse_output();
+    parse_initial_guess();
+    return std::move(task_);
+  }
+
+ private:
+  struct EndpointState {
+    Eigen::VectorXd value, lower, upper;
+  };
+
+  const ModelInfo& model() const { return *task_.model; }
+  OcpProblem& ocp() { return task_.problem; }
+  int nx() const { return task_.model->nx; }
+  int nu() const { return task_.model->nu; }
+  int J() const { return task_.problem.intervals; }
+
+  int state_index(const std::string& n, const std::string& field) const {
+    const int i = index_of(model().state_names, n);
+    if (i < 0)
+      fail(field, "unknown state '" + n + "' (model " + model().name + " has " +
+                      join(model().state_names) + ")");
+    return i;
+  }
+  int control_index(const std::string& n, const std::string& field) const {
+    const int i = index_of(model().control_names, n);
+    if (i < 0)
+      fail(field, "unknown control '" + n + "' (model " + model().name + " has " +
+                      join(model().control_names) + ")");
+    return i;
+  }
+
+  // number | [n] | {name: number}: one non-negative weight per state or control.
+  Eigen::VectorXd weights(const json& v, const std::string& field, bool states) const {
+    const int n = states ? nx() : nu();
+    Eigen::VectorXd w = Eigen::VectorXd::Zero(n);
+    if (v.is_number()) {
+      w.setConstant(nonnegative(v, field));
+    } else if (v.is_array()) {
+      if (static_cast<int>(v.size()) != n)
+        fail(field, "expected " + std::to_string(n) + " weights (one per " +
+                        (states ? "state" : "control") + " of model " + model().name +
+                        "), got " + std::to_string(v.size()));
+      for (int i = 0; i < n; ++i) w[i] = nonnegative(v[i], item(field, i));
+    } else if (v.is_object()) {
+      for (auto it = v.begin(); it != v.end(); ++it) {
+        const std::string f = child(field, it.key());
+        const int i = states ? state_index(it.key(), f) : control_index(it.key(), f);
+        w[i] = nonnegative(it.value(), f);
+      }
+    } else {
+      fail(field, "expected a number, an array or an object of weights, got " + describe(v));
+    }
+    return w;
+  }
+
+  // [nx] | {state: number}: a state reference, zero where not given.
+  Eigen::VectorXd reference(const json& v, const std::string& field) const {
+    Eigen::VectorXd r = Eigen::VectorXd::Zero(nx());
+    if (v.is_array()) {
+      if (static_cast<int>(v.size()) != nx())
+        fail(field, "expected " + std::to_string(nx()) + " values (one per state of model " +
+                        model().name + "), got " + std::to_string(v.size()));
+      for (int i = 0; i < nx(); ++i) r[i] = number(v[i], item(field, i));
+    } else if (v.is_object()) {
+      for (auto it = v.begin(); it != v.end(); ++it) {
+        const std::string f = child(field, it.key());
+        r[state_index(it.key(), f)] = number(it.value(), f);
+      }
+    } else {
+      fail(field, "expected an array or an object of state values, got " + describe(v));
+    }
+    return r;
+  }
+
+  void parse_name() {
+    task_.name = default_name_;
+    if (const json* v = find(j_, "name")) {
+      task_.name = string(*v, "name");
+      if (task_.name.empty() || task_.name.size() > 200)
+        fail("name", "must be 1 to 200 characters long");
+    }
+    if (const json* v = find(j_, "description")) string(*v, "description");
+  }
+
+  void parse_model() {
+    const json* v = find(j_, "model");
+    if (!v) fail("model", "missing (known models: " + join(model_names()) + ")");
+    const std::string name = string(*v, "model");
+    task_.model = find_model(name);
+    if (!task_.model)
+      fail("model", "unknown model '" + name + "' (known models: " + join(model_names()) + ")");
+    ocp().model = name;
+    ocp().model_parameters = model().default_parameters();
+  }
+
+  void parse_model_parameters() {
+    const json* v = find(j_, "model_parameters");
+    if (!v) return;
+    require_object(*v, "model_parameters");
+    const auto names = parameter_names(model());
+    for (auto it = v->begin(); it != v->end(); ++it) {
+      const std::string f = child("model_parameters", it.key());
+      const int i = index_of(names, it.key());
+      if (i < 0)
+        fail(f, "unknown parameter '" + it.key() + "' (model " + model().name + " has " +
+                    join(names) + ")");
+      ocp().model_parameters[i] = number(it.value(), f);
+    }
+  }
+
+  void parse_horizon() {
+    const json* h = find(j_, "horizon");
+    if (!h) fail("horizon", "missing (e.g. {\"T\": 8.0, \"intervals\": 20})");
+    require_object(*h, "horizon");
+    check_keys(*h, "horizon", {"T", "intervals"});
+    if (const json* n = find(*h, "intervals"))
+      ocp().intervals = static_cast<int>(integer(*n, "horizon.intervals", 1, kMaxIntervals));
+    else
+      ocp().intervals = 20;
+    const json* T = find(*h, "T");
+    if (!T) fail("horizon.T", "missing (a number of seconds, or {\"initial\", \"bounds\"} for a free horizon)");
+    if (T->is_object()) {
+      check_keys(*T, "horizon.T", {"initial", "bounds"});
+      const json* b = find(*T, "bounds");
+      const json* i = find(*T, "initial");
+      if (!b) fail("horizon.T.bounds", "missing");
+      if (!i) fail("horizon.T.initial", "missing");
+      const auto [lo, hi] = finite_range(*b, "horizon.T.bounds");
+      if (!(lo > 0)) fail("horizon.T.bounds", "the lower bound of T must be > 0");
+      if (hi > kMaxHorizon) fail("horizon.T.bounds", "the upper bound of T must be <= " + num(kMaxHorizon) + " s");
+      const double init = positive(*i, "horizon.T.initial");
+      if (init < lo || init > hi)
+        fail("horizon.T.initial", num(init) + " is outside the bounds [" + num(lo) + ", " + num(hi) + "]");
+      FreeParameter fp;
+      fp.name = "T";
+      fp.model_index = FreeParameter::kHorizon;
+      fp.initial = init;
+      fp.lower = lo;
+      fp.upper = hi;
+      ocp().free_parameters.push_back(fp);
+      ocp().horizon = init;
+      t_max_ = hi;
+    } else {
+      ocp().horizon = positive(*T, "horizon.T");
+      if (ocp().horizon > kMaxHorizon) fail("horizon.T", "must be <= " + num(kMaxHorizon) + " s");
+      t_max_ = ocp().horizon;
+    }
+  }
+
+  void parse_free_parameters() {
+    const json* v = find(j_, "free_parameters");
+    if (!v) return;
+    require_object(*v, "free_parameters");
+    const auto names = parameter_names(model());
+    const json* overrides = find(j_, "model_parameters");
+    for (auto it = v->begin(); it != v->end(); ++it) {
+      const std::string f = child("free_parameters", it.key());
+      if (it.key() == "T")
+        fail(f, "a free horizon is declared as horizon.T = {\"initial\": ..., \"bounds\": [...]}");
+      if (it.key().empty()) fail(f, "a parameter name must not be empty");
+      require_object(it.value(), f);
+      check_keys(it.value(), f, {"initial", "bounds"});
+      const json* b = find(it.value(), "bounds");
+      const json* i = find(it.value(), "initial");
+      if (!b) fail(child(f, "bounds"), "missing");
+      if (!i) fail(child(f, "initial"), "missing");
+      const auto [lo, hi] = range(*b, child(f, "bounds"));
+      const double init = number(*i, child(f, "initial"));
+      if (init < lo || init > hi)
+        fail(child(f, "initial"), num(init) + " is outside the bounds [" + num(lo) + ", " + num(hi) + "]");
+      FreeParameter fp;
+      fp.name = it.key();
+      fp.initial = init;
+      fp.lower = lo;
+      fp.upper = hi;
+      const int k = index_of(names, it.key());
+      if (k >= 0) {
+        if (overrides && overrides->is_object() && overrides->contains(it.key()))
+          fail(f, "also set in model_parameters; give a free parameter's value as its \"initial\" only");
+        fp.model_index = k;
+        ocp().model_parameters[k] = init;
+      } else {
+        fp.model_index = FreeParameter::kCostOnly;  // must be used by a time window (checked later)
+      }
+      ocp().free_parameters.push_back(fp);
+    }
+  }
+
+  void check_model_at_hover() {
+    if (!model().hover_state || !model().dynamics) return;
+    Eigen::VectorXd x(nx()), xdot(nx());
+    const Eigen::VectorXd u = Eigen::VectorXd::Zero(nu());
+    model().hover_state(ocp().model_parameters.data(), x.data());
+    if (!x.allFinite())
+      fail("model_parameters", "the hover state of model " + model().name +
+                                   " is not finite with these parameters (check masses and coefficients)");
+    model().dynamics(x.data(), u.data(), ocp().model_parameters.data(), 0.0, xdot.data());
+    if (!xdot.allFinite())
+      fail("model_parameters", "the dynamics of model " + model().name +
+                                   " are not finite at hover with these parameters (check masses, "
+                                   "inertias, lengths and coefficients)");
+    hover_ = x;
+  }
+
+  void parse_integrator() {
+    const json* v = find(j_, "integrator");
+    if (!v) return;
+    require_object(*v, "integrator");
+    auto& opt = ocp().integrator;
+    std::string type = "rk4";
+    if (const json* t = find(*v, "type")) type = choice(*t, "integrator.type", {"rk4", "cvodes"});
+    if (type == "rk4") {
+      check_keys(*v, "integrator", {"type", "substeps"});
+      opt.type = IntegratorType::kRk4;
+      if (const json* s = find(*v, "substeps"))
+        opt.substeps = static_cast<int>(integer(*s, "integrator.substeps", 1, 1000));
+    } else {
+      check_keys(*v, "integrator", {"type", "rtol", "atol", "max_steps"});
+      opt.type = IntegratorType::kCvodes;
+      for (const char* k : {"rtol", "atol"}) {
+        if (const json* t = find(*v, k)) {
+          const std::string f = std::string("integrator.") + k;
+          const double d = positive(*t, f);
+          if (d < 1e-14 || d > 1e-1) fail(f, "must be in [1e-14, 0.1], got " + num(d));
+          (std::string(k) == "rtol" ? opt.rtol : opt.atol) = d;
+        }
+      }
+      if (const json* s = find(*v, "max_steps"))
+        opt.max_steps = static_cast<int>(integer(*s, "integrator.max_steps", 1, 10000000));
+    }
+  }
+
+  void parse_bounds() {
+    ocp().state_lower = Eigen::VectorXd::Constant(nx(), -kInf);
+    ocp().state_upper = Eigen::VectorXd::Constant(nx(), kInf);
+    ocp().control_lower = Eigen::VectorXd::Constant(nu(), -kInf);
+    ocp().control_upper = Eigen::VectorXd::Constant(nu(), kInf);
+    const json* v = find(j_, "bounds");
+    if (!v) return;
+    require_object(*v, "bounds");
+    check_keys(*v, "bounds", {"state", "control", "groups"});
+    std::set<std::string> seen;
+    auto set_bound = [&](const std::string& name, const json& r, const std::string& f,
+                         int kind /*0 state, 1 control, -1 either*/) {
+      int i = -1;
+      bool is_state = kind == 0;
+      if (kind == 0) {
+        i = state_index(name, f);
+      } else if (kind == 1) {
+        i = control_index(name, f);
+      } else {
+        const int si = index_of(model().state_names, name);
+        const int ci = index_of(model().control_names, name);
+        if (si < 0 && ci < 0)
+          fail(f, "unknown state or control '" + name + "' (model " + model().name + " has states " +
+                      join(model().state_names) + "; controls " + join(model().control_names) + ")");
+        is_state = si >= 0;
+        i = is_state ? si : ci;
+      }
+      if (!seen.insert(name).second) fail(f, "'" + name + "' is bounded twice");
+      const auto [lo, hi] = range(r, f);
+      (is_state ? ocp().state_lower : ocp().control_lower)[i] = lo;
+      (is_state ? ocp().state_upper : ocp().control_upper)[i] = hi;
+    };
+    for (int kind = 0; kind < 2; ++kind) {
+      const char* key = kind == 0 ? "state" : "control";
+      const json* b = find(*v, key);
+      if (!b) continue;
+      const std::string f = std::string("bounds.") + key;
+      require_object(*b, f);
+      for (auto it = b->begin(); it != b->end(); ++it)
+        set_bound(it.key(), it.value(), child(f, it.key()), kind);
+    }
+    if (const json* g = find(*v, "groups")) {
+      if (!g->is_array()) fail("bounds.groups", "expected an array of {\"names\": [...], \"range\": [lower, upper]}");
+      for (size_t k = 0; k < g->size(); ++k) {
+        const std::string f = item("bounds.groups", k);
+        const json& e = (*g)[k];
+        require_object(e, f);
+        check_keys(e, f, {"names", "range"});
+        const json* names = find(e, "names");
+        const json* r = find(e, "range");
+        if (!names || !names->is_array() || names->empty())
+          fail(child(f, "names"), "expected a non-empty array of state or control names");
+        if (!r) fail(child(f, "range"), "missing");
+        for (size_t n = 0; n < names->size(); ++n) {
+          const std::string fn = item(child(f, "names"), n);
+          set_bound(string((*names)[n], fn), *r, fn, -1);
+        }
+      }
+    }
+  }
+
+  EndpointState parse_endpoint(const char* key, bool terminal) {
+    const std::string field = key;
+    EndpointState s;
+    const json* v = find(j_, key);
+    std::string base = "hover", constrain = terminal && !v ? "none" : "all";
+    if (v) {
+      require_object(*v, field);
+      check_keys(*v, field, {"base", "constrain", "position", "values"});
+      if (const json* b = find(*v, "base")) base = choice(*b, child(field, "base"), {"hover", "zero"});
+      if (const json* c = find(*v, "constrain")) {
+        constrain = terminal ? choice(*c, child(field, "constrain"), {"all", "listed", "none"})
+                             : choice(*c, child(field, "constrain"), {"all", "listed"});
+      }
+    }
+    s.value = base == "hover" && hover_.size() == nx() ? hover_ : Eigen::VectorXd::Zero(nx());
+    s.lower = Eigen::VectorXd::Constant(nx(), -kInf);
+    s.upper = Eigen::VectorXd::Constant(nx(), kInf);
+    if (constrain == "all") {
+      s.lower = s.value;
+      s.upper = s.value;
+    }
+    if (!v) return s;
+    std::vector<bool> listed(nx(), false);
+    if (const json* p = find(*v, "position")) {
+      const std::string f = child(field, "position");
+      if (constrain == "none") fail(f, "given, but constrain is \"none\"");
+      const Eigen::Vector3d pos = vec3(*p, f);
+      const char* xyz[3] = {"x", "y", "z"};
+      for (int a = 0; a < 3; ++a) {
+        const int i = state_index(xyz[a], f);
+        s.value[i] = s.lower[i] = s.upper[i] = pos[a];
+        listed[i] = true;
+      }
+    }
+    if (const json* vals = find(*v, "values")) {
+      const std::string f = child(field, "values");
+      require_object(*vals, f);
+      if (constrain == "none" && !vals->empty()) fail(f, "given, but constrain is \"none\"");
+      for (auto it = vals->begin(); it != vals->end(); ++it) {
+        const std::string fv = child(f, it.key());
+        const int i = state_index(it.key(), fv);
+        if (listed[i]) fail(fv, "'" + it.key() + "' is also given by " + field + ".position");
+        listed[i] = true;
+        if (it.value().is_array()) {
+          const auto [lo, hi] = range(it.value(), fv);
+          s.lower[i] = lo;
+          s.upper[i] = hi;
+          s.value[i] = std::clamp(s.value[i], lo, hi);
+        } else {
+          s.value[i] = s.lower[i] = s.upper[i] = number(it.value(), fv);
+        }
+      }
+    }
+    // A constraint the node bounds exclude would make the NLP infeasible: say so now.
+    for (int i = 0; i < nx(); ++i) {
+      if (std::max(s.lower[i], ocp().state_lower[i]) > std::min(s.upper[i], ocp().state_upper[i])) {
+        const std::string& n = model().state_names[i];
+        const bool was_listed = listed[i];
+        fail(was_listed ? child(child(field, "values"), n) : child(field, "constrain"),
+             field + " of '" + n + "' [" + num(s.lower[i]) + ", " + num(s.upper[i]) +
+                 "] lies outside bounds.state." + n + " [" + num(ocp().state_lower[i]) + ", " +
+                 num(ocp().state_upper[i]) + "]");
+      }
+    }
+    return s;
+  }
+
+  void parse_endpoint_states() {
+    const EndpointState a = parse_endpoint("initial_state", false);
+    const EndpointState b = parse_endpoint("terminal_state", true);
+    ocp().initial_lower = a.lower;
+    ocp().initial_upper = a.upper;
+    ocp().terminal_lower = b.lower;
+    ocp().terminal_upper = b.upper;
+    start_ = a.value;
+    goal_ = b.value;
+    for (int i = 0; i < nx(); ++i)
+      if (b.lower[i] == -kInf && b.upper[i] == kInf) goal_[i] = start_[i];
+  }
+
+  void parse_cost() {
+    auto& c = ocp().cost;
+    c.state_weights = Eigen::VectorXd::Zero(nx());
+    c.state_reference = Eigen::VectorXd::Zero(nx());
+    c.control_weights = Eigen::VectorXd::Zero(nu());
+    c.control_sum_weights = Eigen::VectorXd::Zero(nu());
+    c.terminal_weights = Eigen::VectorXd::Zero(nx());
+    c.terminal_reference = Eigen::VectorXd::Zero(nx());
+    const json* v = find(j_, "cost");
+    if (!v) return;
+    require_object(*v, "cost");
+    check_keys(*v, "cost", {"control", "state", "terminal", "time", "time_windows"});
+    if (const json* u = find(*v, "control")) {
+      require_object(*u, "cost.control");
+      check_keys(*u, "cost.control", {"weights", "integrated"});
+      const json* w = find(*u, "weights");
+      if (!w) fail("cost.control.weights", "missing");
+      bool integrated = true;
+      if (const json* i = find(*u, "integrated")) integrated = boolean(*i, "cost.control.integrated");
+      (integrated ? c.control_weights : c.control_sum_weights) = weights(*w, "cost.control.weights", false);
+    }
+    for (const char* key : {"state", "terminal"}) {
+      const json* s = find(*v, key);
+      if (!s) continue;
+      const std::string f = std::string("cost.") + key;
+      require_object(*s, f);
+      check_keys(*s, f, {"weights", "reference"});
+      const json* w = find(*s, "weights");
+      if (!w) fail(child(f, "weights"), "missing");
+      const bool running = std::string(key) == "state";
+      (running ? c.state_weights : c.terminal_weights) = weights(*w, child(f, "weights"), true);
+      if (const json* r = find(*s, "reference"))
+        (running ? c.state_reference : c.terminal_reference) = reference(*r, child(f, "reference"));
+    }
+    if (const json* t = find(*v, "time")) {
+      c.time_weight = nonnegative(*t, "cost.time");
+      if (c.time_weight > 0 && ocp().free_horizon_index() < 0)
+        fail("cost.time", "a cost on T needs a free horizon (horizon.T = {\"initial\": ..., \"bounds\": [...]})");
+    }
+    if (const json* tw = find(*v, "time_windows")) {
+      if (!tw->is_array()) fail("cost.time_windows", "expected an array of time windows");
+      for (size_t k = 0; k < tw->size(); ++k) c.time_windows.push_back(time_window((*tw)[k], item("cost.time_windows", k)));
+    }
+  }
+
+  TimeWindowCost time_window(const json& e, const std::string& f) {
+    require_object(e, f);
+    check_keys(e, f, {"point", "target", "position_weight", "velocity_weight", "rho", "time"});
+    TimeWindowCost w;
+    const json* p = find(e, "point");
+    if (!p) fail(child(f, "point"), "missing (model " + model().name + " has points " + join(model().point_names) + ")");
+    const std::string pn = string(*p, child(f, "point"));
+    w.point = index_of(model().point_names, pn);
+    if (w.point < 0)
+      fail(child(f, "point"), "unknown point '" + pn + "' (model " + model().name + " has points " +
+                                  join(model().point_names) + ")");
+    const json* t = find(e, "target");
+    if (!t) fail(child(f, "target"), "missing");
+    w.target = vec3(*t, child(f, "target"));
+    auto weight3 = [&](const char* key, Eigen::Vector3d& out) {
+      const json* v = find(e, key);
+      if (!v) return;
+      const std::string fk = child(f, key);
+      if (v->is_number()) {
+        out.setConstant(nonnegative(*v, fk));
+      } else {
+        out = vec3(*v, fk);
+        for (int a = 0; a < 3; ++a)
+          if (out[a] < 0) fail(item(fk, a), "must be >= 0, got " + num(out[a]));
+      }
+    };
+    weight3("position_weight", w.position_weights);
+    weight3("velocity_weight", w.velocity_weights);
+    if (const json* r = find(e, "rho")) w.rho = positive(*r, child(f, "rho"));
+    const json* tc = find(e, "time");
+    if (!tc) fail(child(f, "time"), "missing (a time in s, or the name of a free parameter)");
+    if (tc->is_string()) {
+      const std::string n = tc->get<std::string>();
+      for (size_t i = 0; i < ocp().free_parameters.size(); ++i)
+        if (ocp().free_parameters[i].name == n) w.free_index = static_cast<int>(i);
+      if (w.free_index < 0) {
+        if (n == "T") {
+          w.center_time = ocp().horizon;
+        } else {
+          std::vector<std::string> free;
+          for (const auto& fp : ocp().free_parameters) free.push_back(fp.name);
+          fail(child(f, "time"), "'" + n + "' is not a free parameter (declared: " + join(free) + ")");
+        }
+      }
+      used_parameters_.insert(n);
+    } else {
+      w.center_time = number(*tc, child(f, "time"));
+    }
+    return w;
+  }
+
+  void check_cost_parameters() {
+    for (const auto& fp : ocp().free_parameters) {
+      if (fp.model_index == FreeParameter::kCostOnly && !used_parameters_.count(fp.name))
+        fail(child("free_parameters", fp.name),
+             "'" + fp.name + "' is not a parameter of model " + model().name + " (it has " +
+                 join(parameter_names(model())) + ") and no cost.time_windows[].time uses it");
+    }
+  }
+
+  void parse_obstacles() {
+    const json* v = find(j_, "obstacles");
+    if (!v) return;
+    if (!v->is_array()) fail("obstacles", "expected an array of obstacles");
+    for (size_t k = 0; k < v->size(); ++k) {
+      const std::string f = item("obstacles", k);
+      const json& e = (*v)[k];
+      require_object(e, f);
+      check_keys(e, f, {"name", "center", "radius", "semi_axes", "A"});
+      if (const json* n = find(e, "name")) string(*n, child(f, "name"));
+      Ellipsoid el;
+      const json* c = find(e, "center");
+      if (!c) fail(child(f, "center"), "missing");
+      el.center = vec3(*c, child(f, "center"));
+      const int shapes = e.contains("radius") + e.contains("semi_axes") + e.contains("A");
+      if (shapes != 1) fail(f, "give exactly one of radius, semi_axes or A");
+      if (const json* r = find(e, "radius")) {
+        const double rr = positive(*r, child(f, "radius"));
+        el.A = Eigen::Matrix3d::Identity() / (rr * rr);
+      } else if (const json* s = find(e, "semi_axes")) {
+        const Eigen::Vector3d ax = vec3(*s, child(f, "semi_axes"));
+        for (int a = 0; a < 3; ++a)
+          if (!(ax[a] > 0)) fail(item(child(f, "semi_axes"), a), "must be > 0, got " + num(ax[a]));
+        el.A = ax.cwiseProduct(ax).cwiseInverse().asDiagonal();
+      } else {
+        const std::string fa = child(f, "A");
+        const json& a = e["A"];
+        if (!a.is_array() || a.size() != 3) fail(fa, "expected a 3x3 matrix (3 rows of 3 numbers)");
+        for (int r = 0; r < 3; ++r) {
+          if (!a[r].is_array() || a[r].size() != 3) fail(item(fa, r), "expected a row of 3 numbers");
+          for (int col = 0; col < 3; ++col) el.A(r, col) = number(a[r][col], item(item(fa, r), col));
+        }
+        const double scale = el.A.cwiseAbs().maxCoeff();
+        if ((el.A - el.A.transpose()).cwiseAbs().maxCoeff() > 1e-12 * std::max(scale, 1.0))
+          fail(fa, "must be symmetric");
+        el.A = 0.5 * (el.A + el.A.transpose());
+        Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(el.A, Eigen::EigenvaluesOnly);
+        if (!(eig.eigenvalues().minCoeff() > 1e-12 * scale))
+          fail(fa, "must be positive definite (smallest eigenvalue " + num(eig.eigenvalues().minCoeff()) + ")");
+      }
+      ocp().obstacles.push_back(el);
+    }
+  }
+
+  void parse_relaxation() {
+    const json* v = find(j_, "obstacle_relaxation");
+    if (!v) return;
+    const std::string f = "obstacle_relaxation";
+    require_object(*v, f);
+    check_keys(*v, f, {"enabled", "penalty", "growth", "max_rounds"});
+    auto& r = ocp().relaxation;
+    r.enabled = true;
+    if (const json* e = find(*v, "enabled")) r.enabled = boolean(*e, child(f, "enabled"));
+    if (const json* p = find(*v, "penalty")) r.penalty = positive(*p, child(f, "penalty"));
+    if (const json* g = find(*v, "growth")) {
+      r.growth = number(*g, child(f, "growth"));
+      if (!(r.growth > 1)) fail(child(f, "growth"), "must be > 1, got " + num(r.growth));
+    }
+    if (const json* m = find(*v, "max_rounds")) r.max_rounds = static_cast<int>(integer(*m, child(f, "max_rounds"), 1, 20));
+  }
+
+  void parse_solver() {
+    const json* v = find(j_, "solver");
+    if (!v) return;
+    require_object(*v, "solver");
+    static const std::vector<std::string> allowed{
+        "tol", "constr_viol_tol", "acceptable_tol", "max_iter", "hessian",
+        "limited_memory_max_history", "max_wall_time", "print_level", "mu_strategy"};
+    for (auto it = v->begin(); it != v->end(); ++it) {
+      const std::string f = child("solver", it.key());
+      if (it.key() == "linear_solver")
+        fail(f, "not configurable: qtraj's Ipopt has MUMPS only, and selecting an unavailable "
+                "linear solver aborts the process");
+      if (std::find(allowed.begin(), allowed.end(), it.key()) == allowed.end())
+        fail(f, "unknown solver option (allowed: " + join(allowed) +
+                    "; other Ipopt options are not passed through)");
+    }
+    auto& s = ocp().solver;
+    if (const json* t = find(*v, "tol")) s.tol = positive(*t, "solver.tol");
+    if (const json* t = find(*v, "constr_viol_tol")) s.constr_viol_tol = positive(*t, "solver.constr_viol_tol");
+    if (const json* t = find(*v, "acceptable_tol")) s.acceptable_tol = positive(*t, "solver.acceptable_tol");
+    if (const json* t = find(*v, "max_iter")) s.max_iter = static_cast<int>(integer(*t, "solver.max_iter", 0, 1000000));
+    if (const json* t = find(*v, "hessian")) {
+      const std::string h = choice(*t, "solver.hessian", {"limited-memory", "exact"});
+      s.hessian = h == "exact" ? HessianApproximation::kExact : HessianApproximation::kLimitedMemory;
+      if (s.hessian == HessianApproximation::kExact && ocp().integrator.type != IntegratorType::kRk4)
+        fail("solver.hessian", "an exact Hessian needs the rk4 integrator (cvodes gives first derivatives only)");
+    }
+    if (const json* t = find(*v, "limited_memory_max_history"))
+      s.limited_memory_max_history = static_cast<int>(integer(*t, "solver.limited_memory_max_history", 1, 1000));
+    if (const json* t = find(*v, "max_wall_time")) s.max_wall_time = nonnegative(*t, "solver.max_wall_time");
+    if (const json* t = find(*v, "print_level")) s.print_level = static_cast<int>(integer(*t, "solver.print_level", 0, 12));
+    if (const json* t = find(*v, "mu_strategy")) s.mu_strategy = choice(*t, "solver.mu_strategy", {"adaptive", "monotone"});
+  }
+
+  void parse_output() {
+    const json* v = find(j_, "output");
+    if (v) {
+      require_object(*v, "output");
+      check_keys(*v, "output", {"sample_rate"});
+      if (const json* r = find(*v, "sample_rate")) {
+        ocp().sample_rate = positive(*r, "output.sample_rate");
+        if (ocp().sample_rate > kMaxSampleRate)
+          fail("output.sample_rate", "must be <= " + num(kMaxSampleRate) + " Hz");
+      }
+    }
+    if (t_max_ * ocp().sample_rate > kMaxSamples)
+      fail(v ? "output.sample_rate" : "horizon.T",
+           "T (at most " + num(t_max_) + " s) times output.sample_rate (" + num(ocp().sample_rate) +
+               " Hz) exceeds " + num(kMaxSamples) + " samples");
+  }
+
+  // --- initial guess ---
+
+  void parse_initial_guess() {
+    const json* v = find(j_, "initial_guess");
+    std::string type = "quasi_static";
+    if (v) {
+      require_object(*v, "initial_guess");
+      if (const json* t = find(*v, "type"))
+        type = choice(*t, "initial_guess.type", {"quasi_static", "trajectory"});
+      if (type == "quasi_static")
+        check_keys(*v, "initial_guess", {"type", "interpolate", "overrides"});
+      else
+        check_keys(*v, "initial_guess", {"type", "path", "overrides"});
+    }
+    auto& g = ocp().guess;
+    g.free_parameters.resize(ocp().free_parameters.size());
+    for (size_t i = 0; i < ocp().free_parameters.size(); ++i) g.free_parameters[i] = ocp().free_parameters[i].initial;
+    if (type == "quasi_static") quasi_static_guess(v);
+    else trajectory_guess(*v);
+    if (v) {
+      if (const json* o = find(*v, "overrides")) apply_overrides(*o);
+    }
+    clamp_guess();
+  }
+
+  void quasi_static_guess(const json* v) {
+    std::vector<int> interp;
+    if (v && v->contains("interpolate")) {
+      const json& names = (*v)["interpolate"];
+      if (!names.is_array()) fail("initial_guess.interpolate", "expected an array of state names");
+      for (size_t k = 0; k < names.size(); ++k) {
+        const std::string f = item("initial_guess.interpolate", k);
+        interp.push_back(state_index(string(names[k], f), f));
+      }
+    } else {
+      for (const char* n : {"x", "y", "z"}) {
+        const int i = index_of(model().state_names, n);
+        if (i >= 0) interp.push_back(i);
+      }
+    }
+    auto& g = ocp().guess;
+    const Eigen::VectorXd base = hover_.size() == nx() ? hover_ : Eigen::VectorXd::Zero(nx());
+    g.x = base.transpose().replicate(J() + 1, 1);
+    g.u = Eigen::MatrixXd::Zero(J(), nu());
+    for (int j = 0; j <= J(); ++j) {
+      const double s = static_cast<double>(j) / J();
+      for (int i : interp) g.x(j, i) = start_[i] + s * (goal_[i] - start_[i]);
+    }
+  }
+
+  void trajectory_guess(const json& v) {
+    const json* p = find(v, "path");
+    if (!p) fail("initial_guess.path", "missing (a trajectory file, relative to the task's directory)");
+    const std::string rel = string(*p, "initial_guess.path");
+    if (rel.empty()) fail("initial_guess.path", "must not be empty");
+    std::filesystem::path path(rel);
+    if (path.is_relative() && !task_.base_dir.empty()) path = std::filesystem::path(task_.base_dir) / path;
+    std::ifstream in(path);
+    if (!in) fail("initial_guess.path", "cannot read trajectory file '" + path.string() + "'");
+    json t;
+    try {
+      t = json::parse(in);
+    } catch (const json::exception& e) {
+      fail("initial_guess.path", "'" + path.string() + "' is not a JSON file (" + e.what() + ")");
+    }
+    TrajectoryNodes n;
+    try {
+      n = read_trajectory_nodes(t, "initial_guess.path");
+    } catch (const TaskError& e) {
+      fail("initial_guess.path", "'" + path.string() + "': " + std::string(e.what()).substr(e.field.size() + 2));
+    }
+    const std::string where = "'" + path.string() + "'";
+    if (n.model != model().name)
+      fail("initial_guess.path", where + " is a trajectory of model " + n.model + ", the task's model is " + model().name);
+    if (n.state_names != model().state_names)
+      fail("initial_guess.path", where + ": state_names [" + join(n.state_names) + "] do not match model " +
+                                     model().name + " [" + join(model().state_names) + "]");
+    if (n.control_names != model().control_names)
+      fail("initial_guess.path", where + ": control_names [" + join(n.control_names) + "] do not match model " +
+                                     model().name + " [" + join(model().control_names) + "]");
+    auto& g = ocp().guess;
+    const int Js = static_cast<int>(n.u.rows());
+    if (Js == J()) {
+      g.x = n.x;
+      g.u = n.u;
+    } else {
+      // Linear interpolation in normalised time; controls through their interval midpoints.
+      const Eigen::VectorXd tau = (n.t.array() - n.t[0]) / (n.t[Js] - n.t[0]);
+      Eigen::VectorXd mid(Js);
+      for (int k = 0; k < Js; ++k) mid[k] = 0.5 * (tau[k] + tau[k + 1]);
+      g.x.resize(J() + 1, nx());
+      g.u.resize(J(), nu());
+      for (int j = 0; j <= J(); ++j) g.x.row(j) = interpolate(tau, n.x, static_cast<double>(j) / J());
+      for (int j = 0; j < J(); ++j) g.u.row(j) = interpolate(mid, n.u, (j + 0.5) / J());
+    }
+    for (size_t i = 0; i < ocp().free_parameters.size(); ++i) {
+      auto it = n.parameters.find(ocp().free_parameters[i].name);
+      if (it != n.parameters.end()) g.free_parameters[i] = it->second;
+    }
+  }
+
+  static Eigen::RowVectorXd interpolate(const Eigen::VectorXd& s, const Eigen::MatrixXd& y, double q) {
+    const int n = static_cast<int>(s.size());
+    if (n == 1 || q <= s[0]) return y.row(0);
+    if (q >= s[n - 1]) return y.row(n - 1);
+    int k = static_cast<int>(std::upper_bound(s.data(), s.data() + n, q) - s.data()) - 1;
+    k = std::clamp(k, 0, n - 2);
+    const double w = (q - s[k]) / (s[k + 1] - s[k]);
+    return (1.0 - w) * y.row(k) + w * y.row(k + 1);
+  }
+
+  void apply_overrides(const json& o) {
+    const std::string fo = "initial_guess.overrides";
+    if (!o.is_array()) fail(fo, "expected an array of {\"nodes\": [...] | \"all\", \"state\": {...}, \"control\": {...}}");
+    auto& g = ocp().guess;
+    for (size_t k = 0; k < o.size(); ++k) {
+      const std::string f = item(fo, k);
+      const json& e = o[k];
+      require_object(e, f);
+      check_keys(e, f, {"nodes", "state", "control"});
+      const json* nodes = find(e, "nodes");
+      if (!nodes) fail(child(f, "nodes"), "missing (an array of node indices, or \"all\")");
+      const json* st = find(e, "state");
+      const json* ct = find(e, "control");
+      std::vector<int> idx;
+      bool all = false;
+      if (nodes->is_string()) {
+        if (nodes->get<std::string>() != "all") fail(child(f, "nodes"), "expected an array of node indices or \"all\"");
+        all = true;
+      } else if (nodes->is_array()) {
+        for (size_t n = 0; n < nodes->size(); ++n)
+          idx.push_back(static_cast<int>(integer((*nodes)[n], item(child(f, "nodes"), n), 0, J())));
+      } else {
+        fail(child(f, "nodes"), "expected an array of node indices or \"all\", got " + describe(*nodes));
+      }
+      if (st) {
+        require_object(*st, child(f, "state"));
+        for (auto it = st->begin(); it != st->end(); ++it) {
+          const std::string fs = child(child(f, "state"), it.key());
+          const int i = state_index(it.key(), fs);
+          const double val = number(it.value(), fs);
+          if (all) g.x.col(i).setConstant(val);
+          for (int j : idx) g.x(j, i) = val;
+        }
+      }
+      if (ct) {
+        require_object(*ct, child(f, "control"));
+        for (size_t n = 0; n < idx.size(); ++n)
+          if (idx[n] >= J())
+            fail(item(child(f, "nodes"), n), "control overrides apply to intervals 0.." + std::to_string(J() - 1) +
+                                                 ", got " + std::to_string(idx[n]));
+        for (auto it = ct->begin(); it != ct->end(); ++it) {
+          const std::string fc = child(child(f, "control"), it.key());
+          const int i = control_index(it.key(), fc);
+          const double val = number(it.value(), fc);
+          if (all) g.u.col(i).setConstant(val);
+          for (int j : idx) g.u(j, i) = val;
+        }
+      }
+    }
+  }
+
+  void clamp_guess() {
+    auto& g = ocp().guess;
+    const auto& p = ocp();
+    for (int j = 0; j <= J(); ++j) {
+      for (int i = 0; i < nx(); ++i) {
+        double lo = p.state_lower[i], hi = p.state_upper[i];
+        if (j == 0) lo = std::max(lo, p.initial_lower[i]), hi = std::min(hi, p.initial_upper[i]);
+        if (j == J()) lo = std::max(lo, p.terminal_lower[i]), hi = std::min(hi, p.terminal_upper[i]);
+        if (lo <= hi) g.x(j, i) = std::clamp(g.x(j, i), lo, hi);
+      }
+    }
+    for (int j = 0; j < J(); ++j)
+      for (int k = 0; k < nu(); ++k) g.u(j, k) = std::clamp(g.u(j, k), p.control_lower[k], p.control_upper[k]);
+    for (size_t i = 0; i < p.free_parameters.size(); ++i)
+      g.free_parameters[i] = std::clamp(g.free_parameters[i], p.free_parameters[i].lower, p.free_parameters[i].upper);
+  }
+
+  const json& j_;
+  std::string default_name_;
+  Task task_;
+  Eigen::VectorXd hover_;         // hover state with the task's parameters
+  Eigen::VectorXd start_, goal_;  // end points of the quasi-static interpolation
+  double t_max_ = 0.0;
+  std::set<std::string> used_parameters_;
+};
+
+// Rejects duplicate keys, which nlohmann::json would otherwise silently resolve to the last one.
+json parse_json_text(const std::string& text) {
+  std::vector<std::set<std::string>> keys;
+  json::parser_callback_t cb = [&keys](int /*depth*/, json::parse_event_t event, json& parsed) {
+    if (event == json::parse_event_t::object_start) {
+      keys.emplace_back();
+    } else if (event == json::parse_event_t::object_end) {
+      if (!keys.empty()) keys.pop_back();
+    } else if (event == json::parse_event_t::key && !keys.empty()) {
+      const std::string k = parsed.get<std::string>();
+      if (!keys.back().insert(k).second) throw TaskError("<json>", "duplicate key \"" + k + "\"");
+    }
+    return true;
+  };
+  try {
+    return json::parse(text, cb);
+  } catch (const json::exception& e) {
+    std::string m = e.what();
+    const auto p = m.find("] ");
+    if (m.rfind("[json.exception", 0) == 0 && p != std::string::npos) m = m.substr(p + 2);
+    throw TaskError("<json>", m);
+  }
+}
+
+Task parse_with_name(const json& j, const std::string& base_dir, const std::string& default_name) {
+  return TaskParser(j, base_dir, default_name).parse();
+}
+
+}  // namespace
+
+Task parse_task(const nlohmann::json& j, const std::string& base_dir) {
+  return parse_with_name(j, base_dir, "task");
+}
+
+Task parse_task_text(const std::string& text, const std::string& base_dir) {
+  return parse_task(parse_json_text(text), base_dir);
+}
+
+Task load_task_file(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw TaskError("<file>", "cannot read task file '" + path + "'");
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  const std::filesystem::path p(path);
+  Task t = parse_with_name(parse_json_text(ss.str()), p.parent_path().string(), p.stem().string());
+  t.path = path;
+  return t;
+}
+
+}  // namespace qtraj

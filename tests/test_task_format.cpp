@@ -1,0 +1,550 @@
+// The task format: a valid task maps to the expected OcpProblem, every kind of bad input is a
+// TaskError naming its field, and a trajectory file reads back as an initial guess.
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "solver/model_registry.hpp"
+#include "task/task.hpp"
+#include "task/trajectory_io.hpp"
+
+namespace qtraj {
+namespace {
+
+using json = nlohmann::json;
+
+json minimal() { return json::parse(R"({"model": "quadrotor", "horizon": {"T": 8.0, "intervals": 20}})"); }
+
+json with(json base, const json& patch) {
+  base.merge_patch(patch);
+  return base;
+}
+
+// Parses j and returns the TaskError's field ("" when it parsed).
+std::string error_field(const json& j, std::string* message = nullptr) {
+  try {
+    parse_task(j, ".");
+  } catch (const TaskError& e) {
+    if (message) *message = e.what();
+    return e.field;
+  }
+  return "";
+}
+
+std::string text_error_field(const std::string& text) {
+  try {
+    parse_task_text(text, ".");
+  } catch (const TaskError& e) {
+    return e.field;
+  }
+  return "";
+}
+
+class TempDir {
+ public:
+  TempDir() {
+    path_ = std::filesystem::temp_directory_path() /
+            ("qtraj_task_test_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) +
+             "_" + ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    std::filesystem::create_directories(path_);
+  }
+  ~TempDir() { std::filesystem::remove_all(path_); }
+  std::string file(const std::string& name) const { return (path_ / name).string(); }
+  std::string dir() const { return path_.string(); }
+
+ private:
+  std::filesystem::path path_;
+};
+
+Eigen::VectorXd hover(const Task& t) {
+  Eigen::VectorXd x(t.model->nx);
+  t.model->hover_state(t.problem.model_parameters.data(), x.data());
+  return x;
+}
+
+TEST(TaskFormat, MinimalTaskHasDefaults) {
+  const Task t = parse_task(minimal(), ".");
+  const OcpProblem& p = t.problem;
+  ASSERT_NE(t.model, nullptr);
+  EXPECT_EQ(t.name, "task");
+  EXPECT_EQ(p.model, "quadrotor");
+  EXPECT_EQ(p.intervals, 20);
+  EXPECT_DOUBLE_EQ(p.horizon, 8.0);
+  EXPECT_TRUE(p.free_parameters.empty());
+  EXPECT_EQ(p.integrator.type, IntegratorType::kRk4);
+  EXPECT_EQ(p.integrator.substeps, 4);
+  const Eigen::VectorXd h = hover(t);
+  EXPECT_NEAR(h[12], std::sqrt(0.9 * 9.81 / (4 * 6.6e-5)), 1e-9);
+  EXPECT_EQ(p.initial_lower, h);
+  EXPECT_EQ(p.initial_upper, h);
+  EXPECT_TRUE((p.terminal_lower.array() == -kInf).all());
+  EXPECT_TRUE((p.terminal_upper.array() == kInf).all());
+  EXPECT_TRUE((p.state_lower.array() == -kInf).all());
+  EXPECT_TRUE((p.control_upper.array() == kInf).all());
+  EXPECT_EQ(p.cost.state_weights.size(), 16);
+  EXPECT_EQ(p.cost.control_weights.size(), 4);
+  EXPECT_TRUE(p.cost.control_weights.isZero());
+  EXPECT_EQ(p.guess.x.rows(), 21);
+  EXPECT_EQ(p.guess.x.cols(), 16);
+  EXPECT_EQ(p.guess.u.rows(), 20);
+  EXPECT_TRUE(p.guess.u.isZero());
+  for (int j = 0; j <= 20; ++j) EXPECT_EQ(p.guess.x.row(j), h.transpose());
+  EXPECT_DOUBLE_EQ(p.sample_rate, 100.0);
+}
+
+const char* kFullTask = R"({
+  "name": "quadrotor_horizontal_10m",
+  "description": "paper IV.B",
+  "model": "quadrotor",
+  "model_parameters": {"m": 1.0},
+  "horizon": {"T": {"initial": 3.0, "bounds": [0.5, 20]}, "intervals": 10},
+  "initial_state": {"values": {"roll": 0.1}},
+  "terminal_state": {"position": [10, 0, 2]},
+  "bounds": {"state": {"roll": [-1.5, 1.5]}, "control": {"dV1": [-314, 314]},
+             "groups": [{"names": ["V1", "V2", "V3", "V4"], "range": [50, 300]},
+                        {"names": ["dV2", "dV3", "dV4"], "range": [-314, null]}]},
+  "cost": {"control": {"weights": 1e-6},
+           "state": {"weights": {"x": 1e-3, "V1": 2}, "reference": {"x": 10}},
+           "terminal": {"weights": [0.1, 0.1, 0.1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]},
+           "time": 1.0},
+  "obstacles": [{"center": [5, 0, 1], "radius": 2}, {"center": [1, 2, 3], "semi_axes": [1, 2, 4]},
+                {"center": [0, 0, 0], "A": [[2, 0.5, 0], [0.5, 1, 0], [0, 0, 1]]}],
+  "obstacle_relaxation": {"penalty": 5},
+  "integrator": {"type": "cvodes", "rtol": 1e-9},
+  "solver": {"tol": 1e-10, "max_iter": 100, "print_level": 5, "mu_strategy": "monotone"},
+  "output": {"sample_rate": 50},
+  "initial_guess": {"overrides": [{"nodes": [8, 9], "state": {"roll": 3.0}},
+                                  {"nodes": "all", "control": {"dV1": 1000}}]}
+})";
+
+TEST(TaskFormat, FullTaskMapsToOcpProblem) {
+  const Task t = parse_task_text(kFullTask, ".");
+  const OcpProblem& p = t.problem;
+  EXPECT_EQ(t.name, "quadrotor_horizontal_10m");
+  EXPECT_DOUBLE_EQ(p.model_parameters[0], 1.0);
+  EXPECT_EQ(p.intervals, 10);
+  ASSERT_EQ(p.free_parameters.size(), 1u);
+  EXPECT_EQ(p.free_parameters[0].name, "T");
+  EXPECT_EQ(p.free_parameters[0].model_index, FreeParameter::kHorizon);
+  EXPECT_EQ(p.free_horizon_index(), 0);
+  EXPECT_DOUBLE_EQ(p.free_parameters[0].initial, 3.0);
+  EXPECT_DOUBLE_EQ(p.free_parameters[0].lower, 0.5);
+  EXPECT_DOUBLE_EQ(p.free_parameters[0].upper, 20.0);
+  EXPECT_DOUBLE_EQ(p.horizon, 3.0);
+
+  const Eigen::VectorXd h = hover(t);
+  EXPECT_NEAR(h[12], std::sqrt(1.0 * 9.81 / (4 * 6.6e-5)), 1e-9);
+  Eigen::VectorXd x0 = h;
+  x0[3] = 0.1;
+  EXPECT_EQ(p.initial_lower, x0);
+  EXPECT_EQ(p.initial_upper, x0);
+  Eigen::VectorXd xT = h;
+  xT.head<3>() << 10, 0, 2;
+  EXPECT_EQ(p.terminal_lower, xT);
+  EXPECT_EQ(p.terminal_upper, xT);
+
+  EXPECT_EQ(p.state_lower[3], -1.5);
+  EXPECT_EQ(p.state_upper[3], 1.5);
+  for (int i = 12; i < 16; ++i) {
+    EXPECT_EQ(p.state_lower[i], 50);
+    EXPECT_EQ(p.state_upper[i], 300);
+  }
+  EXPECT_EQ(p.state_lower[0], -kInf);
+  EXPECT_EQ(p.control_lower[0], -314);
+  EXPECT_EQ(p.control_upper[0], 314);
+  EXPECT_EQ(p.control_lower[3], -314);
+  EXPECT_EQ(p.control_upper[3], kInf);
+
+  EXPECT_TRUE(p.cost.control_weights.isApproxToConstant(1e-6));
+  EXPECT_TRUE(p.cost.control_sum_weights.isZero());
+  Eigen::VectorXd sw = Eigen::VectorXd::Zero(16);
+  sw[0] = 1e-3;
+  sw[12] = 2;
+  EXPECT_EQ(p.cost.state_weights, sw);
+  EXPECT_EQ(p.cost.state_reference[0], 10);
+  EXPECT_EQ(p.cost.state_reference.tail<15>(), Eigen::VectorXd::Zero(15));
+  EXPECT_EQ(p.cost.terminal_weights.head<3>(), Eigen::Vector3d::Constant(0.1));
+  EXPECT_DOUBLE_EQ(p.cost.time_weight, 1.0);
+
+  ASSERT_EQ(p.obstacles.size(), 3u);
+  EXPECT_TRUE(p.obstacles[0].A.isApprox(Eigen::Matrix3d::Identity() / 4));
+  EXPECT_DOUBLE_EQ(p.obstacles[1].A(2, 2), 1.0 / 16);
+  EXPECT_DOUBLE_EQ(p.obstacles[2].A(0, 1), 0.5);
+  EXPECT_EQ(p.obstacles[1].center, Eigen::Vector3d(1, 2, 3));
+  EXPECT_TRUE(p.relaxation.enabled);
+  EXPECT_DOUBLE_EQ(p.relaxation.penalty, 5);
+
+  EXPECT_EQ(p.integrator.type, IntegratorType::kCvodes);
+  EXPECT_DOUBLE_EQ(p.integrator.rtol, 1e-9);
+  EXPECT_DOUBLE_EQ(p.solver.tol, 1e-10);
+  EXPECT_EQ(p.solver.max_iter, 100);
+  EXPECT_EQ(p.solver.print_level, 5);
+  EXPECT_EQ(p.solver.mu_strategy, "monotone");
+  EXPECT_DOUBLE_EQ(p.sample_rate, 50);
+
+  // Quasi-static guess: x, y, z interpolated, overrides applied, then clamped into the bounds.
+  const auto& g = p.guess;
+  EXPECT_EQ(g.x(0, 3), 0.1);             // node 0 clamped to the fixed initial state
+  EXPECT_DOUBLE_EQ(g.x(5, 0), 5.0);
+  EXPECT_DOUBLE_EQ(g.x(5, 2), 1.0);
+  EXPECT_EQ(g.x(5, 12), h[12]);
+  EXPECT_EQ(g.x(8, 3), 1.5);             // override 3.0 clamped to bounds.state.roll
+  EXPECT_EQ(g.x(7, 3), 0.0);
+  EXPECT_EQ(g.x(10, 0), 10.0);
+  EXPECT_EQ(g.u(0, 0), 314.0);           // override 1000 clamped to bounds.control.dV1
+  EXPECT_EQ(g.u(0, 1), 0.0);
+  ASSERT_EQ(g.free_parameters.size(), 1);
+  EXPECT_EQ(g.free_parameters[0], 3.0);
+}
+
+TEST(TaskFormat, ListedTerminalAndRanges) {
+  const Task t = parse_task(
+      with(minimal(), json::parse(R"({"terminal_state": {"constrain": "listed", "base": "zero",
+           "values": {"z": [1, 2], "vz": 0}}, "initial_state": {"constrain": "listed", "position": [0, 0, 5]}})")),
+      ".");
+  const OcpProblem& p = t.problem;
+  EXPECT_EQ(p.terminal_lower[2], 1);
+  EXPECT_EQ(p.terminal_upper[2], 2);
+  EXPECT_EQ(p.terminal_lower[8], 0);
+  EXPECT_EQ(p.terminal_upper[8], 0);
+  EXPECT_EQ(p.terminal_lower[0], -kInf);
+  EXPECT_EQ(p.initial_lower[2], 5);
+  EXPECT_EQ(p.initial_lower[3], -kInf);
+  // z goes from 5 to the terminal range's value (zero base clamped into [1, 2]); x stays at 0.
+  EXPECT_DOUBLE_EQ(p.guess.x(20, 2), 1.0);
+  EXPECT_DOUBLE_EQ(p.guess.x(10, 2), 3.0);
+  EXPECT_DOUBLE_EQ(p.guess.x(20, 0), 0.0);
+}
+
+TEST(TaskFormat, CostOnlyFreeParameterForTimeWindow) {
+  const Task t = parse_task(json::parse(R"({
+    "model": "quadrotor_pendulum_grasp", "horizon": {"T": 8, "intervals": 20},
+    "free_parameters": {"t_grasp": {"initial": 2.0, "bounds": [1.0, 3.0]},
+                        "t_pick": {"initial": 2.5, "bounds": [1.0, 4.0]}},
+    "cost": {"time_windows": [{"point": "load", "target": [1, 0, 0], "position_weight": 10,
+                               "velocity_weight": [1, 1, 2], "rho": 2, "time": "t_pick"},
+                              {"point": "load", "target": [2, 0, 0], "time": 6.0}]}})"),
+                            ".");
+  const OcpProblem& p = t.problem;
+  ASSERT_EQ(p.free_parameters.size(), 2u);  // in name order
+  EXPECT_EQ(p.free_parameters[0].name, "t_grasp");
+  EXPECT_EQ(p.free_parameters[0].model_index, 14);
+  EXPECT_EQ(p.free_parameters[1].name, "t_pick");
+  EXPECT_EQ(p.free_parameters[1].model_index, FreeParameter::kCostOnly);
+  EXPECT_EQ(p.free_horizon_index(), -1);
+  ASSERT_EQ(p.cost.time_windows.size(), 2u);
+  EXPECT_EQ(p.cost.time_windows[0].free_index, 1);
+  EXPECT_EQ(p.cost.time_windows[0].point, 0);
+  EXPECT_EQ(p.cost.time_windows[0].position_weights, Eigen::Vector3d::Constant(10));
+  EXPECT_EQ(p.cost.time_windows[0].velocity_weights, Eigen::Vector3d(1, 1, 2));
+  EXPECT_EQ(p.cost.time_windows[1].free_index, -1);
+  EXPECT_EQ(p.cost.time_windows[1].center_time, 6.0);
+  EXPECT_EQ(p.model_parameters[14], 2.0);
+}
+
+// --- bad input: one test per kind, each asserting the field -----------------------------
+
+TEST(TaskFormatErrors, NotAnObjectOrNotJson) {
+  EXPECT_EQ(error_field(json::array({1, 2})), "<task>");
+  EXPECT_EQ(text_error_field("{\"model\": "), "<json>");
+  EXPECT_EQ(text_error_field(R"({"model": "quadrotor", "model": "quadrotor"})"), "<json>");
+}
+
+TEST(TaskFormatErrors, UnknownModel) {
+  std::string msg;
+  EXPECT_EQ(error_field(with(minimal(), {{"model", "hexacopter"}}), &msg), "model");
+  EXPECT_NE(msg.find("quadrotor_pendulum"), std::string::npos) << msg;  // lists the known models
+  EXPECT_EQ(error_field(json::parse(R"({"horizon": {"T": 8}})")), "model");
+}
+
+TEST(TaskFormatErrors, UnknownKeys) {
+  EXPECT_EQ(error_field(with(minimal(), {{"horizn", 3}})), "horizn");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"horizon": {"steps": 3}})"))), "horizon.steps");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"cost": {"state": {"weight": 1}}})"))),
+            "cost.state.weight");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"obstacles": [{"center": [0,0,0], "radius": 1, "r": 2}]})"))),
+            "obstacles[0].r");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"integrator": {"type": "cvodes", "substeps": 2}})"))),
+            "integrator.substeps");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"model_parameters": {"mass": 2}})"))),
+            "model_parameters.mass");
+}
+
+TEST(TaskFormatErrors, WrongVectorLength) {
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"cost": {"control": {"weights": [1, 2, 3]}}})"))),
+            "cost.control.weights");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"initial_state": {"position": [0, 0]}})"))),
+            "initial_state.position");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"obstacles": [{"center": [0,0,0], "A": [[1,0],[0,1]]}]})"))),
+            "obstacles[0].A");
+}
+
+TEST(TaskFormatErrors, NonFiniteHugeAndNonNumbers) {
+  EXPECT_EQ(text_error_field(R"({"model": "quadrotor", "horizon": {"T": 1e999}})"), "<json>");
+  EXPECT_EQ(error_field(with(minimal(), {{"horizon", {{"T", std::numeric_limits<double>::infinity()}}}})),
+            "horizon.T");
+  EXPECT_EQ(error_field(with(minimal(), {{"horizon", {{"T", std::nan("")}}}})), "horizon.T");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"horizon": {"T": 1e300}})"))), "horizon.T");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"horizon": {"T": "8"}})"))), "horizon.T");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"bounds": {"state": {"x": [-1e200, 1]}}})"))),
+            "bounds.state.x[0]");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"model_parameters": {"m": true}})"))),
+            "model_parameters.m");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"initial_state": {"values": {"x": "zero"}}})"))),
+            "initial_state.values.x");
+}
+
+TEST(TaskFormatErrors, LowerAboveUpper) {
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"bounds": {"state": {"roll": [1, -1]}}})"))),
+            "bounds.state.roll");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"terminal_state": {"values": {"z": [3, 2]}}})"))),
+            "terminal_state.values.z");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"horizon": {"T": {"initial": 3, "bounds": [5, 1]}}})"))),
+            "horizon.T.bounds");
+}
+
+TEST(TaskFormatErrors, GuessOutsideBoundsIsClampedNotAnError) {
+  const Task t = parse_task(
+      with(minimal(), json::parse(R"({"bounds": {"state": {"roll": [-1, 1]}, "control": {"dV2": [-5, 5]}},
+          "initial_guess": {"overrides": [{"nodes": [3], "state": {"roll": 7}, "control": {"dV2": -50}}]}})")),
+      ".");
+  EXPECT_EQ(t.problem.guess.x(3, 3), 1.0);
+  EXPECT_EQ(t.problem.guess.u(3, 1), -5.0);
+}
+
+TEST(TaskFormatErrors, UnknownStateOrControlName) {
+  std::string msg;
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"bounds": {"state": {"rol": [-1, 1]}}})")), &msg),
+            "bounds.state.rol");
+  EXPECT_EQ(msg.rfind("bounds.state.rol: unknown state 'rol' (model quadrotor has x, y, z, roll", 0), 0u) << msg;
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"bounds": {"control": {"V1": [-1, 1]}}})"))),
+            "bounds.control.V1");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"bounds": {"groups": [{"names": ["V1", "W2"], "range": [0, 1]}]}})"))),
+            "bounds.groups[0].names[1]");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"initial_guess": {"interpolate": ["x", "q"]}})"))),
+            "initial_guess.interpolate[1]");
+}
+
+TEST(TaskFormatErrors, NegativeWeight) {
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"cost": {"state": {"weights": {"x": -1}}}})"))),
+            "cost.state.weights.x");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"cost": {"control": {"weights": -1e-6}}})"))),
+            "cost.control.weights");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"cost": {"time": -1}})"))), "cost.time");
+}
+
+TEST(TaskFormatErrors, ObstacleMatrixNotSymmetricPositiveDefinite) {
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"obstacles": [{"center": [0,0,0], "A": [[1,0,0],[0,-1,0],[0,0,1]]}]})"))),
+            "obstacles[0].A");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"obstacles": [{"center": [0,0,0], "radius": 1},
+            {"center": [0,0,0], "A": [[1,0.5,0],[0,1,0],[0,0,1]]}]})"))),
+            "obstacles[1].A");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"obstacles": [{"center": [0,0,0], "radius": 0}]})"))),
+            "obstacles[0].radius");
+}
+
+TEST(TaskFormatErrors, Intervals) {
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"horizon": {"intervals": 0}})"))), "horizon.intervals");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"horizon": {"intervals": 501}})"))), "horizon.intervals");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"horizon": {"intervals": 2.5}})"))), "horizon.intervals");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"horizon": {"intervals": 1e30}})"))), "horizon.intervals");
+}
+
+TEST(TaskFormatErrors, ForbiddenSolverOption) {
+  std::string msg;
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"solver": {"linear_solver": "ma57"}})")), &msg),
+            "solver.linear_solver");
+  EXPECT_NE(msg.find("MUMPS"), std::string::npos) << msg;
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"solver": {"bound_push": 0.1}})"))), "solver.bound_push");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"solver": {"print_level": 13}})"))), "solver.print_level");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"solver": {"hessian": "bfgs"}})"))), "solver.hessian");
+}
+
+TEST(TaskFormatErrors, InconsistentProblems) {
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"cost": {"time": 1}})"))), "cost.time");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"model_parameters": {"m": 0}})"))), "model_parameters");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"initial_state": {"values": {"roll": 2}},
+                                                        "bounds": {"state": {"roll": [-1, 1]}}})"))),
+            "initial_state.values.roll");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"horizon": {"T": {"initial": 30, "bounds": [1, 20]}}})"))),
+            "horizon.T.initial");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"free_parameters": {"T": {"initial": 3, "bounds": [1, 5]}}})"))),
+            "free_parameters.T");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"free_parameters": {"t_pick": {"initial": 3, "bounds": [1, 5]}}})"))),
+            "free_parameters.t_pick");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"cost": {"time_windows": [{"point": "load", "target": [0,0,0], "time": 1}]}})"))),
+            "cost.time_windows[0].point");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"output": {"sample_rate": 0}})"))), "output.sample_rate");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"integrator": {"type": "cvodes"}, "solver": {"hessian": "exact"}})"))),
+            "solver.hessian");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"terminal_state": {"constrain": "none", "position": [1, 2, 3]}})"))),
+            "terminal_state.position");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"initial_guess": {"overrides": [{"nodes": [20], "control": {"dV1": 1}}]}})"))),
+            "initial_guess.overrides[0].nodes[0]");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"initial_guess": {"overrides": [{"nodes": [21], "state": {"x": 1}}]}})"))),
+            "initial_guess.overrides[0].nodes[0]");
+}
+
+TEST(TaskFormatErrors, MissingFiles) {
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"initial_guess": {"type": "trajectory", "path": "no_such_file.json"}})"))),
+            "initial_guess.path");
+  try {
+    load_task_file("/nonexistent/dir/task.json");
+    FAIL() << "no error";
+  } catch (const TaskError& e) {
+    EXPECT_EQ(e.field, "<file>");
+  }
+}
+
+// Every leaf of a full task replaced by values of the wrong kind: a TaskError or a valid task,
+// never another exception.
+TEST(TaskFormatErrors, MutatedLeavesNeverThrowAnythingElse) {
+  const json full = json::parse(kFullTask);
+  const json flat = full.flatten();
+  const std::vector<json> bad{nullptr, "s", -1, 0, 1e-300, 1e300, json::array(), json::object(),
+                              true, json::array({1, 2}), 600, -1e12};
+  int errors = 0, parsed = 0;
+  for (auto it = flat.begin(); it != flat.end(); ++it) {
+    for (const json& b : bad) {
+      json f = flat;
+      f[it.key()] = b;
+      json mutated;
+      try {
+        mutated = f.unflatten();
+      } catch (const json::exception&) {
+        continue;  // not representable
+      }
+      try {
+        parse_task(mutated, ".");
+        ++parsed;
+      } catch (const TaskError& e) {
+        ++errors;
+        EXPECT_FALSE(e.field.empty());
+      } catch (const std::exception& e) {
+        ADD_FAILURE() << it.key() << " = " << b.dump() << ": " << e.what();
+      }
+    }
+  }
+  EXPECT_GT(errors, 100);
+  EXPECT_GT(parsed, 0);
+}
+
+// --- trajectory file round trip ---------------------------------------------------------
+
+Solution hand_made_solution(const Task& t) {
+  const OcpProblem& p = t.problem;
+  Solution s;
+  s.status = SolveStatus::kOk;
+  s.message = "hand made";
+  s.iterations = 7;
+  s.x = p.guess.x;
+  s.u = Eigen::MatrixXd::Zero(p.intervals, t.model->nu);
+  for (int j = 1; j <= p.intervals; ++j)
+    for (int i = 0; i < 12; ++i) s.x(j, i) += 0.01 * std::sin(1.0 + j + 3.0 * i);
+  for (int j = 0; j < p.intervals; ++j)
+    for (int k = 0; k < t.model->nu; ++k) s.u(j, k) = 0.5 * std::cos(j + 2.0 * k);
+  s.free_parameters = p.guess.free_parameters;
+  s.free_parameters[0] = 4.25;
+  s.horizon = 4.25;
+  s.model_parameters = p.model_parameters;
+  return s;
+}
+
+TEST(TrajectoryFile, RoundTripAsInitialGuess) {
+  TempDir dir;
+  const json task_json = with(minimal(), json::parse(R"({"horizon": {"T": {"initial": 3, "bounds": [1, 10]}},
+      "obstacles": [{"center": [1, 2, 3], "radius": 0.5}], "output": {"sample_rate": 10}})"));
+  const Task t = parse_task(task_json, dir.dir());
+  const Solution s = hand_made_solution(t);
+  const json traj = trajectory_to_json(t, s);
+
+  EXPECT_EQ(traj["format"], "qtraj-trajectory-1");
+  EXPECT_EQ(traj["model"], "quadrotor");
+  EXPECT_EQ(traj["model_parameters"]["gravity"], 9.81);
+  EXPECT_EQ(traj["parameters"]["T"], 4.25);
+  EXPECT_EQ(traj["solver"]["status"], "OK");
+  EXPECT_EQ(traj["solver"]["integrator"], "rk4");
+  EXPECT_EQ(traj["nodes"]["t"].size(), 21u);
+  EXPECT_EQ(traj["nodes"]["t"].back(), 4.25);
+  EXPECT_EQ(traj["nodes"]["u"].size(), 20u);
+  EXPECT_EQ(traj["obstacles"][0]["A"][0][0], 4.0);
+  ASSERT_FALSE(traj["samples"].contains("error")) << traj["samples"]["error"];
+  // 10 Hz over 4.25 s: t = 0, 0.1, ..., 4.2 and the final node 4.25.
+  ASSERT_EQ(traj["samples"]["t"].size(), 44u);
+  EXPECT_EQ(traj["samples"]["t"].back(), 4.25);
+  EXPECT_EQ(traj["samples"]["x"][0], traj["nodes"]["x"][0]);
+  EXPECT_EQ(traj["samples"]["x"].back(), traj["nodes"]["x"].back());
+  EXPECT_EQ(traj["samples"]["u"][0], traj["nodes"]["u"][0]);
+  for (const auto& x : traj["samples"]["x"]) ASSERT_EQ(x.size(), 16u);
+
+  const std::string path = dir.file("previous.json");
+  write_json_file(path, traj);
+  const Task again = parse_task(
+      with(task_json, json::parse(R"({"initial_guess": {"type": "trajectory", "path": "previous.json"}})")),
+      dir.dir());
+  EXPECT_EQ(again.problem.guess.x, s.x);
+  EXPECT_EQ(again.problem.guess.u, s.u);
+  EXPECT_EQ(again.problem.guess.free_parameters[0], 4.25);
+
+  // Another node count: interpolated in normalised time.
+  const Task coarse = parse_task(
+      with(task_json, json::parse(R"({"horizon": {"intervals": 10}, "initial_guess": {"type": "trajectory", "path": "previous.json"}})")),
+      dir.dir());
+  ASSERT_EQ(coarse.problem.guess.x.rows(), 11);
+  for (int j = 1; j < 10; ++j)
+    EXPECT_TRUE(coarse.problem.guess.x.row(j).isApprox(s.x.row(2 * j), 1e-12)) << j;
+  EXPECT_TRUE(coarse.problem.guess.u.row(3).isApprox(0.5 * (s.u.row(6) + s.u.row(7)), 1e-12));
+}
+
+TEST(TrajectoryFile, PointsAreWritten) {
+  const Task t = parse_task(json::parse(R"({"model": "quadrotor_pendulum", "horizon": {"T": 1, "intervals": 4}})"), ".");
+  Solution s;
+  s.x = t.problem.guess.x;
+  s.u = t.problem.guess.u;
+  s.horizon = 1;
+  s.model_parameters = t.problem.model_parameters;
+  const json traj = trajectory_to_json(t, s);
+  ASSERT_TRUE(traj.contains("load"));
+  ASSERT_EQ(traj["load"]["nodes"].size(), 5u);
+  EXPECT_DOUBLE_EQ(traj["load"]["nodes"][0][2].get<double>(), -4.0);  // hanging 4 m below
+  EXPECT_EQ(traj["load"]["samples"].size(), traj["samples"]["t"].size());
+  EXPECT_EQ(traj["samples"]["t"].size(), 101u);
+}
+
+TEST(TrajectoryFile, GuessFromAnotherModelIsRejected) {
+  TempDir dir;
+  const Task p = parse_task(json::parse(R"({"model": "quadrotor_pendulum", "horizon": {"T": 1, "intervals": 4}})"), ".");
+  Solution s;
+  s.x = p.problem.guess.x;
+  s.u = p.problem.guess.u;
+  s.horizon = 1;
+  write_json_file(dir.file("pendulum.json"), trajectory_to_json(p, s));
+  std::string msg;
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"initial_guess": {"type": "trajectory", "path": ")" +
+                                                    dir.file("pendulum.json") + "\"}}")),
+                        &msg),
+            "initial_guess.path");
+  EXPECT_NE(msg.find("model quadrotor_pendulum"), std::string::npos) << msg;
+  // A file that is not a trajectory.
+  std::ofstream(dir.file("junk.json")) << R"({"format": "something else"})";
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"initial_guess": {"type": "trajectory", "path": ")" +
+                                                    dir.file("junk.json") + "\"}}"))),
+            "initial_guess.path");
+}
+
+TEST(TaskFile, NameDefaultsToFileStem) {
+  TempDir dir;
+  const std::string path = dir.file("hover_test.json");
+  std::ofstream(path) << minimal().dump();
+  const Task t = load_task_file(path);
+  EXPECT_EQ(t.name, "hover_test");
+  EXPECT_EQ(t.path, path);
+  EXPECT_EQ(t.base_dir, dir.dir());
+}
+
+}  // namespace
+}  // namespace qtraj
