@@ -274,9 +274,9 @@ void AerialManipulator::control_bounds(double* lower, double* upper) const {
 
 void AerialManipulator::center_of_mass(const double* x, const double* p, double* out) const {
   Transforms<double> X;
-  joint_transforms(x + 12, X);
+  joint_transforms(x + 12, 0.0, X);
   am_detail::Inertia<double> Ic[kJoints + 1];
-  base_inertia(p, Ic[0]);
+  base_inertia(p, 0.0, Ic[0]);
   for (int i = 1; i <= kJoints; ++i) Ic[i] = bodies_[i - 1].inertia;
   for (int i = kJoints; i >= 1; --i)
     am_detail::add_inertia_to_parent(X.E[i - 1], X.r[i - 1], Ic[i], Ic[i - 1]);

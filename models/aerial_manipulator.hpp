@@ -41,6 +41,7 @@
 #include <limits>
 #include <memory>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "models/model_traits.hpp"
@@ -287,14 +288,28 @@ class AerialManipulator {
     S r[kJoints][3];  // body origin in parent coordinates
   };
 
+  // Eigen's AutoDiffScalar cannot add two expressions whose derivative vectors differ in size (a
+  // constant has none): every AD entry point first copies its inputs so that they, and every
+  // constant made from `zero`, carry derivative vectors of the same size.
   template <class S>
-  void joint_transforms(const S* q, Transforms<S>& X) const;
+  struct Sized {
+    S zero;
+    S x[nx];
+    S u[nu];
+    S p[kNumParams];
+  };
   template <class S>
-  void base_inertia(const S* p, am_detail::Inertia<S>& in) const;
+  static void make_sized(const S* x, const S* u, const S* p, Sized<S>& s);
+
   template <class S>
-  void crba(const Transforms<S>& X, const S* p, S (&M)[nv][nv]) const;
+  void joint_transforms(const S* q, const S& zero, Transforms<S>& X) const;
   template <class S>
-  void rnea_bias(const S* R, const S* v, const Transforms<S>& X, const S* p, S* b) const;
+  void base_inertia(const S* p, const S& zero, am_detail::Inertia<S>& in) const;
+  template <class S>
+  void crba(const Transforms<S>& X, const S* p, const S& zero, S (&M)[nv][nv]) const;
+  template <class S>
+  void rnea_bias(const S* R, const S* v, const Transforms<S>& X, const S* p, const S& zero,
+                 S* b) const;
   template <class S>
   void generalized_forces_impl(const S* R, const S* u, const S* p, S* tau) const;
 
@@ -314,7 +329,24 @@ class AerialManipulator {
 // ---------------------------------------------------------------------------------------------
 
 template <class S>
-void AerialManipulator::joint_transforms(const S* q, Transforms<S>& X) const {
+void AerialManipulator::make_sized(const S* x, const S* u, const S* p, Sized<S>& s) {
+  if constexpr (std::is_same_v<S, double>) {
+    s.zero = 0.0;
+  } else {
+    S acc = x[0];
+    for (int i = 1; i < nx; ++i) acc = acc + x[i];
+    if (u)
+      for (int i = 0; i < nu; ++i) acc = acc + u[i];
+    for (int i = 0; i < kNumParams; ++i) acc = acc + p[i];
+    s.zero = 0.0 * acc;
+  }
+  for (int i = 0; i < nx; ++i) s.x[i] = x[i] + s.zero;
+  for (int i = 0; i < nu; ++i) s.u[i] = u ? S(u[i] + s.zero) : s.zero;
+  for (int i = 0; i < kNumParams; ++i) s.p[i] = p[i] + s.zero;
+}
+
+template <class S>
+void AerialManipulator::joint_transforms(const S* q, const S& zero, Transforms<S>& X) const {
   using std::cos;
   using std::sin;
   for (int i = 0; i < kJoints; ++i) {
@@ -322,7 +354,7 @@ void AerialManipulator::joint_transforms(const S* q, Transforms<S>& X) const {
     S* E = X.E[i];
     S* r = X.r[i];
     if (B.prismatic) {
-      for (int k = 0; k < 9; ++k) E[k] = S(B.E0[k]);
+      for (int k = 0; k < 9; ++k) E[k] = zero + B.E0[k];
       // the axis (body z) in parent coordinates is the third row of E0
       for (int k = 0; k < 3; ++k) r[k] = B.r0[k] + B.E0[6 + k] * q[i];
     } else {
@@ -331,33 +363,34 @@ void AerialManipulator::joint_transforms(const S* q, Transforms<S>& X) const {
       for (int k = 0; k < 3; ++k) {
         E[k] = c * B.E0[k] + s * B.E0[3 + k];
         E[3 + k] = c * B.E0[3 + k] - s * B.E0[k];
-        E[6 + k] = S(B.E0[6 + k]);
-        r[k] = S(B.r0[k]);
+        E[6 + k] = zero + B.E0[6 + k];
+        r[k] = zero + B.r0[k];
       }
     }
   }
 }
 
 template <class S>
-void AerialManipulator::base_inertia(const S* p, am_detail::Inertia<S>& in) const {
+void AerialManipulator::base_inertia(const S* p, const S& zero, am_detail::Inertia<S>& in) const {
   in.m = p[kCarrierMass] + root_.m;
-  for (int k = 0; k < 3; ++k) in.h[k] = S(root_.h[k]);
-  for (int k = 0; k < 9; ++k) in.I[k] = S(root_.I[k]);
+  for (int k = 0; k < 3; ++k) in.h[k] = zero + root_.h[k];
+  for (int k = 0; k < 9; ++k) in.I[k] = zero + root_.I[k];
   in.I[0] += p[kJxx];
   in.I[4] += p[kJyy];
   in.I[8] += p[kJzz];
 }
 
 template <class S>
-void AerialManipulator::crba(const Transforms<S>& X, const S* p, S (&M)[nv][nv]) const {
+void AerialManipulator::crba(const Transforms<S>& X, const S* p, const S& zero,
+                             S (&M)[nv][nv]) const {
   using am_detail::Inertia;
   Inertia<S> Ic[kJoints + 1];
-  base_inertia(p, Ic[0]);
+  base_inertia(p, zero, Ic[0]);
   for (int i = 1; i <= kJoints; ++i) {
     const Inertia<double>& b = bodies_[i - 1].inertia;
-    Ic[i].m = S(b.m);
-    for (int k = 0; k < 3; ++k) Ic[i].h[k] = S(b.h[k]);
-    for (int k = 0; k < 9; ++k) Ic[i].I[k] = S(b.I[k]);
+    Ic[i].m = zero + b.m;
+    for (int k = 0; k < 3; ++k) Ic[i].h[k] = zero + b.h[k];
+    for (int k = 0; k < 9; ++k) Ic[i].I[k] = zero + b.I[k];
   }
   for (int i = kJoints; i >= 1; --i)
     am_detail::add_inertia_to_parent(X.E[i - 1], X.r[i - 1], Ic[i], Ic[i - 1]);
@@ -367,9 +400,9 @@ void AerialManipulator::crba(const Transforms<S>& X, const S* p, S (&M)[nv][nv])
   for (int i = 0; i < 3; ++i)
     for (int j = 0; j < 3; ++j) {
       M[i][j] = c.I[3 * i + j];
-      M[3 + i][3 + j] = S(i == j ? 1.0 : 0.0) * c.m;
+      M[3 + i][3 + j] = i == j ? c.m : zero;
     }
-  const S hx[9] = {S(0.0), -c.h[2], c.h[1], c.h[2], S(0.0), -c.h[0], -c.h[1], c.h[0], S(0.0)};
+  const S hx[9] = {zero, -c.h[2], c.h[1], c.h[2], zero, -c.h[0], -c.h[1], c.h[0], zero};
   for (int i = 0; i < 3; ++i)
     for (int j = 0; j < 3; ++j) {
       M[i][3 + j] = hx[3 * i + j];
@@ -384,9 +417,9 @@ void AerialManipulator::crba(const Transforms<S>& X, const S* p, S (&M)[nv][nv])
     if (bodies_[i - 1].prismatic) {
       n[0] = ci.h[1];
       n[1] = -ci.h[0];
-      n[2] = S(0.0);
-      f[0] = S(0.0);
-      f[1] = S(0.0);
+      n[2] = zero;
+      f[0] = zero;
+      f[1] = zero;
       f[2] = ci.m;
     } else {
       n[0] = ci.I[2];
@@ -394,7 +427,7 @@ void AerialManipulator::crba(const Transforms<S>& X, const S* p, S (&M)[nv][nv])
       n[2] = ci.I[8];
       f[0] = -ci.h[1];
       f[1] = ci.h[0];
-      f[2] = S(0.0);
+      f[2] = zero;
     }
     const int row = 5 + i;
     M[row][row] = (bodies_[i - 1].prismatic ? f[2] : n[2]) + motor;
@@ -422,7 +455,7 @@ void AerialManipulator::crba(const Transforms<S>& X, const S* p, S (&M)[nv][nv])
 
 template <class S>
 void AerialManipulator::rnea_bias(const S* R, const S* v, const Transforms<S>& X, const S* p,
-                                  S* b) const {
+                                  const S& zero, S* b) const {
   using am_detail::Inertia;
   // Spatial velocity, acceleration (gravity as a base acceleration, zero a), force per body.
   S w[kJoints + 1][3], vl[kJoints + 1][3], aw[kJoints + 1][3], al[kJoints + 1][3];
@@ -431,7 +464,7 @@ void AerialManipulator::rnea_bias(const S* R, const S* v, const Transforms<S>& X
   for (int k = 0; k < 3; ++k) {
     w[0][k] = v[k];
     vl[0][k] = v[3 + k];
-    aw[0][k] = S(0.0);
+    aw[0][k] = zero;
     al[0][k] = g * R[6 + k];  // -R^T (0, 0, -g)
   }
   for (int i = 1; i <= kJoints; ++i) {
@@ -456,7 +489,7 @@ void AerialManipulator::rnea_bias(const S* R, const S* v, const Transforms<S>& X
     }
   }
   Inertia<S> I0;
-  base_inertia(p, I0);
+  base_inertia(p, zero, I0);
   for (int i = 0; i <= kJoints; ++i) {
     // f_i = I a_i + v_i x* (I v_i),  [w; v] x* [n; f] = [w x n + v x f; w x f]
     S hn[3], hf[3], an[3], af[3], t1[3], t2[3], t3[3];
@@ -513,48 +546,58 @@ void AerialManipulator::generalized_velocity(const S* x, S* v) const {
 }
 
 template <class S>
-void AerialManipulator::mass_matrix(const S* x, const S* p, S* M) const {
+void AerialManipulator::mass_matrix(const S* x_in, const S* p_in, S* M) const {
+  Sized<S> s;
+  make_sized(x_in, static_cast<const S*>(nullptr), p_in, s);
   Transforms<S> X;
-  joint_transforms(x + 6 + 6, X);
+  joint_transforms(s.x + 12, s.zero, X);
   S A[nv][nv];
-  crba(X, p, A);
+  crba(X, s.p, s.zero, A);
   for (int i = 0; i < nv; ++i)
     for (int j = 0; j < nv; ++j) M[nv * i + j] = A[i][j];
 }
 
 template <class S>
-void AerialManipulator::bias_forces(const S* x, const S* p, S* b) const {
+void AerialManipulator::bias_forces(const S* x_in, const S* p_in, S* b) const {
+  Sized<S> s;
+  make_sized(x_in, static_cast<const S*>(nullptr), p_in, s);
   S R[9], v[nv];
-  am_detail::rotation_zyx(x + 3, R);
-  generalized_velocity(x, v);
+  am_detail::rotation_zyx(s.x + 3, R);
+  generalized_velocity(s.x, v);
   Transforms<S> X;
-  joint_transforms(x + 12, X);
-  rnea_bias(R, v, X, p, b);
+  joint_transforms(s.x + 12, s.zero, X);
+  rnea_bias(R, v, X, s.p, s.zero, b);
 }
 
 template <class S>
-void AerialManipulator::generalized_forces(const S* x, const S* u, const S* p, S* tau) const {
+void AerialManipulator::generalized_forces(const S* x_in, const S* u_in, const S* p_in,
+                                           S* tau) const {
+  Sized<S> s;
+  make_sized(x_in, u_in, p_in, s);
   S R[9];
-  am_detail::rotation_zyx(x + 3, R);
-  generalized_forces_impl(R, u, p, tau);
+  am_detail::rotation_zyx(s.x + 3, R);
+  generalized_forces_impl(R, s.u, s.p, tau);
 }
 
 template <class S>
-void AerialManipulator::dynamics(const S* x, const S* u, const S* p, const S& /*t*/,
+void AerialManipulator::dynamics(const S* x_in, const S* u_in, const S* p_in, const S& /*t*/,
                                  S* xdot) const {
   using std::cos;
   using std::sin;
+  Sized<S> s;
+  make_sized(x_in, u_in, p_in, s);
+  const S* x = s.x;
   S R[9], v[nv];
   am_detail::rotation_zyx(x + 3, R);
   generalized_velocity(x, v);
   Transforms<S> X;
-  joint_transforms(x + 12, X);
+  joint_transforms(x + 12, s.zero, X);
 
   S M[nv][nv];
-  crba(X, p, M);
+  crba(X, s.p, s.zero, M);
   S b[nv], a[nv];
-  rnea_bias(R, v, X, p, b);
-  generalized_forces_impl(R, u, p, a);
+  rnea_bias(R, v, X, s.p, s.zero, b);
+  generalized_forces_impl(R, s.u, s.p, a);
   for (int i = 0; i < nv; ++i) a[i] -= b[i];
   am_detail::ldlt_solve(M, a);
 
@@ -580,13 +623,18 @@ void AerialManipulator::dynamics(const S* x, const S* u, const S* p, const S& /*
 }
 
 template <class S>
-void AerialManipulator::point_kinematics(int /*i*/, const S* x, const S* /*p*/, S* pos,
+void AerialManipulator::point_kinematics(int /*i*/, const S* x_in, const S* p_in, S* pos,
                                          S* vel) const {
+  Sized<S> s;
+  make_sized(x_in, static_cast<const S*>(nullptr), p_in, s);
+  const S* x = s.x;
+  const S& zero = s.zero;
   Transforms<S> X;
-  joint_transforms(x + 12, X);
+  joint_transforms(x + 12, zero, X);
   // Body frames in base coordinates: Rb (columns = body axes), ob (origin); joint axes za.
-  S Rb[9] = {S(1.0), S(0.0), S(0.0), S(0.0), S(1.0), S(0.0), S(0.0), S(0.0), S(1.0)};
-  S ob[3] = {S(0.0), S(0.0), S(0.0)};
+  const S one = zero + 1.0;
+  S Rb[9] = {one, zero, zero, zero, one, zero, zero, zero, one};
+  S ob[3] = {zero, zero, zero};
   S za[kJoints][3], oa[kJoints][3];
   for (int i = 0; i < tip_body_; ++i) {
     S d[3];
@@ -596,7 +644,8 @@ void AerialManipulator::point_kinematics(int /*i*/, const S* x, const S* /*p*/, 
     const S* E = X.E[i];
     for (int a = 0; a < 3; ++a)
       for (int c = 0; c < 3; ++c)
-        Rn[3 * a + c] = Rb[3 * a] * E[3 * c] + Rb[3 * a + 1] * E[3 * c + 1] + Rb[3 * a + 2] * E[3 * c + 2];
+        Rn[3 * a + c] =
+            Rb[3 * a] * E[3 * c] + Rb[3 * a + 1] * E[3 * c + 1] + Rb[3 * a + 2] * E[3 * c + 2];
     for (int k = 0; k < 9; ++k) Rb[k] = Rn[k];
     for (int k = 0; k < 3; ++k) {
       za[i][k] = Rb[3 * k + 2];

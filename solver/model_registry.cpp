@@ -2,8 +2,11 @@
 #include "solver/model_registry.hpp"
 
 #include <algorithm>
+#include <type_traits>
+#include <utility>
 #include <stdexcept>
 
+#include "models/aerial_manipulator.hpp"
 #include "models/quadrotor.hpp"
 #include "models/quadrotor_pendulum.hpp"
 #if __has_include("solver/cvodes_integrator.hpp")
@@ -14,6 +17,13 @@
 
 namespace qtraj {
 namespace {
+
+template <class M, class = void>
+struct HasHoverControl : std::false_type {};
+template <class M>
+struct HasHoverControl<M, std::void_t<decltype(std::declval<const M&>().hover_control(
+                              static_cast<const double*>(nullptr), static_cast<double*>(nullptr)))>>
+    : std::true_type {};
 
 template <class Model>
 ModelInfo describe(const Model& model, std::string name, std::string description) {
@@ -27,6 +37,13 @@ ModelInfo describe(const Model& model, std::string name, std::string description
   info.parameters = model.parameters();
   for (const auto& p : model.points()) info.point_names.push_back(p.name);
   info.hover_state = [model](const double* p, double* x) { model.hover_state(p, x); };
+  if constexpr (HasHoverControl<Model>::value) {
+    info.hover_control = [model](const double* p, double* u) { model.hover_control(p, u); };
+  } else {
+    info.hover_control = [](const double*, double* u) {
+      for (int i = 0; i < Model::nu; ++i) u[i] = 0.0;
+    };
+  }
   info.point_positions = [model](const double* x, const double* p, double* out) {
     model.point_positions(x, p, out);
   };
@@ -55,6 +72,10 @@ struct Registry {
   models::Quadrotor quadrotor;
   models::QuadrotorPendulum pendulum;
   models::QuadrotorPendulumGrasp pendulum_grasp;
+  // Built from a URDF at run time: the default instance reads models/urdf/ur5.urdf of the source
+  // tree with the default mount. Null (and the model not registered) if that file cannot be read.
+  std::shared_ptr<const models::AerialManipulator> aerial_manipulator;
+  std::string aerial_manipulator_error;
   std::vector<ModelInfo> infos;
 
   Registry() {
@@ -63,7 +84,13 @@ struct Registry {
                              "quadrotor carrying a pendulum load (rigid massless rod, point mass)"));
     infos.push_back(describe(pendulum_grasp, "quadrotor_pendulum_grasp",
                              "quadrotor with pendulum whose load mass changes (grasp and release)"));
-    // aerial_manipulator: registered here once models/aerial_manipulator.hpp exists.
+    aerial_manipulator = models::AerialManipulator::load(
+        models::AerialManipulator::default_urdf_path(), models::AerialManipulator::default_mount(),
+        &aerial_manipulator_error);
+    if (aerial_manipulator)
+      infos.push_back(describe(*aerial_manipulator, "aerial_manipulator",
+                               "quadrotor (40 kg) carrying a UR5 arm underneath, 24 states, "
+                               "rotor thrusts and joint torques as controls"));
   }
 };
 
@@ -110,7 +137,11 @@ std::unique_ptr<ShootingIntegrator> make_integrator(const OcpProblem& ocp) {
   if (ocp.model == "quadrotor") return integrator_for(r.quadrotor, ocp);
   if (ocp.model == "quadrotor_pendulum") return integrator_for(r.pendulum, ocp);
   if (ocp.model == "quadrotor_pendulum_grasp") return integrator_for(r.pendulum_grasp, ocp);
-  // aerial_manipulator: dispatched here once registered.
+  if (ocp.model == "aerial_manipulator") {
+    if (!r.aerial_manipulator)
+      throw std::invalid_argument("aerial_manipulator: " + r.aerial_manipulator_error);
+    return integrator_for(*r.aerial_manipulator, ocp);
+  }
   throw std::invalid_argument("unknown model '" + ocp.model + "'");
 }
 

@@ -23,6 +23,9 @@ struct ModelInfo {
   std::vector<std::string> point_names;   // named 3-D points written to the trajectory file
   // Quasi-static state at the origin with the actuators at hover (p: full parameter vector).
   std::function<void(const double* p, double* x)> hover_state;
+  // Controls that keep hover_state an equilibrium (zero rotor accelerations for the quadrotors;
+  // thrusts and joint torques for the aerial manipulator).
+  std::function<void(const double* p, double* u)> hover_control;
   // Positions of the named points, 3 per point.
   std::function<void(const double* x, const double* p, double* out)> point_positions;
   // xdot = f(x, u, p, t), in double.

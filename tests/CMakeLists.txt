@@ -13,3 +13,10 @@ endforeach()
 if(QTRAJ_WITH_DDS AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/dds/CMakeLists.txt)
   add_subdirectory(dds)
 endif()
+
+# test_aerial_manipulator: KDL as the independent reference, the URDF read again with urdfdom.
+if(TARGET test_aerial_manipulator)
+  find_package(orocos_kdl REQUIRED)
+  target_include_directories(test_aerial_manipulator PRIVATE ${orocos_kdl_INCLUDE_DIRS})
+  target_link_libraries(test_aerial_manipulator PRIVATE ${orocos_kdl_LIBRARIES} PkgConfig::URDFDOM)
+endif()

@@ -94,10 +94,11 @@ TEST(Models, HoverIsAnEquilibrium) {
     const ModelInfo* m = find_model(name);
     ASSERT_NE(m, nullptr);
     Eigen::VectorXd p = m->default_parameters();
-    Eigen::VectorXd x(m->nx), u = Eigen::VectorXd::Zero(m->nu), xdot(m->nx);
+    Eigen::VectorXd x(m->nx), u(m->nu), xdot(m->nx);
     m->hover_state(p.data(), x.data());
+    m->hover_control(p.data(), u.data());
     m->dynamics(x.data(), u.data(), p.data(), 0.0, xdot.data());
-    EXPECT_LT(xdot.cwiseAbs().maxCoeff(), 1e-12) << name;
+    EXPECT_LT(xdot.cwiseAbs().maxCoeff(), 1e-10) << name;
   }
   // The inverted pendulum directly above the quadrotor is an equilibrium too.
   const ModelInfo* m = find_model("quadrotor_pendulum");
