@@ -1,0 +1,158 @@
+#include "solver/reference_integrator.hpp"
+
+#include <cmath>
+
+#include <arkode/arkode_erkstep.h>
+
+namespace qtraj {
+
+namespace {
+constexpr long kMaxSteps = 2000000;
+}
+
+ReferenceSimulator::ReferenceSimulator(const ModelInfo& model,
+                                       const Eigen::VectorXd& model_parameters, double rtol,
+                                       double atol)
+    : model_(model), p_(model_parameters), rtol_(rtol), atol_(atol) {
+  ok_ = init();
+}
+
+bool ReferenceSimulator::init() {
+  auto fail = [this](const std::string& m) {
+    message_ = "ReferenceSimulator: " + m;
+    return false;
+  };
+  if (model_.nx <= 0 || model_.nu < 0) return fail("model has no state");
+  if (!model_.dynamics) return fail("model has no dynamics");
+  if (!model_.parameters.empty() &&
+      p_.size() != static_cast<Eigen::Index>(model_.parameters.size()))
+    return fail("model_parameters has " + std::to_string(p_.size()) + " entries, the model " +
+                std::to_string(model_.parameters.size()));
+  if (!p_.allFinite()) return fail("non-finite model parameter");
+  if (!(rtol_ > 0.0 && std::isfinite(rtol_) && atol_ > 0.0 && std::isfinite(atol_)))
+    return fail("rtol and atol must be finite and > 0");
+  if (!ctx_.ok()) return fail("SUNContext_Create failed");
+  u_ = Eigen::VectorXd::Zero(model_.nu);
+  y_ = sun::make_serial_vector(model_.nx, ctx_);
+  if (!y_) return fail("N_VNew_Serial failed");
+  N_VConst(0.0, y_.get());
+  if (!sun::use_optimized_serial_ops(y_.get())) return fail("use_optimized_serial_ops failed");
+  mem_.reset(ERKStepCreate(&ReferenceSimulator::rhs, 0.0, y_.get(), ctx_));
+  void* mem = mem_.get();
+  if (!mem) return fail("ERKStepCreate failed");
+  std::string m;
+  if (!sun::check(ERKStepSetErrHandlerFn(mem, &ReferenceSimulator::error_handler, this),
+                       "ERKStepSetErrHandlerFn", &m) ||
+      !sun::check(ERKStepSetUserData(mem, this), "ERKStepSetUserData", &m) ||
+      !sun::check(ERKStepSetTableNum(mem, ARKODE_VERNER_8_5_6), "ERKStepSetTableNum", &m) ||
+      !sun::check(ERKStepSStolerances(mem, rtol_, atol_), "ERKStepSStolerances", &m) ||
+      !sun::check(ERKStepSetMaxNumSteps(mem, kMaxSteps), "ERKStepSetMaxNumSteps", &m))
+    return fail(m);
+  return true;
+}
+
+int ReferenceSimulator::rhs(double t, N_Vector y, N_Vector ydot, void* user_data) {
+  auto* self = static_cast<ReferenceSimulator*>(user_data);
+  double* yd = sun::data(ydot);
+  try {
+    self->model_.dynamics(sun::data(y), self->u_.data(), self->p_.data(), t, yd);
+  } catch (...) {
+    self->callback_failed_ = true;
+    return -1;  // exceptions must not cross the C library
+  }
+  for (int i = 0; i < self->model_.nx; ++i) {
+    if (!std::isfinite(yd[i])) {
+      self->callback_failed_ = true;
+      return -1;
+    }
+  }
+  return 0;
+}
+
+void ReferenceSimulator::error_handler(int error_code, const char* /*module*/,
+                                       const char* function, char* msg, void* user_data) {
+  if (error_code >= 0) return;
+  auto* self = static_cast<ReferenceSimulator*>(user_data);
+  self->handler_message_ = std::string(function ? function : "ERKStep") + ": " + (msg ? msg : "");
+}
+
+bool ReferenceSimulator::advance(double t) {
+  void* mem = mem_.get();
+  const double* y = sun::data(y_);
+  double tcur = 0.0;
+  ERKStepGetCurrentTime(mem, &tcur);
+  if (t == tcur) return true;
+  if (!sun::check(ERKStepSetStopTime(mem, t), "ERKStepSetStopTime", &message_)) return false;
+  double tret = tcur;
+  const int flag = ERKStepEvolve(mem, t, y_.get(), &tret, ARK_NORMAL);
+  if (flag < 0) {
+    message_ = "ERKStepEvolve failed (flag " + std::to_string(flag) + ")";
+    if (callback_failed_) message_ += ": non-finite or failed dynamics evaluation";
+    if (!handler_message_.empty()) message_ += ": " + handler_message_;
+    return false;
+  }
+  if (tret != t) {
+    message_ = "ERKStepEvolve stopped at t = " + std::to_string(tret) + " before " +
+               std::to_string(t);
+    return false;
+  }
+  for (int i = 0; i < model_.nx; ++i) {
+    if (!std::isfinite(y[i])) {
+      message_ = "non-finite state";
+      return false;
+    }
+  }
+  return true;
+}
+
+bool ReferenceSimulator::simulate(const Eigen::VectorXd& x0, const Eigen::VectorXd& u, double t0,
+                                  double t1, const std::vector<double>& sample_times,
+                                  Eigen::MatrixXd* samples, Eigen::VectorXd* x_end) {
+  handler_message_.clear();
+  callback_failed_ = false;
+  last_steps_ = 0;
+  if (!ok_) {
+    if (message_.empty()) message_ = "ReferenceSimulator not initialised";
+    return false;
+  }
+  const int nx = model_.nx;
+  if (x0.size() != nx || u.size() != model_.nu) {
+    message_ = "x0 must have " + std::to_string(nx) + " entries and u " +
+               std::to_string(model_.nu);
+    return false;
+  }
+  if (!x0.allFinite() || !u.allFinite() || !std::isfinite(t0) || !std::isfinite(t1)) {
+    message_ = "non-finite x0, u, t0 or t1";
+    return false;
+  }
+  if (t1 < t0) {
+    message_ = "t1 must be >= t0";
+    return false;
+  }
+  for (size_t k = 0; k < sample_times.size(); ++k) {
+    const double ts = sample_times[k];
+    if (!(ts >= t0 && ts <= t1) || (k > 0 && ts < sample_times[k - 1])) {
+      message_ = "sample_times must be ascending and within [t0, t1]";
+      return false;
+    }
+  }
+  u_ = u;
+  double* y = sun::data(y_);
+  for (int i = 0; i < nx; ++i) y[i] = x0[i];
+  void* mem = mem_.get();
+  if (!sun::check(ERKStepReInit(mem, &ReferenceSimulator::rhs, t0, y_.get()),
+                       "ERKStepReInit", &message_))
+    return false;
+  if (samples) samples->resize(static_cast<Eigen::Index>(sample_times.size()), nx);
+  for (size_t k = 0; k < sample_times.size(); ++k) {
+    if (!advance(sample_times[k])) return false;
+    if (samples)
+      for (int i = 0; i < nx; ++i) (*samples)(static_cast<Eigen::Index>(k), i) = y[i];
+  }
+  if (!advance(t1)) return false;
+  if (x_end) *x_end = Eigen::Map<const Eigen::VectorXd>(y, nx);
+  ERKStepGetNumSteps(mem, &last_steps_);
+  return true;
+}
+
+}  // namespace qtraj

@@ -1,0 +1,61 @@
+#pragma once
+// ReferenceSimulator: an independent, tight-tolerance integrator of a model's continuous dynamics,
+// used to check trajectories and to sample them densely. It shares no code with the solver's
+// integrators: ARKODE ERKStep with the adaptive explicit Verner 8(5)6 table, values only, on
+// ModelInfo::dynamics (double). Sample times are hit exactly (stop time, no interpolation).
+// One simulator per thread; memory is made once and re-initialised per call.
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "solver/model_registry.hpp"
+#include "solver/sundials_support.hpp"
+
+namespace qtraj {
+
+class ReferenceSimulator {
+ public:
+  // model_parameters: the model's full parameter vector (ModelInfo::parameters order).
+  // Check ok() / message() afterwards: a bad model or parameter vector makes simulate() fail.
+  ReferenceSimulator(const ModelInfo& model, const Eigen::VectorXd& model_parameters,
+                     double rtol = 1e-11, double atol = 1e-11);
+  ReferenceSimulator(const ReferenceSimulator&) = delete;
+  ReferenceSimulator& operator=(const ReferenceSimulator&) = delete;
+
+  // Integrates xdot = f(x, u, p, t) with u held constant from t0 to t1 (t1 >= t0).
+  //   x0 (nx), u (nu); sample_times ascending, within [t0, t1];
+  //   *samples (may be nullptr) becomes sample_times.size() x nx, row k = x(sample_times[k]);
+  //   *x_end (may be nullptr) becomes x(t1) (nx).
+  // Returns false with message() on bad input or integration failure.
+  bool simulate(const Eigen::VectorXd& x0, const Eigen::VectorXd& u, double t0, double t1,
+                const std::vector<double>& sample_times, Eigen::MatrixXd* samples,
+                Eigen::VectorXd* x_end);
+
+  bool ok() const { return ok_; }
+  const std::string& message() const { return message_; }
+  long last_num_steps() const { return last_steps_; }
+
+ private:
+  static int rhs(double t, N_Vector y, N_Vector ydot, void* user_data);
+  static void error_handler(int error_code, const char* module, const char* function, char* msg,
+                            void* user_data);
+  bool init();
+  bool advance(double t);
+
+  ModelInfo model_;
+  Eigen::VectorXd p_;
+  Eigen::VectorXd u_;
+  double rtol_, atol_;
+  bool ok_ = false;
+  bool callback_failed_ = false;
+  long last_steps_ = 0;
+  std::string message_;
+  std::string handler_message_;
+  // SUNDIALS objects; the context first so that it is destroyed last.
+  sun::Context ctx_;
+  sun::Vector y_;
+  sun::ErkStepMemory mem_;
+};
+
+}  // namespace qtraj
