@@ -17,7 +17,10 @@ namespace qtraj {
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
 enum class IntegratorType { kRk4, kCvodes };
-enum class HessianApproximation { kExact, kLimitedMemory };
+enum class HessianApproximation { kExact, kLimitedMemory, kGaussNewton };
+// The NLP method: Ipopt (interior point on the sparse NLP) or qtraj's own SQP whose QPs are solved
+// by a Riccati-structured interior-point method (solver/sqp_solver.hpp).
+enum class NlpMethod { kIpopt, kSqp };
 
 struct IntegratorOptions {
   IntegratorType type = IntegratorType::kRk4;
@@ -57,6 +60,30 @@ struct TimeWindowCost {
   int free_index = -1;                // index into OcpProblem::free_parameters
 };
 
+// Tracking of a reference path by a model point (the paper's manipulation tasks, section V.E):
+//   |point - r(t)|^2_W + |point_dot - r_dot(t)|^2_V   while active_from <= t <= active_to
+// integrated over the horizon. r(t) is a polyline through (times[k], points[k]) (constant before
+// the first and after the last sample) or a circle
+//   r(t) = center + radius (cos phi e1 + sin phi e2),  phi = phase + rate (t - t0),
+// t0 = active_from when finite, else 0; e1, e2 orthonormal, e1 x e2 along the circle's axis.
+struct PointTrackingCost {
+  enum class Path { kPolyline, kCircle };
+  int point = 0;                      // index into the model's points()
+  Path path = Path::kPolyline;
+  std::vector<double> times;          // polyline: strictly increasing, s
+  std::vector<Eigen::Vector3d> points;  // polyline: one per time, world frame, m
+  Eigen::Vector3d center = Eigen::Vector3d::Zero();  // circle
+  Eigen::Vector3d e1 = Eigen::Vector3d::UnitX();
+  Eigen::Vector3d e2 = Eigen::Vector3d::UnitY();
+  double radius = 0.0;                // m
+  double rate = 0.0;                  // rad/s
+  double phase = 0.0;                 // rad, phi at t0
+  Eigen::Vector3d position_weights = Eigen::Vector3d::Ones();
+  Eigen::Vector3d velocity_weights = Eigen::Vector3d::Zero();
+  double active_from = -kInf;         // s
+  double active_to = kInf;            // s
+};
+
 struct CostTerms {
   // Running cost, integrated over the horizon: sum_i w_i (x_i - r_i)^2 + sum_k c_k u_k^2.
   Eigen::VectorXd state_weights;      // nx, zeros when unused
@@ -69,6 +96,7 @@ struct CostTerms {
   Eigen::VectorXd terminal_reference; // nx
   double time_weight = 0.0;           // time_weight * T
   std::vector<TimeWindowCost> time_windows;
+  std::vector<PointTrackingCost> point_tracking;
 };
 
 struct FreeParameter {
@@ -82,6 +110,7 @@ struct FreeParameter {
 };
 
 struct SolverOptions {
+  NlpMethod method = NlpMethod::kIpopt;
   double tol = 1e-8;
   double constr_viol_tol = 1e-8;
   double acceptable_tol = 1e-6;
@@ -103,8 +132,19 @@ struct InitialGuess {
   Eigen::VectorXd lambda, z_lower, z_upper;
 };
 
+// Options that select a variant of a model rather than a parameter value. Only the aerial
+// manipulator has them: the arm's URDF and where its root link is mounted. Empty means the model's
+// default (models/urdf/ur5.urdf, AerialManipulator::default_mount(), tip link "tool0").
+struct ModelOptions {
+  std::string urdf;               // path of the arm's URDF (absolute, or relative to the working directory)
+  std::vector<double> arm_mount;  // empty or 6: x y z [m] roll pitch yaw [rad] of the root in the base frame
+  std::string tip_link;           // the link whose origin is the end_effector point
+  bool empty() const { return urdf.empty() && arm_mount.empty() && tip_link.empty(); }
+};
+
 struct OcpProblem {
   std::string model;                 // registry name, see solver/model_registry.hpp
+  ModelOptions model_options;        // model variant (aerial manipulator: URDF and mount)
   Eigen::VectorXd model_parameters;  // full parameter vector of the model, free ones at initial values
   int intervals = 20;                // J
   double horizon = 8.0;              // T when it is not free

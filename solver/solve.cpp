@@ -8,6 +8,7 @@
 
 #include "solver/model_registry.hpp"
 #include "solver/shooting_nlp.hpp"
+#include "solver/sqp_solver.hpp"
 
 namespace qtraj {
 namespace {
@@ -186,6 +187,17 @@ Solution solve(const OcpProblem& problem, const SolveCallbacks& callbacks) {
   }
   try {
     std::unique_ptr<ShootingIntegrator> integ = make_integrator(problem);
+    if (problem.solver.method == NlpMethod::kSqp) {
+      SqpSolver sqp(problem, *integ);
+      sol = sqp.solve(callbacks, start);
+      sol.solve_time_s = std::chrono::duration<double>(Clock::now() - start).count();
+      return sol;
+    }
+    if (problem.solver.hessian == HessianApproximation::kGaussNewton) {
+      sol.status = SolveStatus::kInvalidRequest;
+      sol.message = "the Gauss-Newton Hessian is for the sqp method; Ipopt takes exact or limited-memory";
+      return sol;
+    }
     Ipopt::SmartPtr<Ipopt::IpoptApplication> app = IpoptApplicationFactory();
     app->RethrowNonIpoptException(false);
     const bool warm = problem.solver.warm_start && problem.guess.lambda.size() > 0;

@@ -1,0 +1,422 @@
+#include "solver/riccati_qp.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace qtraj {
+
+void OcpQp::resize(int N_, int nx_, int nu_, const std::vector<int>& ng) {
+  N = N_;
+  nx = nx_;
+  nu = nu_;
+  A.assign(N, Eigen::MatrixXd::Zero(nx, nx));
+  B.assign(N, Eigen::MatrixXd::Zero(nx, nu));
+  S.assign(N, Eigen::MatrixXd::Zero(nu, nx));
+  R.assign(N, Eigen::MatrixXd::Zero(nu, nu));
+  Q.assign(N + 1, Eigen::MatrixXd::Zero(nx, nx));
+  b.assign(N, Eigen::VectorXd::Zero(nx));
+  r.assign(N, Eigen::VectorXd::Zero(nu));
+  q.assign(N + 1, Eigen::VectorXd::Zero(nx));
+  const double inf = std::numeric_limits<double>::infinity();
+  xl.assign(N + 1, Eigen::VectorXd::Constant(nx, -inf));
+  xu.assign(N + 1, Eigen::VectorXd::Constant(nx, inf));
+  ul.assign(N, Eigen::VectorXd::Constant(nu, -inf));
+  uu.assign(N, Eigen::VectorXd::Constant(nu, inf));
+  G.resize(N + 1);
+  gl.resize(N + 1);
+  for (int j = 0; j <= N; ++j) {
+    const int n = j < static_cast<int>(ng.size()) ? ng[j] : 0;
+    G[j] = Eigen::MatrixXd::Zero(n, nx);
+    gl[j] = Eigen::VectorXd::Zero(n);
+  }
+}
+
+RiccatiIpm::RiccatiIpm(int N, int nx, int nu, const std::vector<int>& ng) : N_(N), nx_(nx), nu_(nu) {
+  (void)ng;
+  x_.assign(N + 1, Eigen::VectorXd::Zero(nx));
+  xs_ = x_;
+  qt_ = x_;
+  p_ = x_;
+  u_.assign(N, Eigen::VectorXd::Zero(nu));
+  us_ = u_;
+  pi_.assign(N, Eigen::VectorXd::Zero(nx));
+  pis_ = pi_;
+  dpi_ = pi_;
+  cq_ = x_;
+  dx_ = x_;
+  cr_ = u_;
+  du_ = u_;
+  w_ = Eigen::VectorXd::Zero(nx);
+  re_ = Eigen::VectorXd::Zero(nu);
+  rt_ = u_;
+  k_ = u_;
+  Qb_.assign(N + 1, Eigen::MatrixXd::Zero(nx, nx));
+  P_ = Qb_;
+  Rb_.assign(N, Eigen::MatrixXd::Zero(nu, nu));
+  K_.assign(N, Eigen::MatrixXd::Zero(nu, nx));
+  Se_ = K_;
+  Rchol_.assign(N, Eigen::LLT<Eigen::MatrixXd>(nu));
+}
+
+double RiccatiIpm::row_value(const OcpQp& qp, const Row& w, const std::vector<Eigen::VectorXd>& x,
+                             const std::vector<Eigen::VectorXd>& u) const {
+  switch (w.kind) {
+    case 0: return w.sign * x[w.stage][w.index];
+    case 1: return w.sign * u[w.stage][w.index];
+    default: return qp.G[w.stage].row(w.index).dot(x[w.stage]);
+  }
+}
+
+double RiccatiIpm::row_rhs(const OcpQp& qp, const Row& w) const {
+  switch (w.kind) {
+    case 0: return w.sign > 0 ? qp.xl[w.stage][w.index] : -qp.xu[w.stage][w.index];
+    case 1: return w.sign > 0 ? qp.ul[w.stage][w.index] : -qp.uu[w.stage][w.index];
+    default: return qp.gl[w.stage][w.index];
+  }
+}
+
+bool RiccatiIpm::factorize(const OcpQp& qp, double reg) {
+  // Barrier-modified Hessians.
+  for (int j = 0; j <= N_; ++j) {
+    Qb_[j] = qp.Q[j];
+    Qb_[j].diagonal().array() += reg;
+    if (j < N_) {
+      Rb_[j] = qp.R[j];
+      Rb_[j].diagonal().array() += reg;
+    }
+  }
+  for (size_t i = 0; i < rows_.size(); ++i) {
+    const Row& w = rows_[i];
+    const double s = sig_[i];
+    if (w.kind == 0) Qb_[w.stage](w.index, w.index) += s;
+    else if (w.kind == 1) Rb_[w.stage](w.index, w.index) += s;
+    else {
+      const auto g = qp.G[w.stage].row(w.index);
+      Qb_[w.stage].noalias() += s * g.transpose() * g;
+    }
+  }
+  P_[N_] = Qb_[N_];
+  for (int j = N_ - 1; j >= 0; --j) {
+    const Eigen::MatrixXd PA = P_[j + 1] * qp.A[j];
+    const Eigen::MatrixXd PB = P_[j + 1] * qp.B[j];
+    Eigen::MatrixXd Re = Rb_[j];
+    Re.noalias() += qp.B[j].transpose() * PB;
+    Se_[j] = qp.S[j];
+    Se_[j].noalias() += qp.B[j].transpose() * PA;
+    Rchol_[j].compute(Re);
+    if (Rchol_[j].info() != Eigen::Success) return false;
+    K_[j] = -Rchol_[j].solve(Se_[j]);
+    P_[j] = Qb_[j];
+    P_[j].noalias() += qp.A[j].transpose() * PA;
+    P_[j].noalias() += Se_[j].transpose() * K_[j];
+    P_[j] = 0.5 * (P_[j] + P_[j].transpose()).eval();
+  }
+  if (!free0_.empty()) {
+    Eigen::MatrixXd Pff(free0_.size(), free0_.size());
+    for (size_t a = 0; a < free0_.size(); ++a)
+      for (size_t c = 0; c < free0_.size(); ++c) Pff(a, c) = P_[0](free0_[a], free0_[c]);
+    P0chol_.compute(Pff);
+    if (P0chol_.info() != Eigen::Success) return false;
+  }
+  // Basis solutions for the terminal equality multipliers: the homogeneous problem with a unit
+  // terminal gradient per equality, all at once as matrix recursions.
+  const int nE = static_cast<int>(fixedN_.size());
+  if (nE > 0) {
+    Eigen::MatrixXd Pm = Eigen::MatrixXd::Zero(nx_, nE), W;
+    for (int e = 0; e < nE; ++e) Pm(fixedN_[e], e) = 1.0;
+    for (int j = N_ - 1; j >= 0; --j) {
+      W = Pm;
+      Kb_[j].noalias() = -Rchol_[j].solve(qp.B[j].transpose() * W);
+      Pm.noalias() = qp.A[j].transpose() * W;
+      Pm.noalias() += Se_[j].transpose() * Kb_[j];
+    }
+    Xb_[0].setZero();
+    if (!free0_.empty()) {
+      Eigen::MatrixXd rhs(free0_.size(), nE);
+      for (size_t a = 0; a < free0_.size(); ++a) rhs.row(a) = -Pm.row(free0_[a]);
+      const Eigen::MatrixXd xf = P0chol_.solve(rhs);
+      for (size_t a = 0; a < free0_.size(); ++a) Xb_[0].row(free0_[a]) = xf.row(a);
+    }
+    for (int j = 0; j < N_; ++j) {
+      Ub_[j] = Kb_[j];
+      Ub_[j].noalias() += K_[j] * Xb_[j];
+      Xb_[j + 1].noalias() = qp.A[j] * Xb_[j];
+      Xb_[j + 1].noalias() += qp.B[j] * Ub_[j];
+    }
+    for (int e = 0; e < nE; ++e)
+      for (int a = 0; a < nE; ++a) D_(a, e) = Xb_[N_](fixedN_[a], e);
+    Dlu_.compute(D_);
+    if (!std::isfinite(D_.sum()) || std::abs(Dlu_.determinant()) == 0.0) return false;
+  }
+  return true;
+}
+
+void RiccatiIpm::backward_vectors(const OcpQp& qp, const std::vector<Eigen::VectorXd>& gq,
+                                  const std::vector<Eigen::VectorXd>& gr, bool offsets) {
+  p_[N_] = gq[N_];
+  for (int j = N_ - 1; j >= 0; --j) {
+    w_ = p_[j + 1];
+    if (offsets) w_.noalias() += P_[j + 1] * qp.b[j];
+    re_ = gr[j];
+    re_.noalias() += qp.B[j].transpose() * w_;
+    k_[j] = -Rchol_[j].solve(re_);
+    p_[j] = gq[j];
+    p_[j].noalias() += qp.A[j].transpose() * w_;
+    p_[j].noalias() += Se_[j].transpose() * k_[j];
+  }
+}
+
+void RiccatiIpm::forward(const OcpQp& qp, bool offsets, std::vector<Eigen::VectorXd>& x,
+                         std::vector<Eigen::VectorXd>& u) {
+  x[0].setZero();
+  if (offsets)
+    for (int i : fixed0_) x[0][i] = qp.xl[0][i];
+  if (!free0_.empty()) {
+    Eigen::VectorXd rhs(free0_.size());
+    for (size_t a = 0; a < free0_.size(); ++a) {
+      double s = p_[0][free0_[a]];
+      for (int i : fixed0_) s += P_[0](free0_[a], i) * x[0][i];
+      rhs[a] = -s;
+    }
+    const Eigen::VectorXd xf = P0chol_.solve(rhs);
+    for (size_t a = 0; a < free0_.size(); ++a) x[0][free0_[a]] = xf[a];
+  }
+  for (int j = 0; j < N_; ++j) {
+    u[j] = k_[j];
+    u[j].noalias() += K_[j] * x[j];
+    x[j + 1] = qp.A[j] * x[j];
+    x[j + 1].noalias() += qp.B[j] * u[j];
+    if (offsets) x[j + 1] += qp.b[j];
+  }
+}
+
+void RiccatiIpm::solve_general(const OcpQp& qp, const std::vector<Eigen::VectorXd>& gq,
+                               const std::vector<Eigen::VectorXd>& gr, bool offsets,
+                               std::vector<Eigen::VectorXd>& x, std::vector<Eigen::VectorXd>& u,
+                               std::vector<Eigen::VectorXd>& pi, Eigen::VectorXd& nu) {
+  backward_vectors(qp, gq, gr, offsets);
+  forward(qp, offsets, x, u);
+  const int nE = static_cast<int>(fixedN_.size());
+  nu.setZero(nE);
+  if (nE > 0) {
+    Eigen::VectorXd res(nE);
+    for (int a = 0; a < nE; ++a)
+      res[a] = (offsets ? qp.xl[N_][fixedN_[a]] : 0.0) - x[N_][fixedN_[a]];
+    nu = Dlu_.solve(res);
+    for (int j = 0; j <= N_; ++j) x[j].noalias() += Xb_[j] * nu;
+    for (int j = 0; j < N_; ++j) u[j].noalias() += Ub_[j] * nu;
+  }
+  // Multipliers of the dynamics from the stationarity of the barrier-modified problem in x.
+  for (int j = N_; j >= 1; --j) {
+    w_.noalias() = Qb_[j] * x[j];
+    w_ += gq[j];
+    if (j < N_) {
+      w_.noalias() += qp.S[j].transpose() * u[j];
+      w_.noalias() += qp.A[j].transpose() * pi[j];
+    } else {
+      for (int e = 0; e < nE; ++e) w_[fixedN_[e]] += nu[e];
+    }
+    pi[j - 1] = w_;
+  }
+}
+
+void RiccatiIpm::solve_kkt(const OcpQp& qp, bool) {
+  solve_general(qp, qt_, rt_, true, xs_, us_, pis_, nuE_);
+  // Iterative refinement: the residual of the stationarity in u (and in the free part of x_0),
+  // which large barrier weights make inexact, is solved for once more and subtracted.
+  double scale = 0.0;
+  for (int j = 0; j < N_; ++j) scale = std::max(scale, rt_[j].cwiseAbs().maxCoeff());
+  for (int pass = 0; pass < 1; ++pass) {
+    double worst = 0.0;
+    for (int j = 0; j < N_; ++j) {
+      cr_[j].noalias() = Rb_[j] * us_[j];
+      cr_[j].noalias() += qp.S[j] * xs_[j];
+      cr_[j] += rt_[j];
+      cr_[j].noalias() += qp.B[j].transpose() * pis_[j];
+      worst = std::max(worst, cr_[j].cwiseAbs().maxCoeff());
+      cq_[j + 1].setZero();
+    }
+    cq_[0].setZero();
+    if (!free0_.empty()) {
+      w_.noalias() = Qb_[0] * xs_[0];
+      w_ += qt_[0];
+      w_.noalias() += qp.S[0].transpose() * us_[0];
+      w_.noalias() += qp.A[0].transpose() * pis_[0];
+      for (int i : free0_) {
+        cq_[0][i] = w_[i];
+        worst = std::max(worst, std::abs(w_[i]));
+      }
+    }
+    if (!(worst > 1e-10 * (scale + 1e-300))) break;
+    solve_general(qp, cq_, cr_, false, dx_, du_, dpi_, dnu_);
+    for (int j = 0; j <= N_; ++j) xs_[j] -= dx_[j];
+    for (int j = 0; j < N_; ++j) {
+      us_[j] -= du_[j];
+      pis_[j] -= dpi_[j];
+    }
+    nuE_ -= dnu_;
+  }
+}
+
+bool RiccatiIpm::solve(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOptions& opt) {
+  // Inequality rows and equality sets.
+  rows_.clear();
+  fixed0_.clear();
+  free0_.clear();
+  fixedN_.clear();
+  for (int j = 0; j <= N_; ++j) {
+    for (int i = 0; i < nx_; ++i) {
+      const double lo = qp.xl[j][i], hi = qp.xu[j][i];
+      const bool eq = std::isfinite(lo) && lo == hi;
+      if (j == 0 && eq) { fixed0_.push_back(i); continue; }
+      if (j == 0) free0_.push_back(i);
+      if (j == N_ && eq && N_ > 0) { fixedN_.push_back(i); continue; }
+      if (std::isfinite(lo)) rows_.push_back({j, 0, i, 1.0});
+      if (std::isfinite(hi)) rows_.push_back({j, 0, i, -1.0});
+    }
+    if (j < N_)
+      for (int i = 0; i < nu_; ++i) {
+        if (std::isfinite(qp.ul[j][i])) rows_.push_back({j, 1, i, 1.0});
+        if (std::isfinite(qp.uu[j][i])) rows_.push_back({j, 1, i, -1.0});
+      }
+    for (int g = 0; g < qp.G[j].rows(); ++g) rows_.push_back({j, 2, g, 1.0});
+  }
+  const int m = static_cast<int>(rows_.size());
+  const int nE = static_cast<int>(fixedN_.size());
+  Xb_.assign(N_ + 1, Eigen::MatrixXd::Zero(nx_, nE));
+  Ub_.assign(N_, Eigen::MatrixXd::Zero(nu_, nE));
+  Kb_ = Ub_;
+  D_.resize(nE, nE);
+  t_.resize(m); lam_.resize(m); sig_.resize(m); dt_.resize(m); dlam_.resize(m);
+  tz_.resize(m); rp_.resize(m); rc_.resize(m); v_.resize(m); a0_.resize(m);
+  Eigen::VectorXd d(m), dt_aff(m), dlam_aff(m);
+  for (int i = 0; i < m; ++i) d[i] = row_rhs(qp, rows_[i]);
+
+  // Start: the equality-constrained solution with unit barrier weights, slacks pushed inside.
+  for (int j = 0; j <= N_; ++j) x_[j].setZero();
+  for (int j = 0; j < N_; ++j) u_[j].setZero();
+  lam_.setOnes();
+  t_.setOnes();
+  sig_ = lam_.cwiseQuotient(t_);
+  auto set_gradients = [&](const Eigen::VectorXd& vv) {
+    for (int j = 0; j <= N_; ++j) qt_[j] = qp.q[j];
+    for (int j = 0; j < N_; ++j) rt_[j] = qp.r[j];
+    for (int i = 0; i < m; ++i) {
+      const Row& w = rows_[i];
+      if (w.kind == 0) qt_[w.stage][w.index] -= w.sign * vv[i];
+      else if (w.kind == 1) rt_[w.stage][w.index] -= w.sign * vv[i];
+      else qt_[w.stage].noalias() -= vv[i] * qp.G[w.stage].row(w.index).transpose();
+    }
+  };
+  if (m > 0) {
+    // Target the middle of the bounds: v = sigma * d reproduces min 1/2 z'Hz + g'z + 1/2 sum (a'z - d)^2.
+    if (!factorize(qp, opt.regularization)) return false;
+    for (int i = 0; i < m; ++i) v_[i] = sig_[i] * d[i];
+    set_gradients(v_);
+    solve_kkt(qp, false);
+    x_ = xs_;
+    u_ = us_;
+    for (int i = 0; i < m; ++i) {
+      const double s = row_value(qp, rows_[i], x_, u_) - d[i];
+      t_[i] = std::max(std::abs(s), 1.0);
+    }
+    lam_.setOnes();
+  }
+  nu_iter_ = nuE_;
+  pi_ = pis_;
+  if (m == 0) nu_iter_.setZero(nE);
+  double mu0 = -1.0;
+  sol.converged = false;
+  int it = 0;
+  double res_scale = 1.0;  // residual of the stationarity and dynamics, relative to the start
+  for (; it < opt.max_iter; ++it) {
+    for (int i = 0; i < m; ++i) {
+      a0_[i] = row_value(qp, rows_[i], x_, u_);
+      rp_[i] = a0_[i] - d[i] - t_[i];
+    }
+    const double mu = m > 0 ? t_.dot(lam_) / m : 0.0;
+    if (mu0 < 0) mu0 = std::max(mu, 1e-300);
+    const double rp_norm = m > 0 ? rp_.cwiseAbs().maxCoeff() : 0.0;
+    if (it > 0 && mu <= opt.tol * mu0 && rp_norm <= opt.tol && res_scale <= opt.tol) {
+      sol.converged = true;
+      break;
+    }
+    if (m == 0 && it > 0) {
+      sol.converged = true;
+      break;
+    }
+    for (int i = 0; i < m; ++i) sig_[i] = lam_[i] / t_[i];
+    if (!factorize(qp, opt.regularization)) return false;
+    // v = lam - (rc + lam rp) / t + sigma a0, with rc = lam t - target (see the design note).
+    auto step = [&](const Eigen::VectorXd& rc) {
+      for (int i = 0; i < m; ++i) v_[i] = lam_[i] - (rc[i] + lam_[i] * rp_[i]) / t_[i] + sig_[i] * a0_[i];
+      set_gradients(v_);
+      solve_kkt(qp, false);
+      for (int i = 0; i < m; ++i) {
+        dt_[i] = row_value(qp, rows_[i], xs_, us_) - a0_[i] + rp_[i];
+        dlam_[i] = -(rc[i] + lam_[i] * dt_[i]) / t_[i];
+      }
+    };
+    auto max_step = [&](const Eigen::VectorXd& dt, const Eigen::VectorXd& dl) {
+      double a = 1.0;
+      for (int i = 0; i < m; ++i) {
+        if (dt[i] < 0) a = std::min(a, -t_[i] / dt[i]);
+        if (dl[i] < 0) a = std::min(a, -lam_[i] / dl[i]);
+      }
+      return a;
+    };
+    if (m == 0) {
+      set_gradients(v_);
+      solve_kkt(qp, false);
+      x_ = xs_;
+      u_ = us_;
+      nu_iter_ = nuE_;
+      pi_ = pis_;
+      res_scale = 0.0;
+      continue;
+    }
+    // Predictor (affine scaling).
+    for (int i = 0; i < m; ++i) rc_[i] = lam_[i] * t_[i];
+    step(rc_);
+    dt_aff = dt_;
+    dlam_aff = dlam_;
+    const double a_aff = max_step(dt_aff, dlam_aff);
+    const double mu_aff = (t_ + a_aff * dt_aff).dot(lam_ + a_aff * dlam_aff) / m;
+    // Mehrotra's centring, but never aiming below a tenth of the target complementarity: large
+    // barrier weights lambda / t past that only cost accuracy in the multipliers.
+    const double sigma = std::max(std::pow(std::max(0.0, mu_aff / std::max(mu, 1e-300)), 3),
+                                  std::min(1.0, 0.1 * opt.tol * mu0 / std::max(mu, 1e-300)));
+    // Corrector.
+    for (int i = 0; i < m; ++i) rc_[i] = lam_[i] * t_[i] + dt_aff[i] * dlam_aff[i] - sigma * mu;
+    step(rc_);
+    const double alpha = std::min(1.0, 0.995 * max_step(dt_, dlam_));
+    for (int j = 0; j <= N_; ++j) x_[j] += alpha * (xs_[j] - x_[j]);
+    for (int j = 0; j < N_; ++j) u_[j] += alpha * (us_[j] - u_[j]);
+    t_ += alpha * dt_;
+    lam_ += alpha * dlam_;
+    nu_iter_ += alpha * (nuE_ - nu_iter_);
+    for (int j = 0; j < N_; ++j) pi_[j] += alpha * (pis_[j] - pi_[j]);
+    res_scale *= (1.0 - alpha);
+    if (!std::isfinite(t_.sum()) || !std::isfinite(lam_.sum())) return false;
+  }
+  sol.iterations = it;
+  sol.x = x_;
+  sol.u = u_;
+  sol.lam_xl.assign(N_ + 1, Eigen::VectorXd::Zero(nx_));
+  sol.lam_xu = sol.lam_xl;
+  sol.lam_ul.assign(N_, Eigen::VectorXd::Zero(nu_));
+  sol.lam_uu = sol.lam_ul;
+  sol.lam_g.resize(N_ + 1);
+  for (int j = 0; j <= N_; ++j) sol.lam_g[j] = Eigen::VectorXd::Zero(qp.G[j].rows());
+  for (int i = 0; i < m; ++i) {
+    const Row& w = rows_[i];
+    if (w.kind == 0) (w.sign > 0 ? sol.lam_xl : sol.lam_xu)[w.stage][w.index] = lam_[i];
+    else if (w.kind == 1) (w.sign > 0 ? sol.lam_ul : sol.lam_uu)[w.stage][w.index] = lam_[i];
+    else sol.lam_g[w.stage][w.index] = lam_[i];
+  }
+  sol.pi = pi_;
+  return sol.converged;
+}
+
+}  // namespace qtraj

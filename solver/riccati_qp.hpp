@@ -1,0 +1,85 @@
+#pragma once
+// A structured interior-point QP solver for optimal-control QPs (HPIPM's method in spirit):
+// primal-dual Mehrotra predictor-corrector whose Newton steps are Riccati recursions over the
+// stages, O(N (nx + nu)^3) per iteration instead of a sparse factorisation of the whole KKT.
+//
+//   min  sum_{j<N} 1/2 [x;u]_j^T [Q S^T; S R]_j [x;u]_j + [q;r]_j^T [x;u]_j + 1/2 x_N^T Q_N x_N + q_N^T x_N
+//   s.t. x_{j+1} = A_j x_j + B_j u_j + b_j                      j = 0..N-1
+//        xl_j <= x_j <= xu_j,  ul_j <= u_j <= uu_j             (+-inf: no bound)
+//        G_j x_j >= gl_j                                       general rows on the state
+// Components with xl == xu are equalities: eliminated at stage 0, enforced at stage N through
+// multipliers (a Schur complement over Riccati solutions); elsewhere they stay narrow boxes.
+// All memory is sized in the constructor.
+#include <vector>
+
+#include <Eigen/Dense>
+
+namespace qtraj {
+
+struct OcpQp {
+  int N = 0, nx = 0, nu = 0;
+  std::vector<Eigen::MatrixXd> A, B, S, R;  // N
+  std::vector<Eigen::MatrixXd> Q, G;        // N + 1
+  std::vector<Eigen::VectorXd> b, r, ul, uu;  // N
+  std::vector<Eigen::VectorXd> q, xl, xu, gl; // N + 1
+  void resize(int N, int nx, int nu, const std::vector<int>& ng);  // ng: rows of G per stage
+};
+
+struct OcpQpSolution {
+  std::vector<Eigen::VectorXd> x, u;  // N + 1, N
+  std::vector<Eigen::VectorXd> pi;    // N: multipliers of x_{j+1} = A x_j + B u_j + b_j
+  // Multipliers (>= 0) of lower/upper bounds and general rows, per stage.
+  std::vector<Eigen::VectorXd> lam_xl, lam_xu, lam_ul, lam_uu, lam_g;
+  int iterations = 0;
+  bool converged = false;
+};
+
+struct RiccatiIpmOptions {
+  int max_iter = 60;
+  double tol = 1e-8;  // complementarity relative to its start, and primal residual
+  double regularization = 1e-12;
+};
+
+class RiccatiIpm {
+ public:
+  RiccatiIpm(int N, int nx, int nu, const std::vector<int>& ng);
+  // Returns false if the iteration failed (not positive definite, no convergence).
+  bool solve(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOptions& opt = {});
+
+ private:
+  struct Row {   // a^T [x_j; u_j] >= d
+    int stage, kind, index;  // kind 0: state box, 1: control box, 2: general row
+    double sign;             // +1 lower bound, -1 upper bound (boxes)
+  };
+  double row_value(const OcpQp& qp, const Row& w, const std::vector<Eigen::VectorXd>& x,
+                   const std::vector<Eigen::VectorXd>& u) const;
+  double row_rhs(const OcpQp& qp, const Row& w) const;
+  bool factorize(const OcpQp& qp, double reg);
+  // Equality-constrained solve with the current factorisation and gradients qt_, rt_.
+  void solve_kkt(const OcpQp& qp, bool unused);
+  void solve_general(const OcpQp& qp, const std::vector<Eigen::VectorXd>& gq,
+                     const std::vector<Eigen::VectorXd>& gr, bool offsets,
+                     std::vector<Eigen::VectorXd>& x, std::vector<Eigen::VectorXd>& u,
+                     std::vector<Eigen::VectorXd>& pi, Eigen::VectorXd& nu);
+  void backward_vectors(const OcpQp& qp, const std::vector<Eigen::VectorXd>& gq,
+                        const std::vector<Eigen::VectorXd>& gr, bool offsets);
+  void forward(const OcpQp& qp, bool offsets, std::vector<Eigen::VectorXd>& x,
+               std::vector<Eigen::VectorXd>& u);
+
+  int N_, nx_, nu_;
+  std::vector<Row> rows_;
+  std::vector<int> fixed0_, free0_, fixedN_;
+  Eigen::VectorXd t_, lam_, sig_, dt_, dlam_, tz_, rp_, rc_, v_, a0_;
+  std::vector<Eigen::VectorXd> x_, u_, xs_, us_, qt_, rt_, p_, k_, pi_, pis_;
+  std::vector<Eigen::VectorXd> cq_, cr_, dx_, du_, dpi_;  // refinement
+  Eigen::VectorXd w_, re_, dnu_;
+  std::vector<Eigen::MatrixXd> Qb_, Rb_, P_, K_, Se_;
+  std::vector<Eigen::LLT<Eigen::MatrixXd>> Rchol_;
+  Eigen::LLT<Eigen::MatrixXd> P0chol_;
+  Eigen::MatrixXd D_;
+  Eigen::PartialPivLU<Eigen::MatrixXd> Dlu_;
+  std::vector<Eigen::MatrixXd> Xb_, Ub_, Kb_;  // basis solutions for the terminal multipliers
+  Eigen::VectorXd nuE_, nu_iter_;  // terminal multipliers: last solve, iterate
+};
+
+}  // namespace qtraj

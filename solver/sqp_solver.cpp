@@ -1,0 +1,370 @@
+#include "solver/sqp_solver.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <limits>
+
+#include <Eigen/Eigenvalues>
+
+namespace qtraj {
+namespace {
+
+// Symmetric positive-definite projection: eigenvalues clipped at `floor`.
+void make_positive_definite(Eigen::Ref<Eigen::MatrixXd> H, double floor) {
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(0.5 * (H + H.transpose()));
+  Eigen::VectorXd ev = es.eigenvalues().cwiseMax(floor);
+  H = es.eigenvectors() * ev.asDiagonal() * es.eigenvectors().transpose();
+}
+
+}  // namespace
+
+SqpSolver::SqpSolver(const OcpProblem& ocp, ShootingIntegrator& integ) : ocp_(ocp), integ_(integ) {
+  nx_ = integ.nx();
+  nu_ = integ.nu();
+  np_ = integ.np();
+  J_ = ocp.intervals;
+  nobs_ = static_cast<int>(ocp.obstacles.size());
+  nxt_ = nx_ + np_;
+  n_ = (J_ + 1) * nx_ + J_ * nu_ + np_;
+  fnext_.resize(nx_, J_);
+  l_.resize(J_);
+  jac_.assign(J_, Eigen::MatrixXd::Zero(nx_ + 1, nx_ + nu_ + np_));
+  grad_.resize(n_);
+  obs_h_.resize((J_ + 1) * nobs_);
+  std::vector<int> ng(J_ + 1, nobs_);
+  qp_.resize(J_, nxt_, nu_, ng);
+  ipm_ = std::make_unique<RiccatiIpm>(J_, nxt_, nu_, ng);
+  pi_.assign(J_, Eigen::VectorXd::Zero(nx_));
+  lam_obs_ = Eigen::VectorXd::Zero((J_ + 1) * nobs_);
+  hess_.resize(nx_ + nu_ + np_, nx_ + nu_ + np_);
+}
+
+bool SqpSolver::evaluate(const Eigen::VectorXd& w, bool derivatives, double* f, double* violation) {
+  const double* p = w.data() + p_index();
+  const auto& c = ocp_.cost;
+  double obj = 0.0;
+  for (int j = 0; j < J_; ++j) {
+    const bool ok =
+        derivatives
+            ? integ_.evaluate_jacobian(j, w.data() + x_index(j), w.data() + u_index(j), p,
+                                       fnext_.col(j).data(), &l_[j], jac_[j])
+            : integ_.evaluate(j, w.data() + x_index(j), w.data() + u_index(j), p,
+                              fnext_.col(j).data(), &l_[j]);
+    if (!ok) return false;
+    obj += l_[j];
+  }
+  if (derivatives) grad_.setZero();
+  for (int j = 0; j < J_; ++j) {
+    if (derivatives) {
+      const auto row = jac_[j].row(nx_);
+      grad_.segment(x_index(j), nx_ + nu_) += row.head(nx_ + nu_).transpose();
+      if (np_ > 0) grad_.segment(p_index(), np_) += row.tail(np_).transpose();
+    }
+    if (c.control_sum_weights.size() == nu_) {
+      for (int i = 0; i < nu_; ++i) {
+        const double u = w[u_index(j) + i];
+        obj += c.control_sum_weights[i] * u * u;
+        if (derivatives) grad_[u_index(j) + i] += 2.0 * c.control_sum_weights[i] * u;
+      }
+    }
+  }
+  if (c.terminal_weights.size() == nx_) {
+    for (int i = 0; i < nx_; ++i) {
+      const double e = w[x_index(J_) + i] - c.terminal_reference[i];
+      obj += c.terminal_weights[i] * e * e;
+      if (derivatives) grad_[x_index(J_) + i] += 2.0 * c.terminal_weights[i] * e;
+    }
+  }
+  const int th = ocp_.free_horizon_index();
+  if (c.time_weight != 0.0 && th >= 0) {
+    obj += c.time_weight * w[p_index() + th];
+    if (derivatives) grad_[p_index() + th] += c.time_weight;
+  }
+  double viol = 0.0;
+  cont_l1_ = 0.0;
+  for (int j = 0; j < J_; ++j) {
+    for (int i = 0; i < nx_; ++i) {
+      const double e = std::abs(fnext_(i, j) - w[x_index(j + 1) + i]);
+      cont_l1_ += e;
+      viol = std::max(viol, e);
+    }
+  }
+  obs_l1_ = 0.0;
+  for (int j = 0; j <= J_; ++j) {
+    const Eigen::Vector3d pos = w.segment<3>(x_index(j));
+    for (int k = 0; k < nobs_; ++k) {
+      const auto& o = ocp_.obstacles[k];
+      const double h = (pos - o.center).dot(o.A * (pos - o.center)) - 1.0;
+      obs_h_[j * nobs_ + k] = h;
+      obs_l1_ += std::max(0.0, -h);
+      viol = std::max(viol, -h);
+    }
+  }
+  *f = obj;
+  *violation = viol;
+  return std::isfinite(obj) && std::isfinite(viol);
+}
+
+double SqpSolver::merit(double f, double mu) const { return f + mu * (cont_l1_ + obs_l1_); }
+
+void SqpSolver::build_qp(const Eigen::VectorXd& w, bool exact) {
+  const auto& c = ocp_.cost;
+  const double T = ocp_.free_horizon_index() >= 0 ? w[p_index() + ocp_.free_horizon_index()]
+                                                  : ocp_.horizon;
+  const double h = T / J_;
+  const double reg = 1e-10;
+  for (int j = 0; j <= J_; ++j) {
+    const Eigen::VectorXd x = w.segment(x_index(j), nx_);
+    // Bounds on the step.
+    for (int i = 0; i < nx_; ++i) {
+      double lo = ocp_.state_lower[i], hi = ocp_.state_upper[i];
+      if (j == 0) lo = std::max(lo, ocp_.initial_lower[i]), hi = std::min(hi, ocp_.initial_upper[i]);
+      if (j == J_) lo = std::max(lo, ocp_.terminal_lower[i]), hi = std::min(hi, ocp_.terminal_upper[i]);
+      qp_.xl[j][i] = lo - x[i];
+      qp_.xu[j][i] = hi - x[i];
+      if (lo == hi) qp_.xl[j][i] = qp_.xu[j][i] = lo - x[i];
+    }
+    for (int k = 0; k < np_; ++k) {
+      const double pk = w[p_index() + k];
+      qp_.xl[j][nx_ + k] = j == 0 ? ocp_.free_parameters[k].lower - pk : -kInf;
+      qp_.xu[j][nx_ + k] = j == 0 ? ocp_.free_parameters[k].upper - pk : kInf;
+    }
+    // Gradient.
+    qp_.q[j].head(nx_) = grad_.segment(x_index(j), nx_);
+    if (np_ > 0) {
+      if (j == 0) qp_.q[j].tail(np_) = grad_.segment(p_index(), np_);
+      else qp_.q[j].tail(np_).setZero();
+    }
+    // Obstacles, linearised: h + dh/dpos dpos >= 0.
+    for (int k = 0; k < nobs_; ++k) {
+      const auto& o = ocp_.obstacles[k];
+      const Eigen::Vector3d d = x.head<3>() - o.center;
+      qp_.G[j].row(k).setZero();
+      qp_.G[j].row(k).head<3>() = ((o.A + o.A.transpose()) * d).transpose();
+      qp_.gl[j][k] = -obs_h_[j * nobs_ + k];
+    }
+    if (j == J_) break;
+    const Eigen::MatrixXd& Jj = jac_[j];
+    auto& A = qp_.A[j];
+    A.setZero();
+    A.topLeftCorner(nx_, nx_) = Jj.block(0, 0, nx_, nx_);
+    if (np_ > 0) {
+      A.topRightCorner(nx_, np_) = Jj.block(0, nx_ + nu_, nx_, np_);
+      A.bottomRightCorner(np_, np_).setIdentity();
+    }
+    qp_.B[j].setZero();
+    qp_.B[j].topRows(nx_) = Jj.block(0, nx_, nx_, nu_);
+    qp_.b[j].setZero();
+    qp_.b[j].head(nx_) = fnext_.col(j) - w.segment(x_index(j + 1), nx_);
+    const Eigen::VectorXd u = w.segment(u_index(j), nu_);
+    for (int i = 0; i < nu_; ++i) {
+      qp_.ul[j][i] = ocp_.control_lower[i] - u[i];
+      qp_.uu[j][i] = ocp_.control_upper[i] - u[i];
+    }
+    qp_.r[j] = grad_.segment(u_index(j), nu_);
+  }
+  // Hessian blocks.
+  for (int j = 0; j <= J_; ++j) {
+    qp_.Q[j].setZero();
+    if (j < J_) {
+      qp_.S[j].setZero();
+      qp_.R[j].setZero();
+    }
+  }
+  if (!exact) {
+    for (int j = 0; j < J_; ++j) {
+      if (c.state_weights.size() == nx_) qp_.Q[j].diagonal().head(nx_) += 2.0 * h * c.state_weights;
+      if (c.control_weights.size() == nu_) qp_.R[j].diagonal() += 2.0 * h * c.control_weights;
+      if (c.control_sum_weights.size() == nu_) qp_.R[j].diagonal() += 2.0 * c.control_sum_weights;
+    }
+  } else {
+    const double* p = w.data() + p_index();
+    for (int j = 0; j < J_; ++j) {
+      integ_.evaluate_hessian(j, w.data() + x_index(j), w.data() + u_index(j), p, pi_[j].data(), 1.0,
+                              hess_);
+      // z = [x, u, p] -> QP order [x, p | u].
+      const int nxu = nx_ + nu_;
+      Eigen::MatrixXd Hb(nxt_ + nu_, nxt_ + nu_);
+      Hb.topLeftCorner(nx_, nx_) = hess_.topLeftCorner(nx_, nx_);
+      Hb.block(0, nxt_, nx_, nu_) = hess_.block(0, nx_, nx_, nu_);
+      Hb.block(nxt_, nxt_, nu_, nu_) = hess_.block(nx_, nx_, nu_, nu_);
+      if (np_ > 0) {
+        Hb.block(0, nx_, nx_, np_) = hess_.block(0, nxu, nx_, np_);
+        Hb.block(nx_, nx_, np_, np_) = hess_.block(nxu, nxu, np_, np_);
+        Hb.block(nx_, nxt_, np_, nu_) = hess_.block(nxu, nx_, np_, nu_);
+      }
+      Hb = Hb.selfadjointView<Eigen::Upper>();
+      for (int k = 0; k < nobs_; ++k)
+        Hb.topLeftCorner<3, 3>() -= lam_obs_[j * nobs_ + k] * (ocp_.obstacles[k].A + ocp_.obstacles[k].A.transpose());
+      if (c.control_sum_weights.size() == nu_)
+        Hb.block(nxt_, nxt_, nu_, nu_).diagonal() += 2.0 * c.control_sum_weights;
+      make_positive_definite(Hb, 1e-8 * std::max(1e-6, Hb.diagonal().cwiseAbs().maxCoeff()));
+      qp_.Q[j] = Hb.topLeftCorner(nxt_, nxt_);
+      qp_.S[j] = Hb.block(nxt_, 0, nu_, nxt_);
+      qp_.R[j] = Hb.block(nxt_, nxt_, nu_, nu_);
+    }
+    Eigen::MatrixXd HN = Eigen::MatrixXd::Zero(nx_, nx_);
+    for (int k = 0; k < nobs_; ++k)
+      HN.topLeftCorner<3, 3>() -= lam_obs_[J_ * nobs_ + k] * (ocp_.obstacles[k].A + ocp_.obstacles[k].A.transpose());
+    if (c.terminal_weights.size() == nx_) HN.diagonal() += 2.0 * c.terminal_weights;
+    if (nobs_ > 0) make_positive_definite(HN, 0.0);
+    qp_.Q[J_].topLeftCorner(nx_, nx_) = HN;
+  }
+  if (!exact && c.terminal_weights.size() == nx_)
+    qp_.Q[J_].diagonal().head(nx_) += 2.0 * c.terminal_weights;
+  for (int j = 0; j <= J_; ++j) {
+    qp_.Q[j].diagonal().array() += reg;
+    if (j < J_) qp_.R[j].diagonal().array() += reg;
+  }
+}
+
+Solution SqpSolver::solve(const SolveCallbacks& callbacks,
+                          std::chrono::steady_clock::time_point start) {
+  Solution sol;
+  const auto& opt = ocp_.solver;
+  const bool exact = opt.hessian == HessianApproximation::kExact;
+  if (exact && !integ_.supports_hessian()) {
+    sol.status = SolveStatus::kInvalidRequest;
+    sol.message = "the exact Hessian needs the rk4 integrator";
+    return sol;
+  }
+  // Start: the guess, clamped into the bounds.
+  Eigen::VectorXd w = Eigen::VectorXd::Zero(n_);
+  for (int j = 0; j <= J_; ++j) w.segment(x_index(j), nx_) = ocp_.guess.x.row(j).transpose();
+  for (int j = 0; j < J_; ++j) w.segment(u_index(j), nu_) = ocp_.guess.u.row(j).transpose();
+  if (np_ > 0) w.segment(p_index(), np_) = ocp_.guess.free_parameters;
+  for (int j = 0; j <= J_; ++j)
+    for (int i = 0; i < nx_; ++i) {
+      double lo = ocp_.state_lower[i], hi = ocp_.state_upper[i];
+      if (j == 0) lo = std::max(lo, ocp_.initial_lower[i]), hi = std::min(hi, ocp_.initial_upper[i]);
+      if (j == J_) lo = std::max(lo, ocp_.terminal_lower[i]), hi = std::min(hi, ocp_.terminal_upper[i]);
+      w[x_index(j) + i] = std::clamp(w[x_index(j) + i], lo, hi);
+    }
+  for (int j = 0; j < J_; ++j)
+    for (int i = 0; i < nu_; ++i)
+      w[u_index(j) + i] = std::clamp(w[u_index(j) + i], ocp_.control_lower[i], ocp_.control_upper[i]);
+  for (int k = 0; k < np_; ++k)
+    w[p_index() + k] = std::clamp(w[p_index() + k], ocp_.free_parameters[k].lower, ocp_.free_parameters[k].upper);
+  if (ocp_.guess.lambda.size() == J_ * nx_)
+    for (int j = 0; j < J_; ++j) pi_[j] = ocp_.guess.lambda.segment(j * nx_, nx_);
+
+  double f = 0.0, viol = 0.0, mu = 0.0;
+  if (!evaluate(w, true, &f, &viol)) {
+    sol.status = SolveStatus::kSolverFailure;
+    sol.message = "SQP: the integration failed at the initial guess";
+    return sol;
+  }
+  bool converged = false;
+  SolveStatus stop = SolveStatus::kMaxIterations;
+  int it = 0;
+  RiccatiIpmOptions qp_opt;
+  Eigen::VectorXd dw(n_), wt(n_);
+  std::string note;
+  for (; it < opt.max_iter; ++it) {
+    build_qp(w, exact);
+    if (!ipm_->solve(qp_, qps_, qp_opt) && qps_.x.empty()) {
+      stop = SolveStatus::kSolverFailure;
+      note = "the QP solver failed";
+      break;
+    }
+    for (int j = 0; j <= J_; ++j) dw.segment(x_index(j), nx_) = qps_.x[j].head(nx_);
+    for (int j = 0; j < J_; ++j) dw.segment(u_index(j), nu_) = qps_.u[j];
+    if (np_ > 0) dw.segment(p_index(), np_) = qps_.x[0].tail(np_);
+    double mult = 0.0;
+    for (int j = 0; j < J_; ++j) mult = std::max(mult, qps_.pi[j].head(nx_).cwiseAbs().maxCoeff());
+    for (int j = 0; j <= J_; ++j)
+      if (nobs_ > 0) mult = std::max(mult, qps_.lam_g[j].cwiseAbs().maxCoeff());
+    mu = std::max(mu, 1.1 * mult + 1e-12);
+    // Converged: feasible and the step is negligible relative to the iterate.
+    double rel_step = 0.0;
+    for (int i = 0; i < n_; ++i) rel_step = std::max(rel_step, std::abs(dw[i]) / (1.0 + std::abs(w[i])));
+    if (std::getenv("QTRAJ_SQP_DEBUG"))
+      std::fprintf(stderr, "sqp %d: f %.12e viol %.2e rel_step %.2e gdw %.2e qp_iter %d\n", it, f, viol,
+                   rel_step, grad_.dot(dw), qps_.iterations);
+    // Converged: feasible, and the step changes neither the iterate nor (to first order) the
+    // objective any more.
+    const double gdw = std::abs(grad_.dot(dw));
+    if (viol <= opt.constr_viol_tol &&
+        (rel_step <= 1e2 * opt.tol || gdw <= opt.tol * std::max(std::abs(f), 1e-300))) {
+      converged = true;
+      break;
+    }
+    // Line search on the l1 merit function (skipped for real-time iterations).
+    const double phi0 = merit(f, mu);
+    const double D = grad_.dot(dw) - mu * (cont_l1_ + obs_l1_);
+    double alpha = 1.0, ft = 0.0, vt = 0.0;
+    bool accepted = false;
+    for (int ls = 0; ls < 16; ++ls) {
+      wt = w + alpha * dw;
+      const bool ok = evaluate(wt, alpha == 1.0, &ft, &vt);
+      if (ok && (opt.max_iter == 1 || merit(ft, mu) <= phi0 + 1e-4 * alpha * std::min(D, 0.0))) {
+        accepted = true;
+        break;
+      }
+      alpha *= 0.5;
+    }
+    if (!accepted) {
+      // No decrease left to find: feasible points stop as ACCEPTABLE, others fail.
+      stop = viol <= opt.constr_viol_tol ? SolveStatus::kAcceptable : SolveStatus::kSolverFailure;
+      note = "the line search found no decrease";
+      evaluate(w, true, &f, &viol);
+      break;
+    }
+    w = wt;
+    f = ft;
+    viol = vt;
+    if (alpha != 1.0) evaluate(w, true, &f, &viol);
+    for (int j = 0; j < J_; ++j) pi_[j] = qps_.pi[j].head(nx_);
+    for (int j = 0; j <= J_; ++j)
+      for (int k = 0; k < nobs_; ++k) lam_obs_[j * nobs_ + k] = qps_.lam_g[j][k];
+    const double elapsed =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (callbacks.on_iteration) {
+      IterationInfo info;
+      info.iteration = it + 1;
+      info.objective = f;
+      info.primal_infeasibility = viol;
+      info.elapsed_s = elapsed;
+      if (!callbacks.on_iteration(info)) {
+        stop = SolveStatus::kCanceled;
+        ++it;
+        break;
+      }
+    }
+    if (callbacks.cancel != nullptr && callbacks.cancel->load(std::memory_order_relaxed)) {
+      stop = SolveStatus::kCanceled;
+      ++it;
+      break;
+    }
+    if (opt.max_wall_time > 0.0 && elapsed >= opt.max_wall_time) {
+      stop = SolveStatus::kTimeLimit;
+      ++it;
+      break;
+    }
+  }
+  sol.status = converged ? SolveStatus::kOk : stop;
+  sol.iterations = it;
+  sol.objective = f;
+  sol.x.resize(J_ + 1, nx_);
+  sol.u.resize(J_, nu_);
+  for (int j = 0; j <= J_; ++j) sol.x.row(j) = w.segment(x_index(j), nx_).transpose();
+  for (int j = 0; j < J_; ++j) sol.u.row(j) = w.segment(u_index(j), nu_).transpose();
+  sol.free_parameters = w.segment(p_index(), np_);
+  sol.model_parameters = ocp_.model_parameters;
+  sol.horizon = ocp_.horizon;
+  for (int k = 0; k < np_; ++k) {
+    const int mi = ocp_.free_parameters[k].model_index;
+    if (mi == FreeParameter::kHorizon) sol.horizon = sol.free_parameters[k];
+    else if (mi >= 0) sol.model_parameters[mi] = sol.free_parameters[k];
+  }
+  sol.constraint_violation = viol;  // bounds hold by construction (steps stay inside them)
+  sol.lambda.resize(J_ * nx_);
+  for (int j = 0; j < J_; ++j) sol.lambda.segment(j * nx_, nx_) = pi_[j];
+  sol.message = std::string("SQP (") + (exact ? "exact Hessian" : "Gauss-Newton") +
+                ", Riccati interior-point QP)" + (note.empty() ? "" : ": " + note);
+  return sol;
+}
+
+}  // namespace qtraj

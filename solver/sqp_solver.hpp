@@ -1,0 +1,58 @@
+#pragma once
+// SqpSolver: sequential quadratic programming on the multiple-shooting NLP, each QP solved by the
+// Riccati-structured interior-point method (solver/riccati_qp.hpp), as acados does with HPIPM.
+//
+// QP at the iterate w, stage j (free parameters p carried as constant extra states):
+//   dx~_{j+1} = [dF/dx dF/dp; 0 I] dx~_j + [dF/du; 0] du_j + [F_j - x_{j+1}; 0]
+//   bounds of the NLP shifted by the iterate; obstacles linearised at the nodes.
+// Hessian: Gauss-Newton (the quadratic weights of the cost terms, at the nodes) or the exact
+// Hessian of the Lagrangian (RK4 only), made positive definite block by block.
+// Globalisation: backtracking on the l1 merit function f + mu (|c|_1 + |obstacle violation|_1).
+// Real-time iteration (MPC): max_iter = 1 from a shifted previous solution.
+#include <chrono>
+#include <memory>
+
+#include "solver/ocp_problem.hpp"
+#include "solver/riccati_qp.hpp"
+#include "solver/shooting_integrator.hpp"
+#include "solver/solve.hpp"
+
+namespace qtraj {
+
+class SqpSolver {
+ public:
+  SqpSolver(const OcpProblem& problem, ShootingIntegrator& integrator);
+  // Runs up to problem.solver.max_iter SQP iterations from the problem's guess.
+  Solution solve(const SolveCallbacks& callbacks, std::chrono::steady_clock::time_point start);
+
+ private:
+  bool evaluate(const Eigen::VectorXd& w, bool derivatives, double* f, double* violation);
+  double merit(double f, double mu) const;
+  void build_qp(const Eigen::VectorXd& w, bool exact_hessian);
+  bool hessian_blocks(const Eigen::VectorXd& w);
+
+  const OcpProblem& ocp_;
+  ShootingIntegrator& integ_;
+  int nx_, nu_, np_, J_, nobs_, nxt_;
+  int x_index(int j) const { return j * (nx_ + nu_); }
+  int u_index(int j) const { return j * (nx_ + nu_) + nx_; }
+  int p_index() const { return (J_ + 1) * nx_ + J_ * nu_; }
+  int n_;
+
+  // Evaluations at the current point.
+  Eigen::MatrixXd fnext_;                 // nx x J
+  Eigen::VectorXd l_;                     // J
+  std::vector<Eigen::MatrixXd> jac_;      // J x (nx + 1, nz)
+  Eigen::VectorXd grad_;                  // n (objective gradient)
+  Eigen::VectorXd obs_h_;                 // (J + 1) * nobs
+  double cont_l1_ = 0.0, obs_l1_ = 0.0;
+
+  OcpQp qp_;
+  std::unique_ptr<RiccatiIpm> ipm_;
+  OcpQpSolution qps_;
+  std::vector<Eigen::VectorXd> pi_;       // multipliers of the continuity constraints
+  Eigen::VectorXd lam_obs_;
+  Eigen::MatrixXd hess_;
+};
+
+}  // namespace qtraj

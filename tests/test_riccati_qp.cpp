@@ -1,0 +1,125 @@
+// The structured interior-point QP solver: its solutions satisfy the KKT conditions of random
+// optimal-control QPs with bounds, general rows, a fixed initial state and terminal equalities.
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "solver/riccati_qp.hpp"
+
+using namespace qtraj;
+
+namespace {
+
+OcpQp random_qp(int N, int nx, int nu, unsigned seed, bool with_bounds) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  auto rnd = [&](int r, int c) {
+    Eigen::MatrixXd m(r, c);
+    for (int i = 0; i < r; ++i)
+      for (int k = 0; k < c; ++k) m(i, k) = n01(rng);
+    return m;
+  };
+  std::vector<int> ng(N + 1, 0);
+  ng[N / 2] = 1;
+  OcpQp qp;
+  qp.resize(N, nx, nu, ng);
+  for (int j = 0; j <= N; ++j) {
+    Eigen::MatrixXd M = rnd(nx + nu, nx + nu);
+    Eigen::MatrixXd H = M * M.transpose() / (nx + nu) + 0.1 * Eigen::MatrixXd::Identity(nx + nu, nx + nu);
+    qp.Q[j] = H.topLeftCorner(nx, nx);
+    qp.q[j] = rnd(nx, 1);
+    if (j < N) {
+      qp.R[j] = H.bottomRightCorner(nu, nu);
+      qp.S[j] = H.bottomLeftCorner(nu, nx);
+      qp.r[j] = rnd(nu, 1);
+      qp.A[j] = Eigen::MatrixXd::Identity(nx, nx) + 0.2 * rnd(nx, nx);
+      qp.B[j] = rnd(nx, nu);
+      qp.b[j] = 0.1 * rnd(nx, 1);
+      if (with_bounds) {
+        qp.ul[j].setConstant(-0.5);
+        qp.uu[j].setConstant(0.7);
+      }
+    }
+    if (with_bounds && j > 0 && j < N) {
+      qp.xl[j][0] = -0.3;
+      qp.xu[j][1] = 0.4;
+    }
+  }
+  // Fixed initial state except its last component, free but bounded.
+  for (int i = 0; i < nx - 1; ++i) qp.xl[0][i] = qp.xu[0][i] = 0.2 * i - 0.3;
+  qp.xl[0][nx - 1] = -1.0;
+  qp.xu[0][nx - 1] = 1.0;
+  // Terminal: two components fixed, one bounded.
+  qp.xl[N][0] = qp.xu[N][0] = 0.1;
+  qp.xl[N][1] = qp.xu[N][1] = -0.2;
+  qp.xu[N][2] = 0.5;
+  // A general row at the middle stage: x0 + x1 >= 0.2.
+  qp.G[N / 2](0, 0) = 1.0;
+  qp.G[N / 2](0, 1) = 1.0;
+  qp.gl[N / 2][0] = 0.2;
+  return qp;
+}
+
+// Primal conditions hold to rounding; the multipliers of active bounds come from explicit updates
+// with large barrier weights lambda / t, so stationarity holds to ~1e-5 (relative to O(1) data).
+void check_kkt(const OcpQp& qp, const OcpQpSolution& s) {
+  const int N = qp.N;
+  const double tol = 5e-5;
+  for (int j = 0; j < N; ++j) {
+    const Eigen::VectorXd xn = qp.A[j] * s.x[j] + qp.B[j] * s.u[j] + qp.b[j];
+    EXPECT_LT((xn - s.x[j + 1]).cwiseAbs().maxCoeff(), 1e-9) << "dynamics at " << j;
+    EXPECT_TRUE((s.u[j].array() >= qp.ul[j].array() - 1e-9).all());
+    EXPECT_TRUE((s.u[j].array() <= qp.uu[j].array() + 1e-9).all());
+    // Stationarity in u_j: R u + S x + r - lam_l + lam_u + B^T pi = 0.
+    const Eigen::VectorXd gu = qp.R[j] * s.u[j] + qp.S[j] * s.x[j] + qp.r[j] - s.lam_ul[j] +
+                               s.lam_uu[j] + qp.B[j].transpose() * s.pi[j];
+    EXPECT_LT(gu.cwiseAbs().maxCoeff(), tol) << "stationarity in u at " << j;
+    // Complementarity.
+    for (int i = 0; i < qp.nu; ++i) {
+      if (std::isfinite(qp.ul[j][i])) EXPECT_LT(s.lam_ul[j][i] * (s.u[j][i] - qp.ul[j][i]), tol);
+      if (std::isfinite(qp.uu[j][i])) EXPECT_LT(s.lam_uu[j][i] * (qp.uu[j][i] - s.u[j][i]), tol);
+      EXPECT_GE(s.lam_ul[j][i], -tol);
+      EXPECT_GE(s.lam_uu[j][i], -tol);
+    }
+  }
+  for (int j = 0; j <= N; ++j) {
+    EXPECT_TRUE((s.x[j].array() >= qp.xl[j].array() - 1e-9).all()) << "lower bound at " << j;
+    EXPECT_TRUE((s.x[j].array() <= qp.xu[j].array() + 1e-9).all()) << "upper bound at " << j;
+    if (qp.G[j].rows() > 0) {
+      const Eigen::VectorXd g = qp.G[j] * s.x[j] - qp.gl[j];
+      EXPECT_GT(g.minCoeff(), -tol);
+      EXPECT_LT(std::abs(g.dot(s.lam_g[j])), tol);
+    }
+  }
+  // Stationarity in the free component of x_0: Q x + S^T u + q - lam + A^T pi = 0.
+  const int i = qp.nx - 1;
+  const Eigen::VectorXd gx = qp.Q[0] * s.x[0] + qp.S[0].transpose() * s.u[0] + qp.q[0] -
+                             s.lam_xl[0] + s.lam_xu[0] + qp.A[0].transpose() * s.pi[0];
+  EXPECT_LT(std::abs(gx[i]), tol);
+}
+
+}  // namespace
+
+TEST(RiccatiIpm, EqualityConstrainedQpIsSolvedExactly) {
+  OcpQp qp = random_qp(8, 5, 2, 11, false);
+  RiccatiIpm ipm(qp.N, qp.nx, qp.nu, std::vector<int>(qp.N + 1, 1));
+  OcpQpSolution s;
+  ASSERT_TRUE(ipm.solve(qp, s));
+  check_kkt(qp, s);
+  EXPECT_NEAR(s.x[qp.N][0], 0.1, 1e-9);
+  EXPECT_NEAR(s.x[qp.N][1], -0.2, 1e-9);
+}
+
+TEST(RiccatiIpm, InequalityConstrainedQpsSatisfyKkt) {
+  for (unsigned seed = 1; seed <= 5; ++seed) {
+    OcpQp qp = random_qp(12, 6, 3, seed, true);
+    RiccatiIpm ipm(qp.N, qp.nx, qp.nu, std::vector<int>(qp.N + 1, 1));
+    OcpQpSolution s;
+    ASSERT_TRUE(ipm.solve(qp, s)) << "seed " << seed;
+    check_kkt(qp, s);
+    // Some bounds are active: the test exercises the inequalities.
+    double max_lam = 0;
+    for (int j = 0; j < qp.N; ++j) max_lam = std::max({max_lam, s.lam_ul[j].maxCoeff(), s.lam_uu[j].maxCoeff()});
+    EXPECT_GT(max_lam, 1e-3) << "seed " << seed;
+  }
+}
