@@ -172,13 +172,14 @@ class TaskParser {
 
   Task parse() {
     if (!j_.is_object()) fail("<task>", std::string("a task is a JSON object, got ") + describe(j_));
-    check_keys(j_, "", {"name", "description", "model", "model_parameters", "horizon",
+    check_keys(j_, "", {"name", "description", "model", "model_options", "model_parameters", "horizon",
                         "free_parameters", "integrator", "initial_state", "terminal_state",
                         "bounds", "cost", "obstacles", "obstacle_relaxation", "initial_guess",
                         "solver", "output"});
     task_.json = j_;
     parse_name();
     parse_model();
+    parse_model_options();
     parse_model_parameters();
     parse_horizon();
     parse_free_parameters();
@@ -283,7 +284,48 @@ class TaskParser {
     if (!task_.model)
       fail("model", "unknown model '" + name + "' (known models: " + join(model_names()) + ")");
     ocp().model = name;
+    task_.model_instance = model_for(ocp());
     ocp().model_parameters = model().default_parameters();
+  }
+
+  // {"urdf": path, "arm_mount": [x y z roll pitch yaw], "tip_link": name}: another arm for the
+  // aerial manipulator. The variant is built here, so that a bad URDF is this task's error.
+  void parse_model_options() {
+    const json* v = find(j_, "model_options");
+    if (!v) return;
+    const std::string f = "model_options";
+    require_object(*v, f);
+    if (model().name != "aerial_manipulator")
+      fail(f, "model " + model().name + " has no options (only aerial_manipulator takes urdf, arm_mount, tip_link)");
+    check_keys(*v, f, {"urdf", "arm_mount", "tip_link"});
+    ModelOptions& o = ocp().model_options;
+    if (const json* u = find(*v, "urdf")) {
+      const std::string rel = string(*u, child(f, "urdf"));
+      if (rel.empty()) fail(child(f, "urdf"), "must not be empty");
+      std::filesystem::path path(rel);
+      if (path.is_relative() && !task_.base_dir.empty()) path = std::filesystem::path(task_.base_dir) / path;
+      std::error_code ec;
+      if (!std::filesystem::is_regular_file(path, ec))
+        fail(child(f, "urdf"), "cannot read URDF file '" + path.string() + "'");
+      o.urdf = std::filesystem::absolute(path, ec).lexically_normal().string();
+    }
+    if (const json* m = find(*v, "arm_mount")) {
+      const std::string fm = child(f, "arm_mount");
+      if (!m->is_array() || m->size() != 6) fail(fm, "expected [x, y, z, roll, pitch, yaw] (m, rad)");
+      for (size_t i = 0; i < 6; ++i) o.arm_mount.push_back(number((*m)[i], item(fm, i)));
+    }
+    if (const json* t = find(*v, "tip_link")) {
+      o.tip_link = string(*t, child(f, "tip_link"));
+      if (o.tip_link.empty()) fail(child(f, "tip_link"), "must not be empty");
+    }
+    try {
+      task_.model_instance = model_for(ocp());
+    } catch (const std::exception& e) {
+      const std::string m = e.what();
+      const bool tip = m.find("no link named") != std::string::npos;
+      fail(child(f, tip ? "tip_link" : o.urdf.empty() ? "arm_mount" : "urdf"), m);
+    }
+    task_.model = task_.model_instance.get();
   }
 
   void parse_model_parameters() {
@@ -424,10 +466,15 @@ class TaskParser {
   }
 
   void parse_bounds() {
-    ocp().state_lower = Eigen::VectorXd::Constant(nx(), -kInf);
-    ocp().state_upper = Eigen::VectorXd::Constant(nx(), kInf);
-    ocp().control_lower = Eigen::VectorXd::Constant(nu(), -kInf);
-    ocp().control_upper = Eigen::VectorXd::Constant(nu(), kInf);
+    // The model's defaults (the aerial manipulator's URDF limits and thrust range); a task's entry
+    // for a name replaces its default.
+    auto or_unbounded = [](const Eigen::VectorXd& d, int n, double inf) {
+      return d.size() == n ? d : Eigen::VectorXd::Constant(n, inf);
+    };
+    ocp().state_lower = or_unbounded(model().default_state_lower, nx(), -kInf);
+    ocp().state_upper = or_unbounded(model().default_state_upper, nx(), kInf);
+    ocp().control_lower = or_unbounded(model().default_control_lower, nu(), -kInf);
+    ocp().control_upper = or_unbounded(model().default_control_upper, nu(), kInf);
     const json* v = find(j_, "bounds");
     if (!v) return;
     require_object(*v, "bounds");
@@ -575,7 +622,7 @@ class TaskParser {
     const json* v = find(j_, "cost");
     if (!v) return;
     require_object(*v, "cost");
-    check_keys(*v, "cost", {"control", "state", "terminal", "time", "time_windows"});
+    check_keys(*v, "cost", {"control", "state", "terminal", "time", "time_windows", "point_tracking"});
     if (const json* u = find(*v, "control")) {
       require_object(*u, "cost.control");
       check_keys(*u, "cost.control", {"weights", "integrated"});
@@ -607,36 +654,102 @@ class TaskParser {
       if (!tw->is_array()) fail("cost.time_windows", "expected an array of time windows");
       for (size_t k = 0; k < tw->size(); ++k) c.time_windows.push_back(time_window((*tw)[k], item("cost.time_windows", k)));
     }
+    if (const json* pt = find(*v, "point_tracking")) {
+      if (!pt->is_array()) fail("cost.point_tracking", "expected an array of point-tracking terms");
+      for (size_t k = 0; k < pt->size(); ++k)
+        c.point_tracking.push_back(point_tracking((*pt)[k], item("cost.point_tracking", k)));
+    }
+  }
+
+  int point_index(const json& e, const std::string& f) const {
+    const json* p = find(e, "point");
+    if (!p) fail(child(f, "point"), "missing (model " + model().name + " has points " + join(model().point_names) + ")");
+    const std::string pn = string(*p, child(f, "point"));
+    const int i = index_of(model().point_names, pn);
+    if (i < 0)
+      fail(child(f, "point"), "unknown point '" + pn + "' (model " + model().name + " has points " +
+                                  join(model().point_names) + ")");
+    return i;
+  }
+
+  // A number (the same for x, y, z) or a 3-vector, each >= 0.
+  void weight3(const json& e, const char* key, const std::string& f, Eigen::Vector3d& out) const {
+    const json* v = find(e, key);
+    if (!v) return;
+    const std::string fk = child(f, key);
+    if (v->is_number()) {
+      out.setConstant(nonnegative(*v, fk));
+    } else {
+      out = vec3(*v, fk);
+      for (int a = 0; a < 3; ++a)
+        if (out[a] < 0) fail(item(fk, a), "must be >= 0, got " + num(out[a]));
+    }
+  }
+
+  PointTrackingCost point_tracking(const json& e, const std::string& f) {
+    require_object(e, f);
+    check_keys(e, f, {"point", "polyline", "circle", "position_weight", "velocity_weight", "active"});
+    PointTrackingCost c;
+    c.point = point_index(e, f);
+    weight3(e, "position_weight", f, c.position_weights);
+    weight3(e, "velocity_weight", f, c.velocity_weights);
+    if (const json* a = find(e, "active")) {
+      const auto [lo, hi] = range(*a, child(f, "active"));
+      c.active_from = lo;
+      c.active_to = hi;
+    }
+    const json* poly = find(e, "polyline");
+    const json* circ = find(e, "circle");
+    if ((poly != nullptr) == (circ != nullptr)) fail(f, "give exactly one of polyline or circle");
+    if (poly) {
+      const std::string fp = child(f, "polyline");
+      require_object(*poly, fp);
+      check_keys(*poly, fp, {"t", "points"});
+      const json* t = find(*poly, "t");
+      const json* pts = find(*poly, "points");
+      if (!t || !t->is_array() || t->empty()) fail(child(fp, "t"), "expected a non-empty array of times (s)");
+      if (!pts || !pts->is_array() || pts->size() != t->size())
+        fail(child(fp, "points"), "expected one [x, y, z] per time (" + std::to_string(t->size()) + ")");
+      c.path = PointTrackingCost::Path::kPolyline;
+      for (size_t k = 0; k < t->size(); ++k) {
+        const double tk = number((*t)[k], item(child(fp, "t"), k));
+        if (k > 0 && !(tk > c.times.back())) fail(item(child(fp, "t"), k), "times must increase");
+        c.times.push_back(tk);
+        c.points.push_back(vec3((*pts)[k], item(child(fp, "points"), k)));
+      }
+    } else {
+      const std::string fc = child(f, "circle");
+      require_object(*circ, fc);
+      check_keys(*circ, fc, {"center", "radius", "axis", "rate", "phase"});
+      c.path = PointTrackingCost::Path::kCircle;
+      for (const char* k : {"center", "radius", "axis", "rate"})
+        if (!find(*circ, k)) fail(child(fc, k), "missing");
+      c.center = vec3((*circ)["center"], child(fc, "center"));
+      c.radius = positive((*circ)["radius"], child(fc, "radius"));
+      const Eigen::Vector3d axis = vec3((*circ)["axis"], child(fc, "axis"));
+      if (!(axis.norm() > 1e-9)) fail(child(fc, "axis"), "must not be zero");
+      const Eigen::Vector3d n = axis.normalized();
+      // phi = 0 points along world x projected onto the plane (world y if x is along the axis).
+      Eigen::Vector3d ref = Eigen::Vector3d::UnitX();
+      if (std::abs(n.dot(ref)) > 0.999) ref = Eigen::Vector3d::UnitY();
+      c.e1 = (ref - n.dot(ref) * n).normalized();
+      c.e2 = n.cross(c.e1);
+      c.rate = number((*circ)["rate"], child(fc, "rate"));
+      if (const json* ph = find(*circ, "phase")) c.phase = number(*ph, child(fc, "phase"));
+    }
+    return c;
   }
 
   TimeWindowCost time_window(const json& e, const std::string& f) {
     require_object(e, f);
     check_keys(e, f, {"point", "target", "position_weight", "velocity_weight", "rho", "time"});
     TimeWindowCost w;
-    const json* p = find(e, "point");
-    if (!p) fail(child(f, "point"), "missing (model " + model().name + " has points " + join(model().point_names) + ")");
-    const std::string pn = string(*p, child(f, "point"));
-    w.point = index_of(model().point_names, pn);
-    if (w.point < 0)
-      fail(child(f, "point"), "unknown point '" + pn + "' (model " + model().name + " has points " +
-                                  join(model().point_names) + ")");
+    w.point = point_index(e, f);
     const json* t = find(e, "target");
     if (!t) fail(child(f, "target"), "missing");
     w.target = vec3(*t, child(f, "target"));
-    auto weight3 = [&](const char* key, Eigen::Vector3d& out) {
-      const json* v = find(e, key);
-      if (!v) return;
-      const std::string fk = child(f, key);
-      if (v->is_number()) {
-        out.setConstant(nonnegative(*v, fk));
-      } else {
-        out = vec3(*v, fk);
-        for (int a = 0; a < 3; ++a)
-          if (out[a] < 0) fail(item(fk, a), "must be >= 0, got " + num(out[a]));
-      }
-    };
-    weight3("position_weight", w.position_weights);
-    weight3("velocity_weight", w.velocity_weights);
+    weight3(e, "position_weight", f, w.position_weights);
+    weight3(e, "velocity_weight", f, w.velocity_weights);
     if (const json* r = find(e, "rho")) w.rho = positive(*r, child(f, "rho"));
     const json* tc = find(e, "time");
     if (!tc) fail(child(f, "time"), "missing (a time in s, or the name of a free parameter)");
@@ -735,7 +848,7 @@ class TaskParser {
     if (!v) return;
     require_object(*v, "solver");
     static const std::vector<std::string> allowed{
-        "tol", "constr_viol_tol", "acceptable_tol", "max_iter", "hessian",
+        "method", "tol", "constr_viol_tol", "acceptable_tol", "max_iter", "hessian",
         "limited_memory_max_history", "max_wall_time", "print_level", "mu_strategy"};
     for (auto it = v->begin(); it != v->end(); ++it) {
       const std::string f = child("solver", it.key());
@@ -751,11 +864,23 @@ class TaskParser {
     if (const json* t = find(*v, "constr_viol_tol")) s.constr_viol_tol = positive(*t, "solver.constr_viol_tol");
     if (const json* t = find(*v, "acceptable_tol")) s.acceptable_tol = positive(*t, "solver.acceptable_tol");
     if (const json* t = find(*v, "max_iter")) s.max_iter = static_cast<int>(integer(*t, "solver.max_iter", 0, 1000000));
+    if (const json* t = find(*v, "method")) {
+      const std::string m = choice(*t, "solver.method", {"ipopt", "sqp"});
+      s.method = m == "sqp" ? NlpMethod::kSqp : NlpMethod::kIpopt;
+      // The SQP's natural Hessian is Gauss-Newton; an explicit "hessian" below overrides it.
+      if (s.method == NlpMethod::kSqp) s.hessian = HessianApproximation::kGaussNewton;
+    }
     if (const json* t = find(*v, "hessian")) {
-      const std::string h = choice(*t, "solver.hessian", {"limited-memory", "exact"});
-      s.hessian = h == "exact" ? HessianApproximation::kExact : HessianApproximation::kLimitedMemory;
+      const std::string h = choice(*t, "solver.hessian", {"limited-memory", "exact", "gauss-newton"});
+      s.hessian = h == "exact"          ? HessianApproximation::kExact
+                  : h == "gauss-newton" ? HessianApproximation::kGaussNewton
+                                        : HessianApproximation::kLimitedMemory;
       if (s.hessian == HessianApproximation::kExact && ocp().integrator.type != IntegratorType::kRk4)
         fail("solver.hessian", "an exact Hessian needs the rk4 integrator (cvodes gives first derivatives only)");
+      if (s.hessian == HessianApproximation::kGaussNewton && s.method != NlpMethod::kSqp)
+        fail("solver.hessian", "gauss-newton is the sqp method's Hessian: set solver.method to sqp");
+      if (s.hessian == HessianApproximation::kLimitedMemory && s.method == NlpMethod::kSqp)
+        fail("solver.hessian", "the sqp method takes gauss-newton or exact, not limited-memory");
     }
     if (const json* t = find(*v, "limited_memory_max_history"))
       s.limited_memory_max_history = static_cast<int>(integer(*t, "solver.limited_memory_max_history", 1, 1000));
@@ -828,6 +953,17 @@ class TaskParser {
     for (int j = 0; j <= J(); ++j) {
       const double s = static_cast<double>(j) / J();
       for (int i : interp) g.x(j, i) = start_[i] + s * (goal_[i] - start_[i]);
+    }
+    // Controls that hold each interval's starting node static (hover thrusts, the arm's gravity
+    // torques), not zero: a zero thrust is far from any solution.
+    const double* p = ocp().model_parameters.data();
+    Eigen::VectorXd u(nu());
+    for (int j = 0; j < J(); ++j) {
+      const Eigen::VectorXd xj = g.x.row(j).transpose();
+      if (model().static_control) model().static_control(xj.data(), p, u.data());
+      else if (model().hover_control) model().hover_control(p, u.data());
+      else u.setZero();
+      if (u.allFinite()) g.u.row(j) = u.transpose();
     }
   }
 
