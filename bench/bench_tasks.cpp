@@ -9,6 +9,8 @@
 //   reference  examples/reference/*.json (RK4 x4), L-BFGS and exact Hessian, vs CasADi RK4.
 //   reference-cvodes  the same tasks with the CVODES integrator (rtol = atol = 1e-8), vs CasADi
 //              with CVODES.
+// Methods: ipopt-lbfgs (the task files' setting), ipopt-exact, sqp-gn (qtraj's SQP, Gauss-Newton
+// Hessian, Riccati interior-point QPs), sqp-bfgs (block-wise damped BFGS).
 #include <algorithm>
 #include <cstdio>
 #include <cstring>
@@ -62,19 +64,28 @@ int main(int argc, char** argv) {
       {"paper", "paper/quadrotor_time_optimal_6m.json", "time-optimal 6 m", 57.0, 373, "paper", ""},
       {"reference", "reference/h10.json", "h10", 0.032, 9, "CasADi", ""},
       {"reference", "reference/h10.json", "h10", 0.032, 9, "CasADi", "exact"},
+      {"reference", "reference/h10.json", "h10", 0.032, 9, "CasADi", "sqp"},
       {"reference", "reference/h30.json", "h30", 0.051, 14, "CasADi", ""},
       {"reference", "reference/h30.json", "h30", 0.051, 14, "CasADi", "exact"},
+      {"reference", "reference/h30.json", "h30", 0.051, 14, "CasADi", "sqp"},
+      {"reference", "reference/h30.json", "h30", 0.051, 14, "CasADi", "sqp-bfgs"},
       {"reference", "reference/v10obs.json", "v10obs", 0.113, 25, "CasADi(L-BFGS)", ""},
+      {"reference", "reference/v10obs.json", "v10obs", 0.113, 25, "CasADi(L-BFGS)", "sqp"},
       {"reference", "reference/topt6.json", "topt6", 0.073, 24, "CasADi", ""},
       {"reference", "reference/topt6.json", "topt6", 0.073, 24, "CasADi", "exact"},
+      {"reference", "reference/topt6.json", "topt6", 0.073, 24, "CasADi", "sqp"},
       {"reference-cvodes", "reference/h10.json", "h10", 0.95, -1, "CasADi CVODES", "cvodes"},
+      {"reference-cvodes", "reference/h10.json", "h10", 0.95, -1, "CasADi CVODES", "cvodes-sqp"},
       {"reference-cvodes", "reference/h30.json", "h30", 1.22, -1, "CasADi CVODES", "cvodes"},
+      {"reference-cvodes", "reference/h30.json", "h30", 1.22, -1, "CasADi CVODES", "cvodes-sqp"},
       {"reference-cvodes", "reference/v10obs.json", "v10obs", 2.22, -1, "CasADi CVODES", "cvodes"},
+      {"reference-cvodes", "reference/v10obs.json", "v10obs", 2.22, -1, "CasADi CVODES", "cvodes-sqp"},
       {"reference-cvodes", "reference/topt6.json", "topt6", 4.69, -1, "CasADi CVODES", "cvodes"},
+      {"reference-cvodes", "reference/topt6.json", "topt6", 4.69, -1, "CasADi CVODES", "cvodes-sqp"},
   };
   std::printf("qtraj bench_tasks: %d repetitions per task, median wall time of solve()\n", reps);
-  std::printf("%-17s %-26s %-7s %-6s %10s %6s %14s %11s | %-15s %9s %5s %8s\n", "group", "task",
-              "integ", "hess", "median_s", "iter", "objective", "continuity", "published", "time_s",
+  std::printf("%-17s %-26s %-7s %-12s %10s %6s %14s %11s | %-15s %9s %5s %8s\n", "group", "task",
+              "integ", "method", "median_s", "iter", "objective", "continuity", "published", "time_s",
               "iter", "speedup");
   for (const Entry& e : entries) {
     const std::string id = e.group + "/" + e.label + (e.variant.empty() ? "" : "/" + e.variant);
@@ -87,7 +98,13 @@ int main(int argc, char** argv) {
       continue;
     }
     if (e.variant == "exact") task.problem.solver.hessian = HessianApproximation::kExact;
-    if (e.variant == "cvodes") {
+    if (e.variant.find("sqp") != std::string::npos) {
+      task.problem.solver.method = NlpMethod::kSqp;
+      task.problem.solver.hessian = e.variant == "sqp-bfgs" ? HessianApproximation::kBfgs
+                                                            : HessianApproximation::kGaussNewton;
+      task.problem.solver.max_iter = 500;
+    }
+    if (e.variant.rfind("cvodes", 0) == 0) {
       task.problem.integrator.type = IntegratorType::kCvodes;
       task.problem.integrator.rtol = task.problem.integrator.atol = 1e-8;
     }
@@ -99,10 +116,16 @@ int main(int argc, char** argv) {
     }
     const CheckReport check = check_solution(task.problem, s);
     const double t = median(times);
-    std::printf("%-17s %-26s %-7s %-6s %10.4f %6d %14.8e %11.2e | %-15s %9.3f %5s %7.1fx  %s\n",
+    const auto& so = task.problem.solver;
+    const char* hess = so.hessian == HessianApproximation::kExact         ? "exact"
+                       : so.hessian == HessianApproximation::kGaussNewton ? "gn"
+                       : so.hessian == HessianApproximation::kBfgs        ? "bfgs"
+                                                                          : "lbfgs";
+    const std::string method = std::string(so.method == NlpMethod::kSqp ? "sqp-" : "ipopt-") + hess;
+    std::printf("%-17s %-26s %-7s %-12s %10.4f %6d %14.8e %11.2e | %-15s %9.3f %5s %7.1fx  %s\n",
                 e.group.c_str(), e.label.c_str(),
                 task.problem.integrator.type == IntegratorType::kRk4 ? "rk4" : "cvodes",
-                task.problem.solver.hessian == HessianApproximation::kExact ? "exact" : "lbfgs", t,
+                method.c_str(), t,
                 s.iterations, s.objective, check.ok ? check.max_continuity_error : -1.0,
                 e.published.c_str(), e.published_s,
                 e.published_iter < 0 ? "-" : std::to_string(e.published_iter).c_str(),

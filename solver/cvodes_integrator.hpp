@@ -14,8 +14,9 @@
 // code seeded with unit directions.
 //
 // Method: Adams-Moulton with fixed-point iteration by default: the models are non-stiff, and on
-// a 0.4 s quadrotor interval at rtol 1e-8 it takes 22 steps against BDF's 38 and is 4-5x faster
-// (no Newton matrix, no linear solves; measured, see the report of tests/test_integrators.cpp).
+// a 0.4 s quadrotor interval at rtol 1e-8 (hover, u != 0) it took 22 steps against BDF's 38 and
+// was 4-5x faster (no Newton matrix, no linear solves); the staggered sensitivity corrector did
+// ~6% less work than the simultaneous one.
 // CvodesMethod::kBdf selects BDF + Newton with the dense linear solver and the AD Jacobian.
 // Vectors use sun::use_optimized_serial_ops (the distribution's SUNDIALS is built at -O0).
 // Sensitivities are part of the error control. All CVODES memory is made in the constructor;
@@ -49,7 +50,7 @@ class CvodesIntegrator final : public ShootingIntegrator {
   static constexpr int kNx = Model::nx;
   static constexpr int kNu = Model::nu;
   static constexpr int kNa = kNx + 1;  // augmented state [x; c]
-  static constexpr int kMaxModelParameters = 32;
+  static constexpr int kMaxModelParameters = 48;
   static constexpr int kMaxFree = kMaxDirections - kNx - kNu;
   static_assert(kMaxFree > 0, "model too large for qtraj::Ad");
 
@@ -135,7 +136,6 @@ class CvodesIntegrator final : public ShootingIntegrator {
   }
 
  private:
-  // Staggered corrector: measured ~6% fewer instructions than the simultaneous one here.
   static constexpr int sens_method() { return CV_STAGGERED; }
 
   bool call(int flag, const char* what) {
@@ -202,7 +202,7 @@ class CvodesIntegrator final : public ShootingIntegrator {
     if (!y_) return fail("N_VNew_Serial");
     N_VConst(0.0, y_.get());
     // Compiled-in kernels, fused and vector-array operations included (inherited by the clones).
-    if (!sun::use_optimized_serial_ops(y_.get())) return fail("use_optimized_serial_ops");
+    if (!sun::use_optimized_serial_ops<kNa>(y_.get())) return fail("use_optimized_serial_ops");
     yS_ = sun::VectorArray(ns_, y_.get());
     if (!yS_.ok()) return fail("N_VCloneVectorArray");
     for (int i = 0; i < ns_; ++i) N_VConst(0.0, yS_[i]);

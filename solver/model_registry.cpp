@@ -2,9 +2,11 @@
 #include "solver/model_registry.hpp"
 
 #include <algorithm>
+#include <filesystem>
+#include <mutex>
+#include <stdexcept>
 #include <type_traits>
 #include <utility>
-#include <stdexcept>
 
 #include "models/aerial_manipulator.hpp"
 #include "models/quadrotor.hpp"
@@ -44,6 +46,13 @@ ModelInfo describe(const Model& model, std::string name, std::string description
       for (int i = 0; i < Model::nu; ++i) u[i] = 0.0;
     };
   }
+  info.static_control = [hover = info.hover_control](const double*, const double* p, double* u) {
+    hover(p, u);
+  };
+  info.default_state_lower = Eigen::VectorXd::Constant(Model::nx, -kInf);
+  info.default_state_upper = Eigen::VectorXd::Constant(Model::nx, kInf);
+  info.default_control_lower = Eigen::VectorXd::Constant(Model::nu, -kInf);
+  info.default_control_upper = Eigen::VectorXd::Constant(Model::nu, kInf);
   info.point_positions = [model](const double* x, const double* p, double* out) {
     model.point_positions(x, p, out);
   };
@@ -52,12 +61,51 @@ ModelInfo describe(const Model& model, std::string name, std::string description
   return info;
 }
 
+using models::AerialManipulator;
+
+ModelInfo describe_manipulator(const AerialManipulator& model) {
+  ModelInfo info = describe(model, "aerial_manipulator",
+                            "quadrotor (40 kg) carrying a UR5 arm underneath, 24 states, "
+                            "rotor thrusts and joint torques as controls");
+  // hover_control's balance at the arm configuration of x: the rotors carry the whole weight and
+  // cancel the arm's gravity moment, the joints hold the arm.
+  info.static_control = [model](const double* x, const double* p, double* u) {
+    double xs[AerialManipulator::nx], b[AerialManipulator::nv];
+    for (int i = 0; i < AerialManipulator::nx; ++i) xs[i] = x[i];
+    for (int i = 6; i < 12; ++i) xs[i] = 0.0;
+    for (int i = 18; i < 24; ++i) xs[i] = 0.0;
+    model.bias_forces(xs, p, b);
+    const double F = b[5] - p[AerialManipulator::kFz];
+    const double d = p[AerialManipulator::kArm];
+    const double k = p[AerialManipulator::kCm] / p[AerialManipulator::kCf];
+    const double s13 = 0.5 * (F + b[2] / k), s24 = 0.5 * (F - b[2] / k);
+    const double d13 = b[0] / d, d24 = b[1] / d;
+    u[0] = 0.5 * (s13 + d13);
+    u[2] = 0.5 * (s13 - d13);
+    u[1] = 0.5 * (s24 + d24);
+    u[3] = 0.5 * (s24 - d24);
+    for (int j = 0; j < AerialManipulator::kJoints; ++j) u[4 + j] = b[6 + j];
+  };
+  model.state_bounds(info.default_state_lower.data(), info.default_state_upper.data());
+  model.control_bounds(info.default_control_lower.data(), info.default_control_upper.data());
+  info.urdf_path = model.urdf_path();
+  info.arm_mount.assign(model.arm_mount().begin(), model.arm_mount().end());
+  return info;
+}
+
 template <class Model>
 std::unique_ptr<ShootingIntegrator> integrator_for(const Model& model, const OcpProblem& ocp) {
   const IntervalSetup setup = IntervalSetup::from_problem(ocp);
   switch (ocp.integrator.type) {
-    case IntegratorType::kRk4:
-      return std::make_unique<Rk4Integrator<Model>>(model, setup);
+    case IntegratorType::kRk4: {
+      // Fixed-size AD for the common cases (no free parameter, or T alone, or T and one more).
+      constexpr int nxu = Model::nx + Model::nu;
+      switch (setup.free_model_index.size()) {
+        case 0: return std::make_unique<Rk4Integrator<Model, nxu>>(model, setup);
+        case 1: return std::make_unique<Rk4Integrator<Model, nxu + 1>>(model, setup);
+        default: return std::make_unique<Rk4Integrator<Model>>(model, setup);
+      }
+    }
     case IntegratorType::kCvodes:
 #ifdef QTRAJ_HAVE_CVODES
       return std::make_unique<CvodesIntegrator<Model>>(model, setup);
@@ -87,16 +135,86 @@ struct Registry {
     aerial_manipulator = models::AerialManipulator::load(
         models::AerialManipulator::default_urdf_path(), models::AerialManipulator::default_mount(),
         &aerial_manipulator_error);
-    if (aerial_manipulator)
-      infos.push_back(describe(*aerial_manipulator, "aerial_manipulator",
-                               "quadrotor (40 kg) carrying a UR5 arm underneath, 24 states, "
-                               "rotor thrusts and joint torques as controls"));
+    if (aerial_manipulator) infos.push_back(describe_manipulator(*aerial_manipulator));
   }
 };
 
 const Registry& registry() {
   static const Registry r;
   return r;
+}
+
+// Aerial manipulators built for tasks that name another URDF, mount or tip link.
+struct ManipulatorVariant {
+  std::string urdf, tip;
+  AerialManipulator::Mount mount;
+  std::shared_ptr<const AerialManipulator> model;
+  std::shared_ptr<const ModelInfo> info;
+};
+
+class VariantCache {
+ public:
+  static constexpr size_t kCapacity = 8;
+  std::shared_ptr<const ManipulatorVariant> get(const std::string& urdf,
+                                                const AerialManipulator::Mount& mount,
+                                                const std::string& tip) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (auto it = entries_.begin(); it != entries_.end(); ++it) {
+      if ((*it)->urdf == urdf && (*it)->mount == mount && (*it)->tip == tip) {
+        auto hit = *it;  // most recently used last
+        entries_.erase(it);
+        entries_.push_back(hit);
+        return hit;
+      }
+    }
+    std::string error;
+    auto model = AerialManipulator::load(urdf, mount, &error, tip);
+    if (!model) throw std::invalid_argument(error);
+    auto v = std::make_shared<ManipulatorVariant>();
+    v->urdf = urdf;
+    v->tip = tip;
+    v->mount = mount;
+    v->model = model;
+    v->info = std::make_shared<const ModelInfo>(describe_manipulator(*model));
+    if (entries_.size() >= kCapacity) entries_.erase(entries_.begin());
+    entries_.push_back(v);
+    return v;
+  }
+
+ private:
+  std::mutex mutex_;
+  std::vector<std::shared_ptr<const ManipulatorVariant>> entries_;
+};
+
+VariantCache& variant_cache() {
+  static VariantCache c;
+  return c;
+}
+
+std::string normal_path(const std::string& p) {
+  std::error_code ec;
+  const std::filesystem::path c = std::filesystem::weakly_canonical(p, ec);
+  return ec ? p : c.string();
+}
+
+// The variant `ocp` selects, or null when it is the registry's default model.
+std::shared_ptr<const ManipulatorVariant> manipulator_variant(const OcpProblem& ocp) {
+  const ModelOptions& o = ocp.model_options;
+  if (o.empty()) return nullptr;
+  if (ocp.model != "aerial_manipulator")
+    throw std::invalid_argument("model '" + ocp.model + "' has no model options");
+  if (!o.arm_mount.empty() && o.arm_mount.size() != 6)
+    throw std::invalid_argument("arm_mount: expected 6 numbers (x y z roll pitch yaw), got " +
+                                std::to_string(o.arm_mount.size()));
+  const std::string urdf = normal_path(o.urdf.empty() ? AerialManipulator::default_urdf_path() : o.urdf);
+  AerialManipulator::Mount mount = AerialManipulator::default_mount();
+  if (!o.arm_mount.empty()) std::copy(o.arm_mount.begin(), o.arm_mount.end(), mount.begin());
+  const std::string tip = o.tip_link.empty() ? "tool0" : o.tip_link;
+  const Registry& r = registry();
+  if (r.aerial_manipulator && urdf == normal_path(r.aerial_manipulator->urdf_path()) &&
+      mount == r.aerial_manipulator->arm_mount() && tip == r.aerial_manipulator->tip_link())
+    return nullptr;
+  return variant_cache().get(urdf, mount, tip);
 }
 
 }  // namespace
@@ -132,7 +250,24 @@ std::vector<std::string> model_names() {
   return names;
 }
 
+std::shared_ptr<const ModelInfo> model_for(const OcpProblem& ocp) {
+  if (auto v = manipulator_variant(ocp)) return v->info;
+  const ModelInfo* m = find_model(ocp.model);
+  if (!m) {
+    if (ocp.model == "aerial_manipulator" && !registry().aerial_manipulator)
+      throw std::invalid_argument("aerial_manipulator: " + registry().aerial_manipulator_error);
+    throw std::invalid_argument("unknown model '" + ocp.model + "'");
+  }
+  return std::shared_ptr<const ModelInfo>(std::shared_ptr<const ModelInfo>(), m);  // static entry
+}
+
+std::string repository_dir() {
+  return std::filesystem::path(AerialManipulator::default_urdf_path())
+      .parent_path().parent_path().parent_path().string();
+}
+
 std::unique_ptr<ShootingIntegrator> make_integrator(const OcpProblem& ocp) {
+  if (auto v = manipulator_variant(ocp)) return integrator_for(*v->model, ocp);
   const Registry& r = registry();
   if (ocp.model == "quadrotor") return integrator_for(r.quadrotor, ocp);
   if (ocp.model == "quadrotor_pendulum") return integrator_for(r.pendulum, ocp);

@@ -26,6 +26,20 @@ struct ModelInfo {
   // Controls that keep hover_state an equilibrium (zero rotor accelerations for the quadrotors;
   // thrusts and joint torques for the aerial manipulator).
   std::function<void(const double* p, double* u)> hover_control;
+  // Controls that hold a level, at-rest state x (any configuration of the model's own joints) in
+  // static equilibrium; the quasi-static guess uses them at every node. Equal to hover_control for
+  // the quadrotor models; for the aerial manipulator the thrusts and joint torques that balance
+  // gravity at the arm configuration of x (velocities in x are ignored).
+  std::function<void(const double* x, const double* p, double* u)> static_control;
+  // Default bounds (nx, nx, nu, nu entries, +-inf where unbounded) that apply to every node and
+  // interval unless a task bounds that name itself: for the aerial manipulator the URDF's joint
+  // position, velocity and effort limits and thrusts in [0, 200] N; unbounded for the others.
+  Eigen::VectorXd default_state_lower, default_state_upper;
+  Eigen::VectorXd default_control_lower, default_control_upper;
+  // Aerial manipulator only (empty otherwise): the URDF the arm was read from (absolute path) and
+  // the arm mount [x y z roll pitch yaw] of its root link in the base frame.
+  std::string urdf_path;
+  std::vector<double> arm_mount;
   // Positions of the named points, 3 per point.
   std::function<void(const double* x, const double* p, double* out)> point_positions;
   // xdot = f(x, u, p, t), in double.
@@ -41,7 +55,19 @@ struct ModelInfo {
 const ModelInfo* find_model(const std::string& name);  // nullptr when unknown
 std::vector<std::string> model_names();
 
-// The shooting integrator for `problem` (its model, integrator options, grid and running cost).
+// The model `problem` is about: the registry's entry for problem.model, or, when
+// problem.model_options select another variant (an aerial manipulator with another URDF, mount or
+// tip link), an instance built for them with AerialManipulator::load. Instances are cached (a few,
+// shared; the returned pointer keeps its instance alive). Throws std::invalid_argument for an
+// unknown model, options for a model that has none, or a URDF that cannot be loaded (the message is
+// the loader's).
+std::shared_ptr<const ModelInfo> model_for(const OcpProblem& problem);
+
+// The source tree the default URDF lives in (paths in trajectory files are relative to it).
+std::string repository_dir();
+
+// The shooting integrator for `problem` (its model, as model_for() selects it, integrator options,
+// grid and running cost). Throws std::invalid_argument as model_for().
 std::unique_ptr<ShootingIntegrator> make_integrator(const OcpProblem& problem);
 
 }  // namespace qtraj

@@ -17,7 +17,7 @@ namespace qtraj {
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
 enum class IntegratorType { kRk4, kCvodes };
-enum class HessianApproximation { kExact, kLimitedMemory, kGaussNewton };
+enum class HessianApproximation { kExact, kLimitedMemory, kGaussNewton, kBfgs };
 // The NLP method: Ipopt (interior point on the sparse NLP) or qtraj's own SQP whose QPs are solved
 // by a Riccati-structured interior-point method (solver/sqp_solver.hpp).
 enum class NlpMethod { kIpopt, kSqp };

@@ -36,7 +36,7 @@ struct OcpQpSolution {
 
 struct RiccatiIpmOptions {
   int max_iter = 60;
-  double tol = 1e-8;  // complementarity relative to its start, and primal residual
+  double tol = 1e-10;  // complementarity relative to its start, and primal residual
   double regularization = 1e-12;
 };
 

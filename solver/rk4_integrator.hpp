@@ -3,21 +3,31 @@
 // an extra state by the same scheme. Derivatives are those of the discrete map itself (forward AD
 // through the steps), so Jacobians and Hessians are exact for what the NLP sees.
 #include <array>
+#include <stdexcept>
+#include <type_traits>
 
 #include "solver/autodiff.hpp"
 #include "solver/shooting_integrator.hpp"
 
 namespace qtraj {
 
-template <class Model>
+// NZ: the number of derivative directions (nx + nu + np) when known at compile time, which makes
+// the AD vectors fixed-size (several times faster); -1 for run-time sizes up to kMaxDirections.
+template <class Model, int NZ = -1>
 class Rk4Integrator final : public ShootingIntegrator {
  public:
   static constexpr int kNx = Model::nx;
   static constexpr int kNu = Model::nu;
   static constexpr int kMaxParams = 48;
+  using Der = std::conditional_t<(NZ > 0), Eigen::Matrix<double, (NZ > 0 ? NZ : 1), 1>, AdVector>;
+  using Ad = Eigen::AutoDiffScalar<Der>;
+  using Ad2 = Dual<Ad>;
 
   Rk4Integrator(const Model& model, const IntervalSetup& setup)
-      : model_(model), setup_(setup), np_(static_cast<int>(setup.free_model_index.size())) {}
+      : model_(model), setup_(setup), np_(static_cast<int>(setup.free_model_index.size())) {
+    if (NZ > 0 && NZ != kNx + kNu + np_)
+      throw std::invalid_argument("Rk4Integrator: NZ does not match nx + nu + np");
+  }
 
   int nx() const override { return kNx; }
   int nu() const override { return kNu; }
@@ -64,14 +74,14 @@ class Rk4Integrator final : public ShootingIntegrator {
     std::array<Ad2, kNx> xn;
     for (int k = 0; k < nz; ++k) {
       auto seed = [&](double v, int idx) {
-        return Ad2(Ad(v, nz, idx), Ad(idx == k ? 1.0 : 0.0, AdVector::Zero(nz)));
+        return Ad2(Ad(v, nz, idx), Ad(idx == k ? 1.0 : 0.0, Der::Zero(nz)));
       };
       for (int i = 0; i < kNx; ++i) xa[i] = seed(x[i], i);
       for (int i = 0; i < kNu; ++i) ua[i] = seed(u[i], kNx + i);
       for (int i = 0; i < np_; ++i) pa[i] = seed(pf[i], kNx + kNu + i);
       Ad2 c;
       propagate<Ad2>(j, xa.data(), ua.data(), pa.data(), xn.data(), c);
-      AdVector row = AdVector::Zero(nz);
+      Der row = Der::Zero(nz);
       for (int i = 0; i < kNx; ++i) {
         if (lambda[i] != 0.0 && xn[i].d.derivatives().size() == nz)
           row += lambda[i] * xn[i].d.derivatives();

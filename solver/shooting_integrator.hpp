@@ -17,6 +17,7 @@
 
 #include <Eigen/Core>
 
+#include "solver/autodiff.hpp"
 #include "solver/ocp_problem.hpp"
 
 namespace qtraj {
@@ -79,9 +80,46 @@ void bind_parameters(const IntervalSetup& s, const S* p_free, S& T, S* p_model) 
   }
 }
 
-// Running cost L(x, u, t) in any scalar (see CostTerms). Time windows need the model's
-// point kinematics: template <class S> void point_kinematics(int i, const S* x, const S* p,
-// S* pos, S* vel) const.
+// The reference r(t) and its rate of a point-tracking cost (see PointTrackingCost), in any scalar.
+template <class S>
+void tracking_reference(const PointTrackingCost& c, const S& t, S* r, S* r_dot) {
+  using std::cos;
+  using std::sin;
+  const S zero = 0.0 * t;
+  if (c.path == PointTrackingCost::Path::kCircle) {
+    const double t0 = c.active_from > -kInf ? c.active_from : 0.0;
+    const S phi = c.phase + c.rate * (t - t0);
+    const S cp = cos(phi), sp = sin(phi);
+    for (int a = 0; a < 3; ++a) {
+      r[a] = c.center[a] + c.radius * (cp * c.e1[a] + sp * c.e2[a]);
+      r_dot[a] = (c.radius * c.rate) * (cp * c.e2[a] - sp * c.e1[a]);
+    }
+    return;
+  }
+  const int n = static_cast<int>(c.times.size());
+  const double tv = value_of(t);
+  if (n == 1 || tv <= c.times.front() || tv >= c.times.back()) {
+    const Eigen::Vector3d& p = tv >= c.times.back() ? c.points.back() : c.points.front();
+    for (int a = 0; a < 3; ++a) {
+      r[a] = zero + p[a];
+      r_dot[a] = zero;
+    }
+    return;
+  }
+  int k = 0;
+  while (k + 2 < n && tv >= c.times[k + 1]) ++k;
+  const double dt = c.times[k + 1] - c.times[k];
+  const S w = (t - c.times[k]) / dt;
+  for (int a = 0; a < 3; ++a) {
+    const double d = c.points[k + 1][a] - c.points[k][a];
+    r[a] = c.points[k][a] + w * d;
+    r_dot[a] = zero + d / dt;
+  }
+}
+
+// Running cost L(x, u, t) in any scalar (see CostTerms). Time windows and point tracking need the
+// model's point kinematics: template <class S> void point_kinematics(int i, const S* x,
+// const S* p, S* pos, S* vel) const.
 template <class Model, class S>
 S running_cost(const Model& model, const IntervalSetup& s, const S* x, const S* u, const S* p,
                const S* p_free, const S& t) {
@@ -110,6 +148,18 @@ S running_cost(const Model& model, const IntervalSetup& s, const S* x, const S* 
         q += w.position_weights[a] * e * e + w.velocity_weights[a] * vel[a] * vel[a];
       }
       L += g * q;
+    }
+    for (const auto& k : c.point_tracking) {
+      const double tv = value_of(t);
+      if (tv < k.active_from || tv > k.active_to) continue;
+      S pos[3], vel[3], r[3], r_dot[3];
+      model.point_kinematics(k.point, x, p, pos, vel);
+      tracking_reference(k, t, r, r_dot);
+      for (int a = 0; a < 3; ++a) {
+        const S e = pos[a] - r[a];
+        const S ev = vel[a] - r_dot[a];
+        L += k.position_weights[a] * e * e + k.velocity_weights[a] * ev * ev;
+      }
     }
   } else {
     (void)model;

@@ -193,9 +193,10 @@ Solution solve(const OcpProblem& problem, const SolveCallbacks& callbacks) {
       sol.solve_time_s = std::chrono::duration<double>(Clock::now() - start).count();
       return sol;
     }
-    if (problem.solver.hessian == HessianApproximation::kGaussNewton) {
+    if (problem.solver.hessian == HessianApproximation::kGaussNewton ||
+        problem.solver.hessian == HessianApproximation::kBfgs) {
       sol.status = SolveStatus::kInvalidRequest;
-      sol.message = "the Gauss-Newton Hessian is for the sqp method; Ipopt takes exact or limited-memory";
+      sol.message = "Gauss-Newton and block BFGS are sqp Hessians; Ipopt takes exact or limited-memory";
       return sol;
     }
     Ipopt::SmartPtr<Ipopt::IpoptApplication> app = IpoptApplicationFactory();

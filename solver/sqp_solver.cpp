@@ -41,6 +41,30 @@ SqpSolver::SqpSolver(const OcpProblem& ocp, ShootingIntegrator& integ) : ocp_(oc
   hess_.resize(nx_ + nu_ + np_, nx_ + nu_ + np_);
 }
 
+void SqpSolver::bfgs_update(int j, const Eigen::VectorXd& s, const Eigen::VectorXd& y) {
+  Eigen::MatrixXd& B = bfgs_[j];
+  const double ss = s.squaredNorm();
+  if (!(ss > 1e-300)) return;
+  if (!bfgs_scaled_) {  // Shanno-Phua scaling of the initial matrix at the first update
+    const double sy = s.dot(y);
+    if (sy > 0) B = (y.squaredNorm() / sy) * Eigen::MatrixXd::Identity(B.rows(), B.cols()) + 0.0 * B;
+  }
+  const Eigen::VectorXd Bs = B * s;
+  const double sBs = s.dot(Bs);
+  if (!(sBs > 1e-300)) return;
+  const double sy = s.dot(y);
+  // Powell's damping keeps B positive definite.
+  Eigen::VectorXd r = y;
+  if (sy < 0.2 * sBs) {
+    const double theta = 0.8 * sBs / (sBs - sy);
+    r = theta * y + (1.0 - theta) * Bs;
+  }
+  const double sr = s.dot(r);
+  if (!(sr > 1e-300)) return;
+  B.noalias() -= (Bs * Bs.transpose()) / sBs;
+  B.noalias() += (r * r.transpose()) / sr;
+}
+
 bool SqpSolver::evaluate(const Eigen::VectorXd& w, bool derivatives, double* f, double* violation) {
   const double* p = w.data() + p_index();
   const auto& c = ocp_.cost;
@@ -109,7 +133,8 @@ bool SqpSolver::evaluate(const Eigen::VectorXd& w, bool derivatives, double* f, 
 
 double SqpSolver::merit(double f, double mu) const { return f + mu * (cont_l1_ + obs_l1_); }
 
-void SqpSolver::build_qp(const Eigen::VectorXd& w, bool exact) {
+void SqpSolver::build_qp(const Eigen::VectorXd& w, HessianApproximation mode) {
+  const bool exact = mode != HessianApproximation::kGaussNewton;
   const auto& c = ocp_.cost;
   const double T = ocp_.free_horizon_index() >= 0 ? w[p_index() + ocp_.free_horizon_index()]
                                                   : ocp_.horizon;
@@ -182,8 +207,10 @@ void SqpSolver::build_qp(const Eigen::VectorXd& w, bool exact) {
   } else {
     const double* p = w.data() + p_index();
     for (int j = 0; j < J_; ++j) {
-      integ_.evaluate_hessian(j, w.data() + x_index(j), w.data() + u_index(j), p, pi_[j].data(), 1.0,
-                              hess_);
+      if (mode == HessianApproximation::kBfgs) hess_ = bfgs_[j];
+      else
+        integ_.evaluate_hessian(j, w.data() + x_index(j), w.data() + u_index(j), p, pi_[j].data(),
+                                1.0, hess_);
       // z = [x, u, p] -> QP order [x, p | u].
       const int nxu = nx_ + nu_;
       Eigen::MatrixXd Hb(nxt_ + nu_, nxt_ + nu_);
@@ -224,7 +251,25 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
                           std::chrono::steady_clock::time_point start) {
   Solution sol;
   const auto& opt = ocp_.solver;
-  const bool exact = opt.hessian == HessianApproximation::kExact;
+  const HessianApproximation mode = opt.hessian;
+  const bool exact = mode == HessianApproximation::kExact;
+  if (mode == HessianApproximation::kBfgs) {
+    // Start from the Gauss-Newton blocks (plus a small diagonal) in [x, u, p] order.
+    const int nz = nx_ + nu_ + np_;
+    const double T = ocp_.free_horizon_index() >= 0 ? ocp_.guess.free_parameters[ocp_.free_horizon_index()]
+                                                    : ocp_.horizon;
+    bfgs_.assign(J_, Eigen::MatrixXd::Identity(nz, nz) * 1e-8);
+    for (auto& B : bfgs_) {
+      if (ocp_.cost.state_weights.size() == nx_) B.diagonal().head(nx_) += 2.0 * (T / J_) * ocp_.cost.state_weights;
+      if (ocp_.cost.control_weights.size() == nu_) B.diagonal().segment(nx_, nu_) += 2.0 * (T / J_) * ocp_.cost.control_weights;
+    }
+    gl_old_.assign(J_, Eigen::VectorXd::Zero(nz));
+  }
+  if (mode == HessianApproximation::kLimitedMemory) {
+    sol.status = SolveStatus::kInvalidRequest;
+    sol.message = "the sqp method takes a gauss-newton, bfgs or exact Hessian";
+    return sol;
+  }
   if (exact && !integ_.supports_hessian()) {
     sol.status = SolveStatus::kInvalidRequest;
     sol.message = "the exact Hessian needs the rk4 integrator";
@@ -263,7 +308,7 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
   Eigen::VectorXd dw(n_), wt(n_);
   std::string note;
   for (; it < opt.max_iter; ++it) {
-    build_qp(w, exact);
+    build_qp(w, mode);
     if (!ipm_->solve(qp_, qps_, qp_opt) && qps_.x.empty()) {
       stop = SolveStatus::kSolverFailure;
       note = "the QP solver failed";
@@ -280,17 +325,21 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
     // Converged: feasible and the step is negligible relative to the iterate.
     double rel_step = 0.0;
     for (int i = 0; i < n_; ++i) rel_step = std::max(rel_step, std::abs(dw[i]) / (1.0 + std::abs(w[i])));
-    if (std::getenv("QTRAJ_SQP_DEBUG"))
-      std::fprintf(stderr, "sqp %d: f %.12e viol %.2e rel_step %.2e gdw %.2e qp_iter %d\n", it, f, viol,
-                   rel_step, grad_.dot(dw), qps_.iterations);
     // Converged: feasible, and the step changes neither the iterate nor (to first order) the
     // objective any more.
     const double gdw = std::abs(grad_.dot(dw));
     if (viol <= opt.constr_viol_tol &&
-        (rel_step <= 1e2 * opt.tol || gdw <= opt.tol * std::max(std::abs(f), 1e-300))) {
+        (rel_step <= 1e2 * opt.tol ||
+         (rel_step <= 1e-4 && gdw <= opt.tol * std::max(std::abs(f), 1e-300)))) {
       converged = true;
       break;
     }
+    Eigen::VectorXd wpi(nx_ + 1);
+    if (mode == HessianApproximation::kBfgs)
+      for (int j = 0; j < J_; ++j) {
+        wpi << qps_.pi[j].head(nx_), 1.0;
+        gl_old_[j].noalias() = jac_[j].transpose() * wpi;
+      }
     // Line search on the l1 merit function (skipped for real-time iterations).
     const double phi0 = merit(f, mu);
     const double D = grad_.dot(dw) - mu * (cont_l1_ + obs_l1_);
@@ -299,7 +348,11 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
     for (int ls = 0; ls < 16; ++ls) {
       wt = w + alpha * dw;
       const bool ok = evaluate(wt, alpha == 1.0, &ft, &vt);
-      if (ok && (opt.max_iter == 1 || merit(ft, mu) <= phi0 + 1e-4 * alpha * std::min(D, 0.0))) {
+      // Armijo on the merit function, or (a filter's second door) a clear gain in feasibility
+      // for a negligible loss in the objective, which rounding in the merit can otherwise refuse.
+      const bool armijo = merit(ft, mu) <= phi0 + 1e-4 * alpha * std::min(D, 0.0);
+      const bool feasibility = vt <= 0.5 * viol && ft <= f + 1e-6 * std::abs(f) + 1e-12;
+      if (ok && (opt.max_iter == 1 || armijo || feasibility)) {
         accepted = true;
         break;
       }
@@ -316,6 +369,18 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
     f = ft;
     viol = vt;
     if (alpha != 1.0) evaluate(w, true, &f, &viol);
+    if (mode == HessianApproximation::kBfgs) {
+      Eigen::VectorXd sj(nx_ + nu_ + np_), yj(nx_ + nu_ + np_);
+      for (int j = 0; j < J_; ++j) {
+        wpi << qps_.pi[j].head(nx_), 1.0;
+        yj.noalias() = jac_[j].transpose() * wpi;
+        yj -= gl_old_[j];
+        sj.head(nx_ + nu_) = alpha * dw.segment(x_index(j), nx_ + nu_);
+        if (np_ > 0) sj.tail(np_) = alpha * dw.segment(p_index(), np_);
+        bfgs_update(j, sj, yj);
+      }
+      bfgs_scaled_ = true;
+    }
     for (int j = 0; j < J_; ++j) pi_[j] = qps_.pi[j].head(nx_);
     for (int j = 0; j <= J_; ++j)
       for (int k = 0; k < nobs_; ++k) lam_obs_[j * nobs_ + k] = qps_.lam_g[j][k];
@@ -362,7 +427,8 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
   sol.constraint_violation = viol;  // bounds hold by construction (steps stay inside them)
   sol.lambda.resize(J_ * nx_);
   for (int j = 0; j < J_; ++j) sol.lambda.segment(j * nx_, nx_) = pi_[j];
-  sol.message = std::string("SQP (") + (exact ? "exact Hessian" : "Gauss-Newton") +
+  sol.message = std::string("SQP (") +
+                (exact ? "exact Hessian" : mode == HessianApproximation::kBfgs ? "block BFGS" : "Gauss-Newton") +
                 ", Riccati interior-point QP)" + (note.empty() ? "" : ": " + note);
   return sol;
 }

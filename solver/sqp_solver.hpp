@@ -5,8 +5,9 @@
 // QP at the iterate w, stage j (free parameters p carried as constant extra states):
 //   dx~_{j+1} = [dF/dx dF/dp; 0 I] dx~_j + [dF/du; 0] du_j + [F_j - x_{j+1}; 0]
 //   bounds of the NLP shifted by the iterate; obstacles linearised at the nodes.
-// Hessian: Gauss-Newton (the quadratic weights of the cost terms, at the nodes) or the exact
-// Hessian of the Lagrangian (RK4 only), made positive definite block by block.
+// Hessian: Gauss-Newton (the quadratic weights of the cost terms, at the nodes), damped BFGS on
+// each interval's block (ACADO's choice, as in the paper), or the exact Hessian of the
+// Lagrangian (RK4 only), made positive definite block by block.
 // Globalisation: backtracking on the l1 merit function f + mu (|c|_1 + |obstacle violation|_1).
 // Real-time iteration (MPC): max_iter = 1 from a shifted previous solution.
 #include <chrono>
@@ -28,7 +29,8 @@ class SqpSolver {
  private:
   bool evaluate(const Eigen::VectorXd& w, bool derivatives, double* f, double* violation);
   double merit(double f, double mu) const;
-  void build_qp(const Eigen::VectorXd& w, bool exact_hessian);
+  void build_qp(const Eigen::VectorXd& w, HessianApproximation mode);
+  void bfgs_update(int j, const Eigen::VectorXd& s, const Eigen::VectorXd& y);
   bool hessian_blocks(const Eigen::VectorXd& w);
 
   const OcpProblem& ocp_;
@@ -53,6 +55,9 @@ class SqpSolver {
   std::vector<Eigen::VectorXd> pi_;       // multipliers of the continuity constraints
   Eigen::VectorXd lam_obs_;
   Eigen::MatrixXd hess_;
+  std::vector<Eigen::MatrixXd> bfgs_;    // J blocks over [x_j, u_j, p], interval part only
+  std::vector<Eigen::VectorXd> gl_old_;  // interval gradients of the Lagrangian before a step
+  bool bfgs_scaled_ = false;
 };
 
 }  // namespace qtraj

@@ -871,10 +871,14 @@ class TaskParser {
       if (s.method == NlpMethod::kSqp) s.hessian = HessianApproximation::kGaussNewton;
     }
     if (const json* t = find(*v, "hessian")) {
-      const std::string h = choice(*t, "solver.hessian", {"limited-memory", "exact", "gauss-newton"});
+      const std::string h =
+          choice(*t, "solver.hessian", {"limited-memory", "exact", "gauss-newton", "bfgs"});
       s.hessian = h == "exact"          ? HessianApproximation::kExact
                   : h == "gauss-newton" ? HessianApproximation::kGaussNewton
+                  : h == "bfgs"         ? HessianApproximation::kBfgs
                                         : HessianApproximation::kLimitedMemory;
+      if (s.hessian == HessianApproximation::kBfgs && s.method != NlpMethod::kSqp)
+        fail("solver.hessian", "bfgs (block-wise) is an sqp Hessian: set solver.method to sqp");
       if (s.hessian == HessianApproximation::kExact && ocp().integrator.type != IntegratorType::kRk4)
         fail("solver.hessian", "an exact Hessian needs the rk4 integrator (cvodes gives first derivatives only)");
       if (s.hessian == HessianApproximation::kGaussNewton && s.method != NlpMethod::kSqp)
@@ -916,7 +920,7 @@ class TaskParser {
       if (const json* t = find(*v, "type"))
         type = choice(*t, "initial_guess.type", {"quasi_static", "trajectory"});
       if (type == "quasi_static")
-        check_keys(*v, "initial_guess", {"type", "interpolate", "overrides"});
+        check_keys(*v, "initial_guess", {"type", "interpolate", "goal", "overrides"});
       else
         check_keys(*v, "initial_guess", {"type", "path", "overrides"});
     }
@@ -946,13 +950,25 @@ class TaskParser {
         if (i >= 0) interp.push_back(i);
       }
     }
+    Eigen::VectorXd goal = goal_;
+    if (v && v->contains("goal")) {
+      const json& gl = (*v)["goal"];
+      require_object(gl, "initial_guess.goal");
+      for (auto it = gl.begin(); it != gl.end(); ++it) {
+        const std::string f = child("initial_guess.goal", it.key());
+        const int i = state_index(it.key(), f);
+        if (std::find(interp.begin(), interp.end(), i) == interp.end())
+          fail(f, "'" + it.key() + "' is not interpolated (add it to initial_guess.interpolate)");
+        goal[i] = number(it.value(), f);
+      }
+    }
     auto& g = ocp().guess;
     const Eigen::VectorXd base = hover_.size() == nx() ? hover_ : Eigen::VectorXd::Zero(nx());
     g.x = base.transpose().replicate(J() + 1, 1);
     g.u = Eigen::MatrixXd::Zero(J(), nu());
     for (int j = 0; j <= J(); ++j) {
       const double s = static_cast<double>(j) / J();
-      for (int i : interp) g.x(j, i) = start_[i] + s * (goal_[i] - start_[i]);
+      for (int i : interp) g.x(j, i) = start_[i] + s * (goal[i] - start_[i]);
     }
     // Controls that hold each interval's starting node static (hover thrusts, the arm's gravity
     // torques), not zero: a zero thrust is far from any solution.

@@ -72,3 +72,39 @@ INSTANTIATE_TEST_SUITE_P(Reference, Example,
                            n = n.substr(n.find('/') + 1);
                            return n.substr(0, n.find('.'));
                          });
+
+// qtraj's SQP (Gauss-Newton Hessian, Riccati interior-point QPs) reaches the same optimum as Ipopt
+// on the reference formulation, and its result passes the same independent check.
+class SqpReference : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(SqpReference, MatchesIpoptAndPassesTheCheck) {
+  const std::string path = std::string(QTRAJ_SOURCE_DIR) + "/examples/reference/" + GetParam();
+  Task task = load_task_file(path);
+  // Ipopt fully converged (exact Hessian; L-BFGS for v10obs, where Ipopt's exact-Hessian run
+  // takes 100+ iterations).
+  if (std::string(GetParam()) != "v10obs.json") task.problem.solver.hessian = HessianApproximation::kExact;
+  const Solution ref = solve(task.problem);
+  ASSERT_TRUE(is_success(ref.status)) << ref.message;
+  task.problem.solver.method = NlpMethod::kSqp;
+  task.problem.solver.hessian = HessianApproximation::kGaussNewton;
+  task.problem.solver.max_iter = 500;
+  const Solution s = solve(task.problem);
+  ASSERT_TRUE(is_success(s.status)) << to_string(s.status) << " " << s.message;
+  std::printf("[ sqp      ] %-12s iter %3d  %.4f s  obj %.10e   ipopt-exact: iter %3d  %.4f s  obj %.10e\n",
+              GetParam(), s.iterations, s.solve_time_s, s.objective, ref.iterations, ref.solve_time_s,
+              ref.objective);
+  EXPECT_NEAR(s.objective, ref.objective, 1e-6 * std::abs(ref.objective));
+  const CheckReport r = check_solution(task.problem, s);
+  ASSERT_TRUE(r.ok) << r.message;
+  EXPECT_LT(r.max_continuity_error, 1e-4);
+  EXPECT_LT(r.max_bound_violation, 1e-9);
+  EXPECT_LT(r.max_boundary_violation, 1e-9);
+  if (!task.problem.obstacles.empty()) EXPECT_GT(r.min_obstacle_margin, -1e-7);
+}
+
+INSTANTIATE_TEST_SUITE_P(Reference, SqpReference,
+                         ::testing::Values("h10.json", "h30.json", "v10obs.json", "topt6.json"),
+                         [](const auto& info) {
+                           std::string n = info.param;
+                           return n.substr(0, n.find('.'));
+                         });
