@@ -347,7 +347,9 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
     bool accepted = false;
     for (int ls = 0; ls < 16; ++ls) {
       wt = w + alpha * dw;
-      const bool ok = evaluate(wt, alpha == 1.0, &ft, &vt);
+      // The last iteration (a real-time iteration in MPC) needs no derivatives at its end point.
+      const bool last = it + 1 >= opt.max_iter;
+      const bool ok = evaluate(wt, alpha == 1.0 && !last, &ft, &vt);
       // Armijo on the merit function, or (a filter's second door) a clear gain in feasibility
       // for a negligible loss in the objective, which rounding in the merit can otherwise refuse.
       const bool armijo = merit(ft, mu) <= phi0 + 1e-4 * alpha * std::min(D, 0.0);
@@ -368,8 +370,9 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
     w = wt;
     f = ft;
     viol = vt;
-    if (alpha != 1.0) evaluate(w, true, &f, &viol);
-    if (mode == HessianApproximation::kBfgs) {
+    const bool last_iteration = it + 1 >= opt.max_iter;
+    if (alpha != 1.0 && !last_iteration) evaluate(w, true, &f, &viol);
+    if (mode == HessianApproximation::kBfgs && !last_iteration) {
       Eigen::VectorXd sj(nx_ + nu_ + np_), yj(nx_ + nu_ + np_);
       for (int j = 0; j < J_; ++j) {
         wpi << qps_.pi[j].head(nx_), 1.0;
