@@ -104,6 +104,141 @@ double relative_error(const Eigen::VectorXd& a, const Eigen::VectorXd& ref) {
 }
 
 // ---------------------------------------------------------------------------------------------
+// The compiled-in vector kernels give the library's results (all operations CVODES and ARKODE use).
+constexpr int kOpsTestLength = 23;
+
+void check_optimized_ops(bool (*install)(N_Vector)) {
+  sun::Context ctx;
+  ASSERT_TRUE(ctx.ok());
+  const int n = kOpsTestLength, nv = 3;
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> uni(-2.0, 2.0);
+  // lib[k] use the library's kernels, opt[k] the optimised ones; same contents.
+  std::vector<sun::Vector> lib, opt;
+  sun::Vector proto = sun::make_serial_vector(n, ctx);
+  ASSERT_TRUE(proto);
+  sun::Vector fast_proto = sun::make_serial_vector(n, ctx);
+  ASSERT_TRUE(install(fast_proto.get()));
+  N_VEnableFusedOps_Serial(proto.get(), SUNTRUE);
+  for (int k = 0; k < 3 * nv + 3; ++k) {
+    lib.emplace_back(N_VClone(proto.get()));
+    opt.emplace_back(N_VClone(fast_proto.get()));
+    for (int i = 0; i < n; ++i) {
+      const double v = (i % 5 == 0) ? 0.5 * (k + 1) : uni(rng);  // some entries hit compare's threshold
+      sun::data(lib[k])[i] = sun::data(opt[k])[i] = v;
+    }
+  }
+  auto same = [&](int k) {
+    for (int i = 0; i < n; ++i)
+      if (std::abs(sun::data(lib[k])[i] - sun::data(opt[k])[i]) > 1e-14 * (1.0 + std::abs(sun::data(lib[k])[i])))
+        return false;
+    return true;
+  };
+  auto both = [&](auto op) { op(lib); op(opt); };
+  auto V = [](std::vector<sun::Vector>& v, int k) { return v[k].get(); };
+  both([&](auto& v) { N_VLinearSum(0.7, V(v, 0), -1.3, V(v, 1), V(v, 2)); });
+  EXPECT_TRUE(same(2));
+  both([&](auto& v) { N_VLinearSum(1.0, V(v, 2), 2.0, V(v, 1), V(v, 2)); });  // z aliases x
+  EXPECT_TRUE(same(2));
+  both([&](auto& v) { N_VProd(V(v, 0), V(v, 1), V(v, 3)); });
+  EXPECT_TRUE(same(3));
+  both([&](auto& v) { N_VDiv(V(v, 0), V(v, 1), V(v, 3)); });
+  EXPECT_TRUE(same(3));
+  both([&](auto& v) { N_VScale(-2.5, V(v, 3), V(v, 3)); });
+  EXPECT_TRUE(same(3));
+  both([&](auto& v) { N_VAbs(V(v, 0), V(v, 4)); });
+  EXPECT_TRUE(same(4));
+  both([&](auto& v) { N_VInv(V(v, 4), V(v, 5)); });
+  EXPECT_TRUE(same(5));
+  both([&](auto& v) { N_VAddConst(V(v, 1), 0.25, V(v, 5)); });
+  EXPECT_TRUE(same(5));
+  both([&](auto& v) { N_VCompare(1.0, V(v, 1), V(v, 6)); });  // v[1] has entries equal to 1
+  EXPECT_TRUE(same(6));
+  EXPECT_NEAR(N_VDotProd(V(lib, 0), V(lib, 1)), N_VDotProd(V(opt, 0), V(opt, 1)), 1e-13);
+  EXPECT_EQ(N_VMaxNorm(V(lib, 1)), N_VMaxNorm(V(opt, 1)));
+  EXPECT_NEAR(N_VWrmsNorm(V(lib, 0), V(lib, 4)), N_VWrmsNorm(V(opt, 0), V(opt, 4)), 1e-13);
+  EXPECT_NEAR(N_VWSqrSumLocal(V(lib, 0), V(lib, 4)), N_VWSqrSumLocal(V(opt, 0), V(opt, 4)), 1e-12);
+  double c[nv] = {0.3, -1.1, 2.0};
+  auto arr = [&](std::vector<sun::Vector>& v, int first, N_Vector* out) {
+    for (int k = 0; k < nv; ++k) out[k] = v[first + k].get();
+  };
+  both([&](auto& v) {
+    N_Vector X[nv];
+    arr(v, 0, X);
+    N_VLinearCombination(nv, c, X, X[0]);  // z aliases X[0], as CVODES does
+  });
+  EXPECT_TRUE(same(0));
+  both([&](auto& v) {
+    N_Vector Y[nv], Z[nv];
+    arr(v, 3, Y);
+    arr(v, 6, Z);
+    N_VScaleAddMulti(nv, c, V(v, 1), Y, Z);
+  });
+  for (int k = 6; k < 9; ++k) EXPECT_TRUE(same(k)) << k;
+  {
+    double dl[nv], dop[nv];
+    N_Vector Yl[nv], Yo[nv];
+    arr(lib, 3, Yl);
+    arr(opt, 3, Yo);
+    N_VDotProdMulti(nv, V(lib, 2), Yl, dl);
+    N_VDotProdMulti(nv, V(opt, 2), Yo, dop);
+    for (int k = 0; k < nv; ++k) EXPECT_NEAR(dl[k], dop[k], 1e-12);
+  }
+  both([&](auto& v) {
+    N_Vector X[nv], Y[nv], Z[nv];
+    arr(v, 0, X);
+    arr(v, 3, Y);
+    arr(v, 6, Z);
+    N_VLinearSumVectorArray(nv, 0.5, X, -2.0, Y, Z);
+    N_VScaleVectorArray(nv, c, Z, Y);
+  });
+  for (int k = 3; k < 9; ++k) EXPECT_TRUE(same(k)) << k;
+  {
+    double nl[nv], no[nv];
+    N_Vector Xl[nv], Wl[nv], Xo[nv], Wo[nv];
+    arr(lib, 0, Xl);
+    arr(lib, 3, Wl);
+    arr(opt, 0, Xo);
+    arr(opt, 3, Wo);
+    N_VWrmsNormVectorArray(nv, Xl, Wl, nl);
+    N_VWrmsNormVectorArray(nv, Xo, Wo, no);
+    for (int k = 0; k < nv; ++k) EXPECT_NEAR(nl[k], no[k], 1e-12);
+  }
+  both([&](auto& v) {
+    // Z[j][i] = a[j] X[i] + Y[j][i] with nvec = 2, nsum = 3; then the linear combination of
+    // vector arrays Z[i] = sum_j c[j] X[j][i] (Y[j][i] as X).
+    N_Vector X[2] = {V(v, 0), V(v, 1)};
+    N_Vector Y0[2] = {V(v, 2), V(v, 3)}, Y1[2] = {V(v, 4), V(v, 5)}, Y2[2] = {V(v, 6), V(v, 7)};
+    N_Vector Z0[2] = {V(v, 8), V(v, 9)}, Z1[2] = {V(v, 10), V(v, 11)}, Z2[2] = {V(v, 2), V(v, 3)};
+    N_Vector* Y[3] = {Y0, Y1, Y2};
+    N_Vector* Z[3] = {Z0, Z1, Z2};
+    N_VScaleAddMultiVectorArray(2, 3, c, X, Y, Z);
+    N_Vector out[2] = {V(v, 4), V(v, 5)};
+    N_VLinearCombinationVectorArray(2, 3, c, Z, out);
+  });
+  for (int k = 0; k < 3 * nv + 3; ++k) EXPECT_TRUE(same(k)) << k;
+  both([&](auto& v) {
+    N_Vector Y[2] = {V(v, 4), V(v, 5)};
+    N_VConstVectorArray(2, 0.125, Y);
+  });
+  EXPECT_TRUE(same(4));
+  EXPECT_TRUE(same(5));
+  both([&](auto& v) { N_VConst(-3.0, V(v, 0)); });
+  EXPECT_TRUE(same(0));
+}
+
+TEST(SundialsSupport, OptimizedSerialOpsMatchLibrary) {
+  check_optimized_ops([](N_Vector v) { return sun::use_optimized_serial_ops(v); });
+}
+
+TEST(SundialsSupport, FixedLengthSerialOpsMatchLibrary) {
+  check_optimized_ops([](N_Vector v) { return sun::use_optimized_serial_ops<kOpsTestLength>(v); });
+  sun::Context ctx;
+  sun::Vector wrong = sun::make_serial_vector(kOpsTestLength + 1, ctx);
+  EXPECT_FALSE(sun::use_optimized_serial_ops<kOpsTestLength>(wrong.get()));
+}
+
+// ---------------------------------------------------------------------------------------------
 // (a) ReferenceSimulator against a closed form.
 // Level attitude, equal rotor accelerations a, a yaw rate and an external force: the attitude
 // stays level (no torque, no gyroscopic coupling for w = (0, 0, wz)), yaw grows linearly and
