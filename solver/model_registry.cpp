@@ -108,7 +108,11 @@ std::unique_ptr<ShootingIntegrator> integrator_for(const Model& model, const Ocp
     }
     case IntegratorType::kCvodes:
 #ifdef QTRAJ_HAVE_CVODES
-      return std::make_unique<CvodesIntegrator<Model>>(model, setup);
+    {
+      auto integ = std::make_unique<CvodesIntegrator<Model>>(model, setup);
+      if (!integ->ok()) throw std::invalid_argument("CVODES integrator: " + integ->message());
+      return integ;
+    }
 #else
       throw std::invalid_argument("the CVODES integrator is not built");
 #endif

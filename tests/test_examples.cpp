@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cstdio>
+#include <functional>
 #include <string>
 
 #include "solver/solve.hpp"
@@ -20,9 +21,11 @@ struct Case {
   const char* file;
 };
 
-void solve_and_check(const std::string& rel) {
+void solve_and_check(const std::string& rel,
+                     const std::function<void(OcpProblem&)>& modify = nullptr) {
   const std::string path = std::string(QTRAJ_SOURCE_DIR) + "/examples/" + rel;
   Task task = load_task_file(path);
+  if (modify) modify(task.problem);
   const Solution s = solve(task.problem);
   ASSERT_TRUE(is_success(s.status)) << rel << ": " << to_string(s.status) << " " << s.message;
   const CheckReport r = check_solution(task.problem, s);
@@ -50,6 +53,61 @@ void solve_and_check(const std::string& rel) {
 class Example : public ::testing::TestWithParam<const char*> {};
 
 TEST_P(Example, SolvesAndPassesTheIndependentCheck) { solve_and_check(GetParam()); }
+
+// The paper's tasks on the adaptive path (CVODES with sensitivities, Ipopt L-BFGS) as the paper
+// solved them (RK45, BFGS): the re-integration check is then below 1e-6.
+class PaperAdaptive : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(PaperAdaptive, SolvesWithCvodesAndPassesTheTightCheck) {
+  solve_and_check(GetParam(), [](OcpProblem& p) {
+    p.integrator.type = IntegratorType::kCvodes;
+    p.integrator.rtol = p.integrator.atol = 1e-9;
+    p.solver.method = NlpMethod::kIpopt;
+    p.solver.hessian = HessianApproximation::kLimitedMemory;
+    p.solver.max_iter = 3000;
+    if (!p.obstacles.empty()) p.relaxation.enabled = true;
+  });
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Paper, PaperAdaptive,
+    ::testing::Values("paper/quadrotor_horizontal_10m.json", "paper/quadrotor_horizontal_30m.json",
+                      "paper/quadrotor_vertical_10m_obstacles.json",
+                      "paper/pendulum_stabilization.json",
+                      "paper/pendulum_inverted_horizontal_10m.json",
+                      "paper/pendulum_swing_up.json", "paper/quadrotor_time_optimal_6m.json"),
+    [](const auto& info) {
+      std::string n = info.param;
+      n = n.substr(n.find('/') + 1);
+      return n.substr(0, n.find('.'));
+    });
+
+// The paper's l1 relaxation: the quasi-static guess goes through both obstacles; relaxed rounds
+// with a growing penalty, then an exact round, end with every node outside them.
+TEST(ObstacleRelaxation, GuessThroughObstaclesEndsOutside) {
+  Task task = load_task_file(std::string(QTRAJ_SOURCE_DIR) + "/examples/paper/quadrotor_vertical_10m_obstacles.json");
+  OcpProblem& p = task.problem;
+  int inside = 0;
+  for (int j = 0; j <= p.intervals; ++j)
+    for (const auto& o : p.obstacles) {
+      const Eigen::Vector3d d = p.guess.x.row(j).head<3>().transpose() - o.center;
+      inside += d.dot(o.A * d) < 1.0;
+    }
+  ASSERT_GT(inside, 0) << "the guess must go through the obstacles for this test to mean anything";
+  p.solver.method = NlpMethod::kIpopt;
+  p.solver.hessian = HessianApproximation::kLimitedMemory;
+  p.solver.max_iter = 3000;
+  p.relaxation.enabled = true;
+  p.relaxation.max_rounds = 3;
+  const Solution s = solve(p);
+  ASSERT_TRUE(is_success(s.status)) << s.message;
+  EXPECT_NE(s.message.find("relaxed round"), std::string::npos) << s.message;
+  EXPECT_EQ(s.max_obstacle_slack, 0.0);  // the final round fixes the slacks at zero
+  const CheckReport r = check_solution(p, s);
+  ASSERT_TRUE(r.ok);
+  EXPECT_GT(r.min_obstacle_margin, -1e-7);
+  EXPECT_LT(r.max_continuity_error, 1e-4);
+}
 
 INSTANTIATE_TEST_SUITE_P(
     Paper, Example,
@@ -82,7 +140,11 @@ TEST_P(SqpReference, MatchesIpoptAndPassesTheCheck) {
   Task task = load_task_file(path);
   // Ipopt fully converged (exact Hessian; L-BFGS for v10obs, where Ipopt's exact-Hessian run
   // takes 100+ iterations).
-  if (std::string(GetParam()) != "v10obs.json") task.problem.solver.hessian = HessianApproximation::kExact;
+  task.problem.solver.method = NlpMethod::kIpopt;
+  task.problem.solver.max_iter = 3000;
+  task.problem.solver.hessian = std::string(GetParam()) != "v10obs.json"
+                                    ? HessianApproximation::kExact
+                                    : HessianApproximation::kLimitedMemory;
   const Solution ref = solve(task.problem);
   ASSERT_TRUE(is_success(ref.status)) << ref.message;
   task.problem.solver.method = NlpMethod::kSqp;
