@@ -5,8 +5,8 @@
 //   bench_tasks [--reps N] [--only SUBSTRING] [--method ipopt|...]
 //
 // Groups:
-//   paper      examples/paper/*.json as written (adaptive CVODES, L-BFGS), vs the paper (ACADO).
-//   reference  examples/reference/*.json (RK4 x4), L-BFGS and exact Hessian, vs CasADi RK4.
+//   paper      examples/paper/*.json as written (RK4, qtraj's SQP or Ipopt), vs the paper (ACADO).
+//   reference  examples/reference/*.json (RK4 x4) with each method, vs CasADi with RK4.
 //   reference-cvodes  the same tasks with the CVODES integrator (rtol = atol = 1e-8), vs CasADi
 //              with CVODES.
 // Methods: ipopt-lbfgs (the task files' setting), ipopt-exact, sqp-gn (qtraj's SQP, Gauss-Newton
@@ -62,16 +62,17 @@ int main(int argc, char** argv) {
       {"paper", "paper/pendulum_inverted_horizontal_10m.json", "inverted pendulum 10 m", 0.76, 4, "paper", ""},
       {"paper", "paper/pendulum_swing_up.json", "pendulum swing-up", 1.99, 7, "paper", ""},
       {"paper", "paper/quadrotor_time_optimal_6m.json", "time-optimal 6 m", 57.0, 373, "paper", ""},
-      {"reference", "reference/h10.json", "h10", 0.032, 9, "CasADi", ""},
+      {"paper", "paper/quadrotor_flip.json", "flip (time-optimal climb)", 0.0, -1, "-", ""},
+      {"reference", "reference/h10.json", "h10", 0.032, 9, "CasADi", "ipopt"},
       {"reference", "reference/h10.json", "h10", 0.032, 9, "CasADi", "exact"},
       {"reference", "reference/h10.json", "h10", 0.032, 9, "CasADi", "sqp"},
-      {"reference", "reference/h30.json", "h30", 0.051, 14, "CasADi", ""},
+      {"reference", "reference/h30.json", "h30", 0.051, 14, "CasADi", "ipopt"},
       {"reference", "reference/h30.json", "h30", 0.051, 14, "CasADi", "exact"},
       {"reference", "reference/h30.json", "h30", 0.051, 14, "CasADi", "sqp"},
       {"reference", "reference/h30.json", "h30", 0.051, 14, "CasADi", "sqp-bfgs"},
-      {"reference", "reference/v10obs.json", "v10obs", 0.113, 25, "CasADi(L-BFGS)", ""},
+      {"reference", "reference/v10obs.json", "v10obs", 0.113, 25, "CasADi(L-BFGS)", "ipopt"},
       {"reference", "reference/v10obs.json", "v10obs", 0.113, 25, "CasADi(L-BFGS)", "sqp"},
-      {"reference", "reference/topt6.json", "topt6", 0.073, 24, "CasADi", ""},
+      {"reference", "reference/topt6.json", "topt6", 0.073, 24, "CasADi", "ipopt"},
       {"reference", "reference/topt6.json", "topt6", 0.073, 24, "CasADi", "exact"},
       {"reference", "reference/topt6.json", "topt6", 0.073, 24, "CasADi", "sqp"},
       {"reference-cvodes", "reference/h10.json", "h10", 0.95, -1, "CasADi CVODES", "cvodes"},
@@ -97,7 +98,12 @@ int main(int argc, char** argv) {
       std::printf("%-17s %-26s cannot load: %s\n", e.group.c_str(), e.label.c_str(), ex.what());
       continue;
     }
-    if (e.variant == "exact") task.problem.solver.hessian = HessianApproximation::kExact;
+    if (e.variant == "ipopt" || e.variant == "exact" || e.variant == "cvodes") {
+      task.problem.solver.method = NlpMethod::kIpopt;
+      task.problem.solver.max_iter = 3000;
+      task.problem.solver.hessian = e.variant == "exact" ? HessianApproximation::kExact
+                                                         : HessianApproximation::kLimitedMemory;
+    }
     if (e.variant.find("sqp") != std::string::npos) {
       task.problem.solver.method = NlpMethod::kSqp;
       task.problem.solver.hessian = e.variant == "sqp-bfgs" ? HessianApproximation::kBfgs
@@ -129,7 +135,7 @@ int main(int argc, char** argv) {
                 s.iterations, s.objective, check.ok ? check.max_continuity_error : -1.0,
                 e.published.c_str(), e.published_s,
                 e.published_iter < 0 ? "-" : std::to_string(e.published_iter).c_str(),
-                e.published_s / t, is_success(s.status) ? "" : to_string(s.status));
+                e.published_s > 0 ? e.published_s / t : 0.0, is_success(s.status) ? "" : to_string(s.status));
     if (task.problem.free_horizon_index() >= 0)
       std::printf("%-17s %-26s T* = %.6f s\n", "", "", s.horizon);
     std::fflush(stdout);

@@ -362,7 +362,9 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
     }
     if (!accepted) {
       // No decrease left to find: feasible points stop as ACCEPTABLE, others fail.
-      stop = viol <= opt.constr_viol_tol ? SolveStatus::kAcceptable : SolveStatus::kSolverFailure;
+      // (An inexact Jacobian, e.g. CVODES sensitivities at the integrator's tolerance, ends here.)
+      stop = viol <= std::max(opt.constr_viol_tol, opt.acceptable_tol) ? SolveStatus::kAcceptable
+                                                                         : SolveStatus::kSolverFailure;
       note = "the line search found no decrease";
       evaluate(w, true, &f, &viol);
       break;
