@@ -22,6 +22,8 @@ class Rk4Integrator final : public ShootingIntegrator {
   using Der = std::conditional_t<(NZ > 0), Eigen::Matrix<double, (NZ > 0 ? NZ : 1), 1>, AdVector>;
   using Ad = Eigen::AutoDiffScalar<Der>;
   using Ad2 = Dual<Ad>;
+  // Storage for the free parameters' seeds: exactly their number with fixed-size AD.
+  static constexpr int kSeedParams = NZ > 0 ? (NZ - kNx - kNu > 0 ? NZ - kNx - kNu : 1) : kMaxParams;
 
   Rk4Integrator(const Model& model, const IntervalSetup& setup)
       : model_(model), setup_(setup), np_(static_cast<int>(setup.free_model_index.size())) {
@@ -29,6 +31,9 @@ class Rk4Integrator final : public ShootingIntegrator {
       throw std::invalid_argument("Rk4Integrator: NZ does not match nx + nu + np");
   }
 
+  // The number of free parameters; a compile-time constant with fixed-size AD, so that the
+  // compiler sees the seeding loops' bounds.
+  int num_free() const { return NZ > 0 ? NZ - kNx - kNu : np_; }
   int nx() const override { return kNx; }
   int nu() const override { return kNu; }
   int np() const override { return np_; }
@@ -45,13 +50,14 @@ class Rk4Integrator final : public ShootingIntegrator {
 
   bool evaluate_jacobian(int j, const double* x, const double* u, const double* pf, double* x_next,
                          double* cost, Eigen::Ref<Eigen::MatrixXd> jac) override {
-    const int nz = kNx + kNu + np_;
+    const int nz = NZ > 0 ? NZ : kNx + kNu + np_;
     std::array<Ad, kNx> xa;
     std::array<Ad, kNu> ua;
-    std::array<Ad, kMaxParams> pa;
+    std::array<Ad, kSeedParams> pa;
+    pa.fill(Ad(0.0));
     for (int i = 0; i < kNx; ++i) xa[i] = Ad(x[i], nz, i);
     for (int i = 0; i < kNu; ++i) ua[i] = Ad(u[i], nz, kNx + i);
-    for (int i = 0; i < np_; ++i) pa[i] = Ad(pf[i], nz, kNx + kNu + i);
+    for (int i = 0; i < num_free(); ++i) pa[i] = Ad(pf[i], nz, kNx + kNu + i);
     std::array<Ad, kNx> xn;
     Ad c;
     propagate<Ad>(j, xa.data(), ua.data(), pa.data(), xn.data(), c);
@@ -67,10 +73,11 @@ class Rk4Integrator final : public ShootingIntegrator {
   // Forward over forward: one pass per direction e_k gives row k of every output's Hessian.
   bool evaluate_hessian(int j, const double* x, const double* u, const double* pf,
                         const double* lambda, double sigma, Eigen::Ref<Eigen::MatrixXd> H) override {
-    const int nz = kNx + kNu + np_;
+    const int nz = NZ > 0 ? NZ : kNx + kNu + np_;
     std::array<Ad2, kNx> xa;
     std::array<Ad2, kNu> ua;
-    std::array<Ad2, kMaxParams> pa;
+    std::array<Ad2, kSeedParams> pa;
+    pa.fill(Ad2(0.0));
     std::array<Ad2, kNx> xn;
     for (int k = 0; k < nz; ++k) {
       auto seed = [&](double v, int idx) {
@@ -78,7 +85,7 @@ class Rk4Integrator final : public ShootingIntegrator {
       };
       for (int i = 0; i < kNx; ++i) xa[i] = seed(x[i], i);
       for (int i = 0; i < kNu; ++i) ua[i] = seed(u[i], kNx + i);
-      for (int i = 0; i < np_; ++i) pa[i] = seed(pf[i], kNx + kNu + i);
+      for (int i = 0; i < num_free(); ++i) pa[i] = seed(pf[i], kNx + kNu + i);
       Ad2 c;
       propagate<Ad2>(j, xa.data(), ua.data(), pa.data(), xn.data(), c);
       Der row = Der::Zero(nz);
