@@ -185,22 +185,7 @@ bool ShootingNlp::update_jacobians(const Number* w) {
 
 bool ShootingNlp::eval_f(Index, const Number* w, bool, Number& obj) {
   if (!update_values(w)) return false;
-  const auto& c = ocp_.cost;
-  double f = l_.sum();
-  if (c.control_sum_weights.size() == nu_) {
-    for (int j = 0; j < J_; ++j)
-      for (int i = 0; i < nu_; ++i) {
-        const double u = w[u_index(j) + i];
-        f += c.control_sum_weights[i] * u * u;
-      }
-  }
-  if (c.terminal_weights.size() == nx_) {
-    for (int i = 0; i < nx_; ++i) {
-      const double e = w[x_index(J_) + i] - c.terminal_reference[i];
-      f += c.terminal_weights[i] * e * e;
-    }
-  }
-  if (c.time_weight != 0.0) f += c.time_weight * horizon(w);
+  double f = l_.sum() + node_objective(ocp_, layout(), w, nullptr);
   if (relax_)
     for (int s = 0; s < nslack_; ++s) f += penalty_ * w[p_index() + np_ + s];
   obj = f;
@@ -210,20 +195,12 @@ bool ShootingNlp::eval_f(Index, const Number* w, bool, Number& obj) {
 bool ShootingNlp::eval_grad_f(Index n, const Number* w, bool, Number* grad) {
   if (!update_jacobians(w)) return false;
   std::fill(grad, grad + n, 0.0);
-  const auto& c = ocp_.cost;
   for (int j = 0; j < J_; ++j) {
     const auto row = jac_[j].row(nx_);
     for (int i = 0; i < nx_ + nu_; ++i) grad[x_index(j) + i] += row[i];
     for (int k = 0; k < np_; ++k) grad[p_index() + k] += row[nx_ + nu_ + k];
-    if (c.control_sum_weights.size() == nu_)
-      for (int i = 0; i < nu_; ++i)
-        grad[u_index(j) + i] += 2.0 * c.control_sum_weights[i] * w[u_index(j) + i];
   }
-  if (c.terminal_weights.size() == nx_)
-    for (int i = 0; i < nx_; ++i)
-      grad[x_index(J_) + i] +=
-          2.0 * c.terminal_weights[i] * (w[x_index(J_) + i] - c.terminal_reference[i]);
-  if (c.time_weight != 0.0 && horizon_index_ >= 0) grad[p_index() + horizon_index_] += c.time_weight;
+  node_objective(ocp_, layout(), w, grad);
   if (relax_)
     for (int s = 0; s < nslack_; ++s) grad[p_index() + np_ + s] += penalty_;
   return true;

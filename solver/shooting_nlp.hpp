@@ -17,6 +17,7 @@
 
 #include <IpTNLP.hpp>
 
+#include "solver/objective_terms.hpp"
 #include "solver/ocp_problem.hpp"
 #include "solver/shooting_integrator.hpp"
 #include "solver/solve.hpp"
@@ -40,6 +41,7 @@ class ShootingNlp final : public Ipopt::TNLP {
   int u_index(int j) const { return j * (nx_ + nu_) + nx_; }
   int p_index() const { return (J_ + 1) * nx_ + J_ * nu_; }
   int s_index(int j, int k) const { return p_index() + np_ + j * nobs_ + k; }
+  ShootingLayout layout() const { return {nx_, nu_, np_, J_}; }
   int num_variables() const { return n_; }
   int num_constraints() const { return m_; }
 

@@ -67,7 +67,6 @@ void SqpSolver::bfgs_update(int j, const Eigen::VectorXd& s, const Eigen::Vector
 
 bool SqpSolver::evaluate(const Eigen::VectorXd& w, bool derivatives, double* f, double* violation) {
   const double* p = w.data() + p_index();
-  const auto& c = ocp_.cost;
   double obj = 0.0;
   for (int j = 0; j < J_; ++j) {
     const bool ok =
@@ -79,33 +78,15 @@ bool SqpSolver::evaluate(const Eigen::VectorXd& w, bool derivatives, double* f, 
     if (!ok) return false;
     obj += l_[j];
   }
-  if (derivatives) grad_.setZero();
-  for (int j = 0; j < J_; ++j) {
-    if (derivatives) {
+  if (derivatives) {
+    grad_.setZero();
+    for (int j = 0; j < J_; ++j) {
       const auto row = jac_[j].row(nx_);
       grad_.segment(x_index(j), nx_ + nu_) += row.head(nx_ + nu_).transpose();
       if (np_ > 0) grad_.segment(p_index(), np_) += row.tail(np_).transpose();
     }
-    if (c.control_sum_weights.size() == nu_) {
-      for (int i = 0; i < nu_; ++i) {
-        const double u = w[u_index(j) + i];
-        obj += c.control_sum_weights[i] * u * u;
-        if (derivatives) grad_[u_index(j) + i] += 2.0 * c.control_sum_weights[i] * u;
-      }
-    }
   }
-  if (c.terminal_weights.size() == nx_) {
-    for (int i = 0; i < nx_; ++i) {
-      const double e = w[x_index(J_) + i] - c.terminal_reference[i];
-      obj += c.terminal_weights[i] * e * e;
-      if (derivatives) grad_[x_index(J_) + i] += 2.0 * c.terminal_weights[i] * e;
-    }
-  }
-  const int th = ocp_.free_horizon_index();
-  if (c.time_weight != 0.0 && th >= 0) {
-    obj += c.time_weight * w[p_index() + th];
-    if (derivatives) grad_[p_index() + th] += c.time_weight;
-  }
+  obj += node_objective(ocp_, {nx_, nu_, np_, J_}, w.data(), derivatives ? grad_.data() : nullptr);
   double viol = 0.0;
   cont_l1_ = 0.0;
   for (int j = 0; j < J_; ++j) {

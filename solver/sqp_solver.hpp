@@ -13,6 +13,7 @@
 #include <chrono>
 #include <memory>
 
+#include "solver/objective_terms.hpp"
 #include "solver/ocp_problem.hpp"
 #include "solver/riccati_qp.hpp"
 #include "solver/shooting_integrator.hpp"
