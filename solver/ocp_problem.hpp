@@ -89,6 +89,9 @@ struct CostTerms {
   Eigen::VectorXd state_weights;      // nx, zeros when unused
   Eigen::VectorXd state_reference;    // nx
   Eigen::VectorXd control_weights;    // nu, integrated (scaled by the interval length)
+  // Reference of the integrated control cost: sum_k c_k (u_k - r_k)^2 (e.g. the hover thrusts of
+  // the aerial manipulator). Empty means zero; not used by control_sum_weights.
+  Eigen::VectorXd control_reference;  // nu or empty
   // Discrete control cost sum_j sum_k c_k u_jk^2 (not scaled by the interval length).
   Eigen::VectorXd control_sum_weights;  // nu
   // Terminal cost sum_i w_i (x_J,i - r_i)^2.

@@ -130,9 +130,11 @@ S running_cost(const Model& model, const IntervalSetup& s, const S* x, const S* 
     const S e = x[i] - c.state_reference[i];
     L += c.state_weights[i] * e * e;
   }
+  const bool control_ref = c.control_reference.size() == c.control_weights.size();
   for (int k = 0; k < static_cast<int>(c.control_weights.size()); ++k) {
     if (c.control_weights[k] == 0.0) continue;
-    L += c.control_weights[k] * u[k] * u[k];
+    const S e = control_ref ? S(u[k] - c.control_reference[k]) : u[k];
+    L += c.control_weights[k] * e * e;
   }
   if constexpr (Model::kHasPointKinematics) {
     using std::exp;

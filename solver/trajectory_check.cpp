@@ -9,7 +9,13 @@ namespace qtraj {
 
 CheckReport check_solution(const OcpProblem& ocp, const Solution& s, double rtol, double atol) {
   CheckReport r;
-  const ModelInfo* model = find_model(ocp.model);
+  std::shared_ptr<const ModelInfo> model;
+  try {
+    model = model_for(ocp);  // the task's own URDF and mount, when it names them
+  } catch (const std::exception& e) {
+    r.message = e.what();
+    return r;
+  }
   if (model == nullptr) {
     r.message = "unknown model " + ocp.model;
     return r;

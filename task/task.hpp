@@ -2,6 +2,7 @@
 // The task: a validated description of one trajectory-optimization request, and the one place
 // that knows the task file format (docs/task-format.md). A Task comes out of a JSON task file
 // here, or out of an IDL request on the server side; both carry the same OcpProblem.
+#include <memory>
 #include <stdexcept>
 #include <string>
 
@@ -25,7 +26,9 @@ struct Task {
   std::string name;             // "name" of the task, or the file's stem
   std::string path;             // task file, empty when the task did not come from a file
   std::string base_dir;         // relative paths inside the task (initial_guess.path) start here
-  const ModelInfo* model = nullptr;  // from the registry; never null in a parsed Task
+  const ModelInfo* model = nullptr;  // never null in a parsed Task; points into model_instance
+  // Keeps `model` alive: the registry's entry, or the variant model_options select (model_for()).
+  std::shared_ptr<const ModelInfo> model_instance;
   OcpProblem problem;
   nlohmann::json json;          // the task as given
 };

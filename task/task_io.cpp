@@ -247,6 +247,31 @@ class TaskParser {
     return w;
   }
 
+  // "static" | [nu] | {control: number}: a control reference, zero where not given. "static":
+  // the controls that hold the initial state static (ModelInfo::static_control, e.g. hover thrusts).
+  Eigen::VectorXd control_reference(const json& v, const std::string& field) const {
+    Eigen::VectorXd r = Eigen::VectorXd::Zero(nu());
+    if (v.is_string()) {
+      choice(v, field, {"static"});
+      if (model().static_control) model().static_control(start_.data(), task_.problem.model_parameters.data(), r.data());
+      else if (model().hover_control) model().hover_control(task_.problem.model_parameters.data(), r.data());
+      if (!r.allFinite()) fail(field, "the static controls of the initial state are not finite");
+    } else if (v.is_array()) {
+      if (static_cast<int>(v.size()) != nu())
+        fail(field, "expected " + std::to_string(nu()) + " values (one per control of model " +
+                        model().name + "), got " + std::to_string(v.size()));
+      for (int i = 0; i < nu(); ++i) r[i] = number(v[i], item(field, i));
+    } else if (v.is_object()) {
+      for (auto it = v.begin(); it != v.end(); ++it) {
+        const std::string f = child(field, it.key());
+        r[control_index(it.key(), f)] = number(it.value(), f);
+      }
+    } else {
+      fail(field, "expected \"static\", an array or an object of control values, got " + describe(v));
+    }
+    return r;
+  }
+
   // [nx] | {state: number}: a state reference, zero where not given.
   Eigen::VectorXd reference(const json& v, const std::string& field) const {
     Eigen::VectorXd r = Eigen::VectorXd::Zero(nx());
@@ -625,12 +650,17 @@ class TaskParser {
     check_keys(*v, "cost", {"control", "state", "terminal", "time", "time_windows", "point_tracking"});
     if (const json* u = find(*v, "control")) {
       require_object(*u, "cost.control");
-      check_keys(*u, "cost.control", {"weights", "integrated"});
+      check_keys(*u, "cost.control", {"weights", "integrated", "reference"});
       const json* w = find(*u, "weights");
       if (!w) fail("cost.control.weights", "missing");
       bool integrated = true;
       if (const json* i = find(*u, "integrated")) integrated = boolean(*i, "cost.control.integrated");
       (integrated ? c.control_weights : c.control_sum_weights) = weights(*w, "cost.control.weights", false);
+      if (const json* r = find(*u, "reference")) {
+        if (!integrated)
+          fail("cost.control.reference", "a control reference needs the integrated cost (integrated: true)");
+        c.control_reference = control_reference(*r, "cost.control.reference");
+      }
     }
     for (const char* key : {"state", "terminal"}) {
       const json* s = find(*v, key);

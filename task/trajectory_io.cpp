@@ -105,6 +105,17 @@ nlohmann::json trajectory_to_json(const Task& task, const Solution& s) {
   json mp = json::object();
   for (size_t i = 0; i < m.parameters.size() && static_cast<int>(i) < params.size(); ++i)
     mp[m.parameters[i].name] = params[static_cast<int>(i)];
+  if (!m.urdf_path.empty()) {
+    // Relative to the repository when the URDF lies inside it, so that the file is portable.
+    namespace fs = std::filesystem;
+    std::error_code ec;
+    const fs::path urdf = fs::weakly_canonical(m.urdf_path, ec);
+    const fs::path repo = fs::weakly_canonical(repository_dir(), ec);
+    const fs::path rel = urdf.lexically_relative(repo);
+    const bool inside = !rel.empty() && *rel.begin() != "..";
+    mp["urdf"] = inside ? rel.generic_string() : urdf.generic_string();
+    mp["arm_mount"] = m.arm_mount;
+  }
   out["model_parameters"] = mp;
   out["state_names"] = m.state_names;
   out["control_names"] = m.control_names;

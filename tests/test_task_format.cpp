@@ -8,6 +8,7 @@
 
 #include <gtest/gtest.h>
 
+#include "models/aerial_manipulator.hpp"
 #include "solver/model_registry.hpp"
 #include "task/task.hpp"
 #include "task/trajectory_io.hpp"
@@ -544,6 +545,198 @@ TEST(TaskFile, NameDefaultsToFileStem) {
   EXPECT_EQ(t.name, "hover_test");
   EXPECT_EQ(t.path, path);
   EXPECT_EQ(t.base_dir, dir.dir());
+}
+
+// --- the aerial manipulator: model options, default bounds, guess controls, new cost terms ---
+
+json manipulator() {
+  return json::parse(R"({"model": "aerial_manipulator", "horizon": {"T": 2, "intervals": 4}})");
+}
+
+TEST(ManipulatorTask, DefaultBoundsComeFromTheUrdfAndCanBeReplaced) {
+  const Task t = parse_task(manipulator(), ".");
+  const auto& p = t.problem;
+  const int f1 = t.model->control_index("f1"), tau1 = t.model->control_index("tau1");
+  const int tau4 = t.model->control_index("tau4"), q3 = t.model->state_index("q3");
+  const int dq1 = t.model->state_index("dq1"), x = t.model->state_index("x");
+  EXPECT_EQ(p.control_lower[f1], 0.0);
+  EXPECT_EQ(p.control_upper[f1], 200.0);
+  EXPECT_EQ(p.control_upper[tau1], 150.0);   // shoulder_pan_joint effort
+  EXPECT_EQ(p.control_lower[tau4], -28.0);   // wrist_1_joint effort
+  EXPECT_NEAR(p.state_upper[q3], M_PI, 1e-12);  // elbow_joint
+  EXPECT_NEAR(p.state_lower[dq1], -M_PI, 1e-12);
+  EXPECT_EQ(p.state_lower[x], -kInf);
+  const Task u = parse_task(with(manipulator(), json::parse(
+      R"({"bounds": {"state": {"q3": [-1, 1]}, "control": {"f1": [null, null]}}})")), ".");
+  EXPECT_EQ(u.problem.state_upper[q3], 1.0);
+  EXPECT_EQ(u.problem.control_lower[f1], -kInf);
+  EXPECT_EQ(u.problem.control_upper[tau1], 150.0);
+  // The quadrotor keeps no default bounds.
+  const Task q = parse_task(minimal(), ".");
+  EXPECT_TRUE((q.problem.control_lower.array() == -kInf).all());
+}
+
+TEST(ManipulatorTask, QuasiStaticGuessHoldsEachNodeStatic) {
+  const Task t = parse_task(with(manipulator(), json::parse(R"({
+      "initial_state": {"values": {"q2": -1.5707963267948966}},
+      "initial_guess": {"interpolate": ["x", "q2"], "goal": {"x": 2}}})")), ".");
+  const auto& g = t.problem.guess;
+  const Eigen::VectorXd p = t.problem.model_parameters;
+  double thrust = 0;
+  for (int k = 0; k < 4; ++k) thrust += g.u(0, k);
+  const double weight = models::AerialManipulator().total_mass(p.data()) * p[t.model->parameter_index("gravity")];
+  EXPECT_NEAR(thrust, weight, 1e-9 * weight);
+  EXPECT_GT(g.u.leftCols(4).minCoeff(), 50.0);
+  EXPECT_NEAR(g.x(4, t.model->state_index("x")), 2.0, 1e-12);
+  // Each interval's control makes its start node an equilibrium (zero acceleration).
+  for (int j = 0; j < 4; ++j) {
+    Eigen::VectorXd xdot(24);
+    const Eigen::VectorXd xj = g.x.row(j).transpose(), uj = g.u.row(j).transpose();
+    t.model->dynamics(xj.data(), uj.data(), p.data(), 0.0, xdot.data());
+    EXPECT_LT(xdot.segment(6, 6).cwiseAbs().maxCoeff(), 1e-9) << j;
+    EXPECT_LT(xdot.tail(6).cwiseAbs().maxCoeff(), 1e-9) << j;
+  }
+  // At the hover state the static control is ModelInfo::hover_control.
+  const Task h = parse_task(manipulator(), ".");
+  Eigen::VectorXd uh(10);
+  h.model->hover_control(h.problem.model_parameters.data(), uh.data());
+  EXPECT_TRUE(h.problem.guess.u.row(0).transpose().isApprox(uh, 1e-12));
+  EXPECT_EQ(error_field(with(manipulator(), json::parse(R"({"initial_guess": {"goal": {"roll": 1}}})"))),
+            "initial_guess.goal.roll");
+}
+
+TEST(ManipulatorTask, ModelOptionsSelectAnotherArm) {
+  TempDir dir;
+  const std::string urdf = std::string(QTRAJ_SOURCE_DIR) + "/models/urdf/ur5.urdf";
+  // The default options select the registered model.
+  const Task d = parse_task(with(manipulator(), {{"model_options", {{"urdf", urdf}}}}), ".");
+  EXPECT_EQ(d.model, find_model("aerial_manipulator"));
+  // Another mount: another model instance, its own dynamics, named in the trajectory file.
+  const Task m = parse_task(with(manipulator(), json::parse(R"({"model_options": {"arm_mount": [0.1, 0, -0.2, 3.141592653589793, 0, 0]}})")), ".");
+  ASSERT_NE(m.model, find_model("aerial_manipulator"));
+  ASSERT_EQ(m.problem.model_options.arm_mount.size(), 6u);
+  EXPECT_EQ(m.problem.model_options.arm_mount[0], 0.1);
+  double pd[3], pm[3];
+  const Eigen::VectorXd x = Eigen::VectorXd::Zero(24);
+  d.model->point_positions(x.data(), d.problem.model_parameters.data(), pd);
+  m.model->point_positions(x.data(), m.problem.model_parameters.data(), pm);
+  EXPECT_NEAR(pm[0] - pd[0], 0.1, 1e-12);
+  EXPECT_GT(m.problem.guess.u(0, 3) - d.problem.guess.u(0, 3), 1.0);  // a longer moment to balance
+  auto integ = make_integrator(m.problem);
+  Eigen::VectorXd xn(24);
+  double c = 0;
+  const Eigen::VectorXd x0 = m.problem.guess.x.row(0).transpose(), u0 = m.problem.guess.u.row(0).transpose();
+  ASSERT_TRUE(integ->evaluate(0, x0.data(), u0.data(), nullptr, xn.data(), &c));
+  EXPECT_LT((xn - x0).cwiseAbs().maxCoeff(), 1e-9);  // the variant's static control holds it
+  Solution s;
+  s.x = m.problem.guess.x;
+  s.u = m.problem.guess.u;
+  s.horizon = 2;
+  s.model_parameters = m.problem.model_parameters;
+  const json traj = trajectory_to_json(m, s);
+  EXPECT_EQ(traj["model_parameters"]["urdf"], "models/urdf/ur5.urdf");
+  EXPECT_EQ(traj["model_parameters"]["arm_mount"][0], 0.1);
+  ASSERT_EQ(traj["end_effector"]["nodes"].size(), 5u);
+  EXPECT_NEAR(traj["end_effector"]["nodes"][0][0].get<double>(), pm[0], 1e-12);
+  EXPECT_LT(traj["end_effector"]["nodes"][4][2].get<double>(), 0.0);
+  // A URDF relative to the task file's directory; bad files are errors on model_options.urdf.
+  {
+    std::ofstream(dir.file("arm.urdf")) << std::ifstream(urdf).rdbuf();
+    std::ofstream(dir.file("two.urdf")) << R"(<robot name="r"><link name="a"/><link name="b"/>
+      <joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/>
+      <limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>)";
+    std::ofstream(dir.file("bad.urdf")) << "not xml";
+    const Task r = parse_task(with(manipulator(), {{"model_options", {{"urdf", "arm.urdf"}}}}), dir.dir());
+    EXPECT_EQ(r.problem.model_options.urdf, dir.file("arm.urdf"));
+    std::string msg;
+    for (const char* f : {"two.urdf", "bad.urdf", "missing.urdf"}) {
+      try {
+        parse_task(with(manipulator(), {{"model_options", {{"urdf", f}}}}), dir.dir());
+        ADD_FAILURE() << f << " was accepted";
+      } catch (const TaskError& e) {
+        EXPECT_EQ(e.field, "model_options.urdf") << f;
+        msg = e.what();
+      }
+    }
+    std::string m2;
+    EXPECT_EQ(error_field(with(manipulator(), {{"model_options", {{"urdf", dir.file("two.urdf")}}}}), &m2), "model_options.urdf");
+    EXPECT_NE(m2.find("1 moving joints"), std::string::npos) << m2;
+  }
+  EXPECT_EQ(error_field(with(manipulator(), {{"model_options", {{"tip_link", "nowhere"}}}})), "model_options.tip_link");
+  EXPECT_EQ(error_field(with(manipulator(), {{"model_options", {{"arm_mount", {0, 0, 0}}}}})), "model_options.arm_mount");
+  EXPECT_EQ(error_field(with(manipulator(), {{"model_options", {{"arm", 1}}}})), "model_options.arm");
+  EXPECT_EQ(error_field(with(minimal(), {{"model_options", {{"urdf", urdf}}}})), "model_options");
+}
+
+TEST(ManipulatorTask, PointTrackingAndControlReference) {
+  const Task t = parse_task(with(manipulator(), json::parse(R"({"cost": {
+      "control": {"weights": 0.01, "reference": "static"},
+      "point_tracking": [
+        {"point": "end_effector", "polyline": {"t": [0.5, 1.5], "points": [[0, 0, -1], [1, 0, -1]]},
+         "position_weight": 10, "velocity_weight": [1, 1, 0], "active": [0.5, 1.5]},
+        {"point": "end_effector", "circle": {"center": [0, 0, -1], "radius": 0.5, "axis": [0, 1, 0],
+         "rate": 2, "phase": 0.5}, "active": [1, null]}]}})")), ".");
+  const auto& c = t.problem.cost;
+  ASSERT_EQ(c.point_tracking.size(), 2u);
+  EXPECT_TRUE(c.control_reference.isApprox(t.problem.guess.u.row(0).transpose(), 1e-12));
+  const PointTrackingCost& line = c.point_tracking[0];
+  EXPECT_EQ(line.path, PointTrackingCost::Path::kPolyline);
+  EXPECT_EQ(line.velocity_weights[2], 0.0);
+  double r[3], rd[3];
+  tracking_reference(line, 1.0, r, rd);
+  EXPECT_NEAR(r[0], 0.5, 1e-15);
+  EXPECT_NEAR(rd[0], 1.0, 1e-15);
+  tracking_reference(line, 2.0, r, rd);
+  EXPECT_EQ(r[0], 1.0);
+  EXPECT_EQ(rd[0], 0.0);
+  const PointTrackingCost& circle = c.point_tracking[1];
+  EXPECT_EQ(circle.active_from, 1.0);
+  EXPECT_EQ(circle.active_to, kInf);
+  // phi = 0.5 + 2 (t - 1); e1 = x, e2 = y x x = -z.
+  tracking_reference(circle, 1.25, r, rd);
+  EXPECT_NEAR(r[0], 0.5 * std::cos(1.0), 1e-15);
+  EXPECT_NEAR(r[2], -1.0 - 0.5 * std::sin(1.0), 1e-15);
+  EXPECT_NEAR(rd[0], -0.5 * 2 * std::sin(1.0), 1e-15);
+  // The interval cost and its derivatives (AD through running_cost) agree with finite differences.
+  auto integ = make_integrator(t.problem);
+  const int nz = 34;
+  Eigen::VectorXd z(nz);
+  z << t.problem.guess.x.row(1).transpose(), t.problem.guess.u.row(1).transpose();
+  for (int i = 12; i < 24; ++i) z[i] += 0.1 * std::sin(3.0 * i);
+  Eigen::MatrixXd jac(25, nz);
+  Eigen::VectorXd xn(24), xp(24), xm(24);
+  double l, lp, lm;
+  ASSERT_TRUE(integ->evaluate_jacobian(2, z.data(), z.data() + 24, nullptr, xn.data(), &l, jac));
+  EXPECT_GT(l, 0.0);
+  for (int k = 0; k < nz; ++k) {
+    Eigen::VectorXd a = z, b = z;
+    const double h = 1e-6 * std::max(1.0, std::abs(z[k]));
+    a[k] += h;
+    b[k] -= h;
+    integ->evaluate(2, a.data(), a.data() + 24, nullptr, xp.data(), &lp);
+    integ->evaluate(2, b.data(), b.data() + 24, nullptr, xm.data(), &lm);
+    EXPECT_NEAR(jac(24, k), (lp - lm) / (2 * h), 1e-6 * (1 + std::abs(jac(24, k)))) << k;
+  }
+  // Errors name their fields.
+  auto bad = [&](const char* term) {
+    return error_field(with(manipulator(), {{"cost", {{"point_tracking", {json::parse(term)}}}}}));
+  };
+  EXPECT_EQ(bad(R"({"point": "end_effector"})"), "cost.point_tracking[0]");
+  EXPECT_EQ(bad(R"({"point": "tip", "polyline": {"t": [0], "points": [[0, 0, 0]]}})"), "cost.point_tracking[0].point");
+  EXPECT_EQ(bad(R"({"point": "end_effector", "polyline": {"t": [1, 1], "points": [[0, 0, 0], [1, 0, 0]]}})"),
+            "cost.point_tracking[0].polyline.t[1]");
+  EXPECT_EQ(bad(R"({"point": "end_effector", "polyline": {"t": [1], "points": []}})"),
+            "cost.point_tracking[0].polyline.points");
+  EXPECT_EQ(bad(R"({"point": "end_effector", "circle": {"center": [0, 0, 0], "radius": 1, "axis": [0, 0, 0], "rate": 1}})"),
+            "cost.point_tracking[0].circle.axis");
+  EXPECT_EQ(bad(R"({"point": "end_effector", "circle": {"center": [0, 0, 0], "axis": [0, 0, 1], "rate": 1}})"),
+            "cost.point_tracking[0].circle.radius");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"cost": {"point_tracking": [{"point": "end_effector", "polyline": {"t": [0], "points": [[0, 0, 0]]}}]}})"))),
+            "cost.point_tracking[0].point");
+  EXPECT_EQ(error_field(with(manipulator(), json::parse(R"({"cost": {"control": {"weights": 1, "integrated": false, "reference": "static"}}})"))),
+            "cost.control.reference");
+  EXPECT_EQ(error_field(with(manipulator(), json::parse(R"({"cost": {"control": {"weights": 1, "reference": [1, 2]}}})"))),
+            "cost.control.reference");
 }
 
 }  // namespace

@@ -1,0 +1,129 @@
+// The aerial manipulator's example tasks (examples/paper/manipulator_*.json): each solves with the
+// default method, passes the independent check (re-integration by the reference integrator,
+// bounds, boundary conditions), and its end effector does what the task asks. The errors are
+// measured on the trajectory file's dense samples (reference integration from each node), not on
+// the solver's own nodes, and printed:
+//   reach        distance to the target at T;
+//   pick/place   distance to each time window's target at its (free) centre time;
+//   drag/crank   RMS and max distance to the reference path over the active window.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <string>
+
+#include "solver/solve.hpp"
+#include "solver/trajectory_check.hpp"
+#include "task/task.hpp"
+#include "task/trajectory_io.hpp"
+
+using namespace qtraj;
+
+namespace {
+
+struct Case {
+  const char* file;
+  double max_window_error;    // m, each time window's target at its centre time
+  double max_tracking_error;  // m, max over the active window of each point-tracking term
+  bool reach = false;         // the reach task: its target is the end effector's terminal goal
+};
+
+// manipulator_reach_5m.json states the reach through the terminal configuration; its target:
+const Eigen::Vector3d kReachTarget(5.094647, -0.19145, -1.10641);
+
+Eigen::Vector3d sample_point(const nlohmann::json& samples, size_t k) {
+  return {samples[k][0].get<double>(), samples[k][1].get<double>(), samples[k][2].get<double>()};
+}
+
+size_t nearest_sample(const nlohmann::json& t, double time) {
+  size_t best = 0;
+  for (size_t k = 1; k < t.size(); ++k)
+    if (std::abs(t[k].get<double>() - time) < std::abs(t[best].get<double>() - time)) best = k;
+  return best;
+}
+
+void solve_and_measure(const Case& c) {
+  const std::string path = std::string(QTRAJ_SOURCE_DIR) + "/examples/paper/" + c.file;
+  const Task task = load_task_file(path);
+  const OcpProblem& p = task.problem;
+  const Solution s = solve(p);
+  ASSERT_TRUE(is_success(s.status)) << c.file << ": " << to_string(s.status) << " " << s.message;
+  const CheckReport r = check_solution(p, s);
+  ASSERT_TRUE(r.ok) << r.message;
+  const bool adaptive = p.integrator.type == IntegratorType::kCvodes;
+  std::printf("[ check    ] %-32s %-6s iter %4d  %.3f s  obj %.6e  continuity %.2e (interval %d)  "
+              "bounds %.1e  boundary %.1e\n",
+              c.file, adaptive ? "cvodes" : "rk4", s.iterations, s.solve_time_s, s.objective,
+              r.max_continuity_error, r.worst_interval, r.max_bound_violation,
+              r.max_boundary_violation);
+  EXPECT_LT(r.max_continuity_error, adaptive ? 1e-6 : 1e-4) << c.file;
+  EXPECT_LT(r.max_bound_violation, 1e-7) << c.file;
+  EXPECT_LT(r.max_boundary_violation, 1e-7) << c.file;
+  EXPECT_LT(s.constraint_violation, 1e-6) << c.file;
+
+  const nlohmann::json out = trajectory_to_json(task, s);
+  ASSERT_TRUE(out.contains("end_effector"));
+  const auto& ts = out["samples"]["t"];
+  const auto& ee = out["end_effector"]["samples"];
+  ASSERT_FALSE(out["samples"].contains("error")) << out["samples"]["error"];
+  ASSERT_EQ(ee.size(), ts.size());
+  ASSERT_EQ(out["end_effector"]["nodes"].size(), static_cast<size_t>(p.intervals + 1));
+  EXPECT_EQ(out["model_parameters"]["urdf"], "models/urdf/ur5.urdf");
+  EXPECT_EQ(out["model_parameters"]["arm_mount"].size(), 6u);
+
+  if (c.reach) {
+    const double e = (sample_point(ee, ee.size() - 1) - kReachTarget).norm();
+    const double d = (sample_point(ee, 0) - kReachTarget).norm();
+    std::printf("[ error    ] %-32s reach: end effector %.2e m from the target at T (started %.3f m away)\n",
+                c.file, e, d);
+    EXPECT_GT(d, 4.9);
+    EXPECT_LT(e, 1e-3);
+  }
+  for (size_t i = 0; i < p.cost.time_windows.size(); ++i) {
+    const TimeWindowCost& w = p.cost.time_windows[i];
+    const double tc = w.free_index >= 0 ? s.free_parameters[w.free_index] : w.center_time;
+    const size_t k = nearest_sample(ts, tc);
+    const double e = (sample_point(ee, k) - w.target).norm();
+    const std::string what = w.free_index >= 0 ? p.free_parameters[w.free_index].name : "t";
+    std::printf("[ error    ] %-32s window %zu at %s = %.3f s: end effector %.4f m from the target\n",
+                c.file, i, what.c_str(), tc, e);
+    EXPECT_LT(e, c.max_window_error) << c.file << " window " << i;
+  }
+  for (size_t i = 0; i < p.cost.point_tracking.size(); ++i) {
+    const PointTrackingCost& k = p.cost.point_tracking[i];
+    double sum = 0.0, worst = 0.0;
+    int n = 0;
+    for (size_t j = 0; j < ts.size(); ++j) {
+      const double t = ts[j].get<double>();
+      if (t < k.active_from || t > k.active_to) continue;
+      double ref[3], ref_dot[3];
+      tracking_reference(k, t, ref, ref_dot);
+      const double e = (sample_point(ee, j) - Eigen::Vector3d(ref[0], ref[1], ref[2])).norm();
+      sum += e * e;
+      worst = std::max(worst, e);
+      ++n;
+    }
+    ASSERT_GT(n, 0);
+    std::printf("[ error    ] %-32s tracking %zu over [%.2f, %.2f] s: RMS %.4f m, max %.4f m (%d samples)\n",
+                c.file, i, std::max(k.active_from, 0.0), std::min(k.active_to, s.horizon),
+                std::sqrt(sum / n), worst, n);
+    EXPECT_LT(worst, c.max_tracking_error) << c.file << " tracking " << i;
+  }
+}
+
+}  // namespace
+
+class ManipulatorExample : public ::testing::TestWithParam<Case> {};
+
+TEST_P(ManipulatorExample, SolvesPassesTheCheckAndReachesItsTargets) { solve_and_measure(GetParam()); }
+
+INSTANTIATE_TEST_SUITE_P(
+    Paper, ManipulatorExample,
+    ::testing::Values(Case{"manipulator_reach_5m.json", 0.02, 0.0, true},
+                      Case{"manipulator_pick_place.json", 0.03, 0.0},
+                      Case{"manipulator_drag.json", 0.0, 0.08},
+                      Case{"manipulator_crank.json", 0.0, 0.08}),
+    [](const auto& info) {
+      std::string n = info.param.file;
+      return n.substr(0, n.find('.'));
+    });
