@@ -49,6 +49,10 @@ RiccatiIpm::RiccatiIpm(int N, int nx, int nu, const std::vector<int>& ng) : N_(N
   du_ = u_;
   w_ = Eigen::VectorXd::Zero(nx);
   re_ = Eigen::VectorXd::Zero(nu);
+  PA_.resize(nx, nx);
+  Pt_.resize(nx, nx);
+  PB_.resize(nx, nu);
+  Re_.resize(nu, nu);
   rt_ = u_;
   k_ = u_;
   Qb_.assign(N + 1, Eigen::MatrixXd::Zero(nx, nx));
@@ -98,19 +102,23 @@ bool RiccatiIpm::factorize(const OcpQp& qp, double reg) {
   }
   P_[N_] = Qb_[N_];
   for (int j = N_ - 1; j >= 0; --j) {
-    const Eigen::MatrixXd PA = P_[j + 1] * qp.A[j];
-    const Eigen::MatrixXd PB = P_[j + 1] * qp.B[j];
-    Eigen::MatrixXd Re = Rb_[j];
-    Re.noalias() += qp.B[j].transpose() * PB;
+    PA_.noalias() = P_[j + 1] * qp.A[j];
+    PB_.noalias() = P_[j + 1] * qp.B[j];
+    Re_ = Rb_[j];
+    Re_.noalias() += qp.B[j].transpose() * PB_;
     Se_[j] = qp.S[j];
-    Se_[j].noalias() += qp.B[j].transpose() * PA;
-    Rchol_[j].compute(Re);
+    Se_[j].noalias() += qp.B[j].transpose() * PA_;
+    Rchol_[j].compute(Re_);
     if (Rchol_[j].info() != Eigen::Success) return false;
-    K_[j] = -Rchol_[j].solve(Se_[j]);
+    K_[j] = Se_[j];
+    Rchol_[j].solveInPlace(K_[j]);
+    K_[j] = -K_[j];
     P_[j] = Qb_[j];
-    P_[j].noalias() += qp.A[j].transpose() * PA;
+    P_[j].noalias() += qp.A[j].transpose() * PA_;
     P_[j].noalias() += Se_[j].transpose() * K_[j];
-    P_[j] = 0.5 * (P_[j] + P_[j].transpose()).eval();
+    Pt_ = P_[j].transpose();
+    P_[j] += Pt_;
+    P_[j] *= 0.5;
   }
   if (!free0_.empty()) {
     Eigen::MatrixXd Pff(free0_.size(), free0_.size());
@@ -160,7 +168,8 @@ void RiccatiIpm::backward_vectors(const OcpQp& qp, const std::vector<Eigen::Vect
     if (offsets) w_.noalias() += P_[j + 1] * qp.b[j];
     re_ = gr[j];
     re_.noalias() += qp.B[j].transpose() * w_;
-    k_[j] = -Rchol_[j].solve(re_);
+    Rchol_[j].solveInPlace(re_);
+    k_[j] = -re_;
     p_[j] = gq[j];
     p_[j].noalias() += qp.A[j].transpose() * w_;
     p_[j].noalias() += Se_[j].transpose() * k_[j];

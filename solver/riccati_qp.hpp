@@ -73,6 +73,7 @@ class RiccatiIpm {
   std::vector<Eigen::VectorXd> x_, u_, xs_, us_, qt_, rt_, p_, k_, pi_, pis_;
   std::vector<Eigen::VectorXd> cq_, cr_, dx_, du_, dpi_;  // refinement
   Eigen::VectorXd w_, re_, dnu_;
+  Eigen::MatrixXd PA_, PB_, Re_, Pt_;  // factorisation scratch
   std::vector<Eigen::MatrixXd> Qb_, Rb_, P_, K_, Se_;
   std::vector<Eigen::LLT<Eigen::MatrixXd>> Rchol_;
   Eigen::LLT<Eigen::MatrixXd> P0chol_;
