@@ -1,0 +1,151 @@
+// MPC update latency over loopback DDS: the paper's MPC test (quadrotor, 20 nodes over an 8 s
+// sliding window, one update every 0.2 s, wind gusts), closed loop with the SUNDIALS reference
+// plant. Latency = client send to reply received. Prints figures; asserts nothing.
+//
+//   bench_dds_mpc_latency [--domain N] [--runs N] [--iterations N] [--task FILE]
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <sstream>
+#include <string>
+
+#include "bench/dds_bench_util.hpp"
+#include "client/qtraj_client.hpp"
+#include "server/mpc_session.hpp"
+#include "solver/reference_integrator.hpp"
+#include "task/task.hpp"
+
+using namespace qtraj;
+
+namespace {
+
+struct RunFigures {
+  std::vector<double> latency, solve;
+  double goal_error = 0.0;
+  int missed = 0;
+};
+
+RunFigures closed_loop(Client& client, const std::string& text, const Task& task, const MpcSettings& s,
+                       int iterations, const std::string& session) {
+  RunFigures f;
+  const ModelInfo& m = *task.model;
+  const OcpProblem& p = task.problem;
+  const int ix = m.parameter_index("fx_ext");
+  std::map<std::tuple<double, double, double>, std::unique_ptr<ReferenceSimulator>> sims;
+  auto sim_for = [&](const Eigen::Vector3d& force) -> ReferenceSimulator& {
+    auto key = std::make_tuple(force[0], force[1], force[2]);
+    auto& ptr = sims[key];
+    if (!ptr) {
+      Eigen::VectorXd par = p.model_parameters;
+      if (ix >= 0) par.segment<3>(ix) += force;
+      ptr = std::make_unique<ReferenceSimulator>(m, par, 1e-9, 1e-9);
+    }
+    return *ptr;
+  };
+  Eigen::VectorXd x = p.initial_lower;
+  MpcOpenOptions oo;
+  oo.max_iterations = iterations;
+  MpcPlan plan = client.mpc_open(session, text, 0.0, std::vector<double>(x.data(), x.data() + x.size()), oo);
+  if (!plan.has_plan()) {
+    std::fprintf(stderr, "open failed: %s: %s\n", to_string(plan.status), plan.message.c_str());
+    std::exit(1);
+  }
+  const double period = s.control_period;
+  const int steps = static_cast<int>(std::floor(s.duration / period + 1e-9));
+  for (int k = 0; k < steps; ++k) {
+    const double t = k * period;
+    if (k > 0) {
+      const auto sent = std::chrono::steady_clock::now();
+      try {
+        MpcPlan up = client.mpc_update(session, t, std::vector<double>(x.data(), x.data() + x.size()), 1.0);
+        f.latency.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - sent).count());
+        f.solve.push_back(up.solve_time_s);
+        if (up.has_plan()) plan = std::move(up);
+      } catch (const TimeoutError&) {
+        ++f.missed;
+      }
+    }
+    int j = static_cast<int>(std::floor((t - plan.time_s) / plan.interval_s + 1e-9));
+    j = std::clamp(j, 0, plan.intervals - 1);
+    const Eigen::VectorXd u = Eigen::Map<const Eigen::VectorXd>(plan.controls.data() + j * plan.nu, plan.nu);
+    // Split the period where a gust starts or ends.
+    std::vector<double> cuts{t, t + period};
+    for (const auto& d : s.disturbances)
+      for (double c : {d.start, d.end})
+        if (c > t + 1e-9 && c < t + period - 1e-9) cuts.push_back(c);
+    std::sort(cuts.begin(), cuts.end());
+    for (size_t c = 0; c + 1 < cuts.size(); ++c) {
+      Eigen::VectorXd xe;
+      ReferenceSimulator& sim = sim_for(disturbance_at(s, 0.5 * (cuts[c] + cuts[c + 1])));
+      if (!sim.simulate(x, u, cuts[c], cuts[c + 1], {}, nullptr, &xe)) {
+        std::fprintf(stderr, "simulation failed at t = %g: %s\n", cuts[c], sim.message().c_str());
+        std::exit(1);
+      }
+      x = xe;
+    }
+  }
+  client.mpc_close(session);
+  double e = 0.0;
+  for (int i = 0; i < 3; ++i) e += std::pow(x[i] - p.terminal_lower[i], 2);
+  f.goal_error = std::sqrt(e);
+  return f;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  int domain = 201, runs = 3, iterations = 0;
+  std::string task_path = QTRAJ_SOURCE_DIR "/tests/dds/tasks/mpc_quadrotor.json";
+  for (int i = 1; i + 1 < argc; i += 2) {
+    if (!std::strcmp(argv[i], "--domain")) domain = std::atoi(argv[i + 1]);
+    else if (!std::strcmp(argv[i], "--runs")) runs = std::atoi(argv[i + 1]);
+    else if (!std::strcmp(argv[i], "--iterations")) iterations = std::atoi(argv[i + 1]);
+    else if (!std::strcmp(argv[i], "--task")) task_path = argv[i + 1];
+  }
+  bench::default_to_loopback();
+  std::ifstream in(task_path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  const std::string text = ss.str();
+  nlohmann::json j = nlohmann::json::parse(text);
+  const MpcSettings settings = take_mpc_section(&j);
+  const Task task = parse_task(j, "");
+  bench::Server server(domain, "bench-mpc", 1);
+  ClientOptions co;
+  co.domain = domain;
+  co.discovery_timeout_s = 20;
+  Client client(co);
+  if (client.wait_for_servers(1, 20.0) < 1) {
+    std::fprintf(stderr, "no server\n");
+    return 1;
+  }
+  std::printf("MPC update latency over loopback DDS: %s (%s), %d intervals over %.1f s, update every %.2f s, "
+              "%.1f s closed loop, %zu gust(s)\n",
+              task.name.c_str(), task.model->name.c_str(), task.problem.intervals, task.problem.horizon,
+              settings.control_period, settings.duration, settings.disturbances.size());
+  const int iters = iterations > 0 ? iterations : settings.max_iterations;
+  RunFigures all;
+  for (int r = 0; r < runs; ++r) {
+    RunFigures f = closed_loop(client, text, task, settings, iters, "lat" + std::to_string(r));
+    all.latency.insert(all.latency.end(), f.latency.begin(), f.latency.end());
+    all.solve.insert(all.solve.end(), f.solve.begin(), f.solve.end());
+    all.missed += f.missed;
+    all.goal_error = std::max(all.goal_error, f.goal_error);
+  }
+  std::printf("  %d iteration(s)/update: %zu updates  latency p50 %.3f ms  p99 %.3f ms  max %.3f ms   "
+              "solve p50 %.3f ms  p99 %.3f ms   missed %d   distance to goal at the end %.4f m\n",
+              iters, all.latency.size(), 1e3 * bench::percentile(all.latency, 0.5),
+              1e3 * bench::percentile(all.latency, 0.99), 1e3 * bench::percentile(all.latency, 1.0),
+              1e3 * bench::percentile(all.solve, 0.5), 1e3 * bench::percentile(all.solve, 0.99), all.missed,
+              all.goal_error);
+  // The same loop with a fully converged MPC (up to 100 iterations per update), for reference.
+  RunFigures conv = closed_loop(client, text, task, settings, 100, "converged");
+  std::printf("  converged reference:  %zu updates  latency p50 %.3f ms  p99 %.3f ms   distance to goal at the end %.4f m\n",
+              conv.latency.size(), 1e3 * bench::percentile(conv.latency, 0.5),
+              1e3 * bench::percentile(conv.latency, 0.99), conv.goal_error);
+  return 0;
+}

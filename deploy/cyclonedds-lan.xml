@@ -1,0 +1,39 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!-- Cyclone DDS configuration for a real deployment on one LAN (qtraj-server on the ground
+     station or a compute box, vehicles and operators on the same network).
+     Use it with  CYCLONEDDS_URI=file:///etc/qtraj/cyclonedds-lan.xml  or
+     qtraj-server --cyclonedds-config /etc/qtraj/cyclonedds-lan.xml.
+     Set the interface to the LAN's (name or address); tests and demos use
+     cyclonedds-loopback.xml instead and never leave 127.0.0.1. -->
+<CycloneDDS xmlns="https://cdds.io/config">
+  <Domain Id="any">
+    <General>
+      <Interfaces>
+        <!-- The LAN interface; "auto" picks the first non-loopback one. -->
+        <NetworkInterface autodetermine="true" priority="default" multicast="default"/>
+      </Interfaces>
+      <!-- Multicast for discovery only (SPDP); data goes unicast, which behaves better on Wi-Fi. -->
+      <AllowMulticast>spdp</AllowMulticast>
+      <MaxMessageSize>65500B</MaxMessageSize>
+    </General>
+    <Discovery>
+      <ParticipantIndex>auto</ParticipantIndex>
+      <MaxAutoParticipantIndex>200</MaxAutoParticipantIndex>
+      <!-- A killed server is noticed after this lease (clients then retry elsewhere). -->
+      <LeaseDuration>3s</LeaseDuration>
+      <!-- Peers outside multicast reach (another subnet): list them here.
+      <Peers>
+        <Peer address="192.168.1.20"/>
+      </Peers>
+      -->
+    </Discovery>
+    <Internal>
+      <!-- Bounds every sample; the largest qtraj sample is a plan reply (8 MiB trajectory). -->
+      <MaxSampleSize>16MB</MaxSampleSize>
+      <!-- Room for bursts of replies without dds_write blocking (checked by the server). -->
+      <Watermarks>
+        <WhcHigh>2MB</WhcHigh>
+      </Watermarks>
+    </Internal>
+  </Domain>
+</CycloneDDS>

@@ -1,0 +1,201 @@
+#include "server/mpc_session.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace qtraj {
+namespace {
+
+double number(const nlohmann::json& v, const std::string& field) {
+  if (!v.is_number()) throw TaskError(field, "expected a number, got " + std::string(v.type_name()));
+  const double d = v.get<double>();
+  if (!std::isfinite(d)) throw TaskError(field, "must be finite");
+  return d;
+}
+
+bool all_finite(const Eigen::MatrixXd& m) { return m.size() > 0 && m.allFinite(); }
+
+}  // namespace
+
+MpcSettings take_mpc_section(nlohmann::json* task) {
+  MpcSettings s;
+  if (!task->is_object() || !task->contains("mpc")) return s;
+  const nlohmann::json m = (*task)["mpc"];
+  task->erase("mpc");
+  if (!m.is_object()) throw TaskError("mpc", "expected an object");
+  for (auto it = m.begin(); it != m.end(); ++it) {
+    const std::string& k = it.key();
+    const std::string f = "mpc." + k;
+    if (k == "max_iterations") {
+      const double v = number(*it, f);
+      if (v < 1 || v > 10000 || v != std::floor(v)) throw TaskError(f, "must be an integer in [1, 10000]");
+      s.max_iterations = static_cast<int>(v);
+    } else if (k == "control_period") {
+      s.control_period = number(*it, f);
+      if (!(s.control_period > 0)) throw TaskError(f, "must be > 0");
+    } else if (k == "duration") {
+      s.duration = number(*it, f);
+      if (!(s.duration > 0)) throw TaskError(f, "must be > 0");
+    } else if (k == "warm_start_multipliers") {
+      if (!it->is_boolean()) throw TaskError(f, "expected true or false");
+      s.warm_start_multipliers = it->get<bool>();
+    } else if (k == "disturbances") {
+      if (!it->is_array()) throw TaskError(f, "expected an array");
+      for (size_t i = 0; i < it->size(); ++i) {
+        const auto& d = (*it)[i];
+        const std::string fi = f + "[" + std::to_string(i) + "]";
+        if (!d.is_object()) throw TaskError(fi, "expected an object {start, end, force}");
+        Disturbance dist;
+        for (auto jt = d.begin(); jt != d.end(); ++jt) {
+          const std::string fk = fi + "." + jt.key();
+          if (jt.key() == "start") dist.start = number(*jt, fk);
+          else if (jt.key() == "end") dist.end = number(*jt, fk);
+          else if (jt.key() == "force") {
+            if (!jt->is_array() || jt->size() != 3) throw TaskError(fk, "expected [fx, fy, fz] in N");
+            for (int a = 0; a < 3; ++a) dist.force[a] = number((*jt)[a], fk + "[" + std::to_string(a) + "]");
+          } else {
+            throw TaskError(fk, "unknown key (a disturbance accepts start, end, force)");
+          }
+        }
+        if (!(dist.end > dist.start)) throw TaskError(fi + ".end", "must be > start");
+        s.disturbances.push_back(dist);
+      }
+    } else {
+      throw TaskError(f, "unknown key (mpc accepts max_iterations, control_period, duration, "
+                         "warm_start_multipliers, disturbances)");
+    }
+  }
+  return s;
+}
+
+Eigen::Vector3d disturbance_at(const MpcSettings& s, double t) {
+  Eigen::Vector3d f = Eigen::Vector3d::Zero();
+  for (const auto& d : s.disturbances)
+    if (t >= d.start && t < d.end) f += d.force;
+  return f;
+}
+
+Eigen::MatrixXd shift_rows(const Eigen::MatrixXd& rows, double h, double dt) {
+  const int n = static_cast<int>(rows.rows());
+  Eigen::MatrixXd out(rows.rows(), rows.cols());
+  for (int j = 0; j < n; ++j) {
+    const double pos = j + dt / h;
+    const int k = static_cast<int>(std::floor(pos));
+    if (k >= n - 1) {
+      out.row(j) = rows.row(n - 1);
+    } else if (k < 0) {
+      out.row(j) = rows.row(0);
+    } else {
+      const double a = pos - k;
+      out.row(j) = (1.0 - a) * rows.row(k) + a * rows.row(k + 1);
+    }
+  }
+  return out;
+}
+
+MpcSession::MpcSession(const std::string& task_text, const std::string& base_dir, double time_s,
+                       const std::vector<double>& state, double time_budget_s, int max_iterations,
+                       const SolveCallbacks& callbacks, MpcStep* first) {
+  nlohmann::json j = nlohmann::json::parse(task_text, nullptr, false);
+  if (j.is_discarded()) throw TaskError("<json>", "the task is not valid JSON");
+  settings_ = take_mpc_section(&j);
+  task_ = parse_task(j, base_dir);
+  OcpProblem& p = task_.problem;
+  if (p.free_horizon_index() >= 0)
+    throw TaskError("horizon.T", "an MPC window needs a fixed horizon (T is free in this task)");
+  default_iterations_ = max_iterations > 0 ? max_iterations : settings_.max_iterations;
+  const int nx = task_.model->nx;
+  if (!state.empty()) {
+    if (static_cast<int>(state.size()) != nx)
+      throw TaskError("state", "has " + std::to_string(state.size()) + " entries, the model " +
+                                   task_.model->name + " has " + std::to_string(nx) + " states");
+    const Eigen::VectorXd x0 = Eigen::Map<const Eigen::VectorXd>(state.data(), nx);
+    if (!x0.allFinite()) throw TaskError("state", "must be finite");
+    p.initial_lower = x0;
+    p.initial_upper = x0;
+    if (p.guess.x.rows() > 0) p.guess.x.row(0) = x0.transpose();
+  }
+  t_prev_ = time_s;
+  OcpProblem cold = p;
+  if (time_budget_s > 0) cold.solver.max_wall_time = time_budget_s;
+  *first = finish(solve(cold, callbacks));
+}
+
+void MpcSession::shift_guess(double dt, const Eigen::VectorXd& x0) {
+  OcpProblem& p = task_.problem;
+  const double h = p.horizon / p.intervals;
+  p.guess.x = shift_rows(x_prev_, h, dt);
+  p.guess.u = shift_rows(u_prev_, h, dt);
+  p.guess.x.row(0) = x0.transpose();
+  p.guess.free_parameters = p_prev_;
+  // Multipliers are kept in place: with dt below one interval the shifted problem's multipliers
+  // are close to the previous ones, and Ipopt's warm start only needs a nearby point.
+  if (settings_.warm_start_multipliers && lambda_prev_.size() > 0) {
+    p.guess.lambda = lambda_prev_;
+    p.guess.z_lower = zl_prev_;
+    p.guess.z_upper = zu_prev_;
+    p.solver.warm_start = true;
+  } else {
+    p.guess.lambda.resize(0);
+    p.guess.z_lower.resize(0);
+    p.guess.z_upper.resize(0);
+    p.solver.warm_start = false;
+  }
+}
+
+MpcStep MpcSession::finish(Solution&& s) {
+  MpcStep step;
+  const OcpProblem& p = task_.problem;
+  step.interval = p.horizon / p.intervals;
+  const bool usable = s.x.rows() == p.intervals + 1 && s.u.rows() == p.intervals &&
+                      all_finite(s.x) && all_finite(s.u);
+  if (usable) {
+    x_prev_ = s.x;
+    u_prev_ = s.u;
+    p_prev_ = s.free_parameters;
+    if (s.lambda.allFinite() && s.z_lower.allFinite() && s.z_upper.allFinite()) {
+      lambda_prev_ = s.lambda;
+      zl_prev_ = s.z_lower;
+      zu_prev_ = s.z_upper;
+    } else {
+      lambda_prev_.resize(0);
+    }
+    step.message = s.message;
+  } else if (x_prev_.size() > 0) {
+    // No usable iterate: fall back to the shifted previous plan (already in the guess).
+    x_prev_ = p.guess.x;
+    u_prev_ = p.guess.u;
+    lambda_prev_.resize(0);
+    step.message = s.message + "; no usable iterate, returning the shifted previous plan";
+  } else {
+    step.message = s.message;
+  }
+  step.x = x_prev_;
+  step.u = u_prev_;
+  step.solution = std::move(s);
+  return step;
+}
+
+MpcStep MpcSession::update(double time_s, const std::vector<double>& state, int max_iterations,
+                           double time_budget_s, const SolveCallbacks& callbacks) {
+  const int nx = task_.model->nx;
+  if (static_cast<int>(state.size()) != nx)
+    throw TaskError("state", "has " + std::to_string(state.size()) + " entries, the model " +
+                                 task_.model->name + " has " + std::to_string(nx) + " states");
+  const Eigen::VectorXd x0 = Eigen::Map<const Eigen::VectorXd>(state.data(), nx);
+  if (!x0.allFinite()) throw TaskError("state", "must be finite");
+  if (!std::isfinite(time_s) || time_s < t_prev_)
+    throw TaskError("time_s", "must be finite and not before the previous update's time");
+  if (x_prev_.size() == 0) throw TaskError("session_id", "the session has no plan to update");
+  OcpProblem& p = task_.problem;
+  shift_guess(time_s - t_prev_, x0);
+  p.initial_lower = x0;
+  p.initial_upper = x0;
+  p.solver.max_iter = max_iterations > 0 ? max_iterations : default_iterations_;
+  p.solver.max_wall_time = time_budget_s > 0 ? time_budget_s : 0.0;
+  t_prev_ = time_s;
+  ++updates_;
+  return finish(solve(p, callbacks));
+}
+
+}  // namespace qtraj

@@ -1,0 +1,97 @@
+#pragma once
+// MPC sessions: the worker-side memory of one vehicle's receding-horizon controller, and the
+// task file's "mpc" section. No DDS here: a worker process owns its sessions.
+//
+// A session is opened from a task (a cold solve over the task's window), then each update
+//   1. shifts the previous solution by the elapsed time dt = t - t_prev (states interpolated
+//      linearly between nodes, controls likewise, past the window's end held at the last node),
+//   2. fixes x_0 to the measured state,
+//   3. reuses the previous multipliers (Ipopt warm start) and runs a few NLP iterations.
+// The window keeps the task's horizon T and intervals J and slides with time (the paper's
+// "20 nodes over an 8 s sliding window"); the task's cost and terminal constraint stay as they
+// are, so the vehicle is driven towards the goal state and held there.
+//
+// The "mpc" section of a task file (all optional; stripped before the task is parsed):
+//   "mpc": {
+//     "max_iterations": 1,        NLP iterations per update (>= 1)
+//     "control_period": 0.2,      s between updates in `qtraj mpc`
+//     "duration": 10.0,           s of closed loop in `qtraj mpc`
+//     "warm_start_multipliers": true,
+//     "disturbances": [           piecewise-constant external force on the simulated vehicle
+//       {"start": 2.0, "end": 3.0, "force": [1.5, 0.0, 0.0]}      s, s, N (world frame)
+//     ]                            added to the model's fx_ext, fy_ext, fz_ext parameters; the
+//   }                              controller's model does not know them (as in the paper)
+#include <map>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <nlohmann/json.hpp>
+
+#include "solver/solve.hpp"
+#include "task/task.hpp"
+
+namespace qtraj {
+
+struct Disturbance {
+  double start = 0.0;                            // s
+  double end = 0.0;                              // s
+  Eigen::Vector3d force = Eigen::Vector3d::Zero();  // N, world frame
+};
+
+struct MpcSettings {
+  int max_iterations = 1;
+  double control_period = 0.2;
+  double duration = 10.0;
+  bool warm_start_multipliers = true;
+  std::vector<Disturbance> disturbances;
+};
+
+// Splits the "mpc" section off a task document. Throws TaskError ("mpc.<field>: problem").
+MpcSettings take_mpc_section(nlohmann::json* task);
+
+// The force of the disturbances active at time t (N, world frame).
+Eigen::Vector3d disturbance_at(const MpcSettings& s, double t);
+
+struct MpcStep {
+  Solution solution;       // of this update (status, iterations, objective, ...)
+  Eigen::MatrixXd x, u;    // the plan to use: (J+1) x nx, J x nu (the solution's, or the
+                           // shifted previous plan when the solve gave no usable iterate)
+  double interval = 0.0;   // T / J, s
+  std::string message;
+};
+
+class MpcSession {
+ public:
+  // Parses task_text (with its "mpc" section), fixes x_0 to `state` when it is non-empty and
+  // solves cold. Throws TaskError for a malformed task or state.
+  MpcSession(const std::string& task_text, const std::string& base_dir, double time_s,
+             const std::vector<double>& state, double time_budget_s, int max_iterations,
+             const SolveCallbacks& callbacks, MpcStep* first);
+
+  // Warm-started update from the measured state at time_s (s, increasing).
+  MpcStep update(double time_s, const std::vector<double>& state, int max_iterations,
+                 double time_budget_s, const SolveCallbacks& callbacks);
+
+  const Task& task() const { return task_; }
+  const MpcSettings& settings() const { return settings_; }
+  int updates() const { return updates_; }
+
+ private:
+  void shift_guess(double dt, const Eigen::VectorXd& x0);
+  MpcStep finish(Solution&& s);
+
+  Task task_;
+  MpcSettings settings_;
+  int default_iterations_ = 1;
+  double t_prev_ = 0.0;
+  Eigen::MatrixXd x_prev_, u_prev_;
+  Eigen::VectorXd p_prev_, lambda_prev_, zl_prev_, zu_prev_;
+  int updates_ = 0;
+};
+
+// Shifts a plan on the uniform grid t_j = j h by dt (>= 0): row j of the result is the plan
+// at t_j + dt, linear between rows, the last row past the end. Exposed for the tests.
+Eigen::MatrixXd shift_rows(const Eigen::MatrixXd& rows, double h, double dt);
+
+}  // namespace qtraj

@@ -1,0 +1,672 @@
+#include "server/service.hpp"
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cinttypes>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <ctime>
+#include <deque>
+#include <iostream>
+#include <map>
+#include <mutex>
+#include <random>
+#include <set>
+
+#include "idl/qtraj_dds.hpp"
+
+namespace qtraj::server {
+
+void log_line(const std::string& text) {
+  static std::mutex mu;
+  const auto now = std::chrono::system_clock::now();
+  const std::time_t t = std::chrono::system_clock::to_time_t(now);
+  const int ms = static_cast<int>(
+      std::chrono::duration_cast<std::chrono::milliseconds>(now.time_since_epoch()).count() % 1000);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char stamp[80];
+  std::snprintf(stamp, sizeof stamp, "%04d-%02d-%02dT%02d:%02d:%02d.%03dZ", tm.tm_year + 1900,
+                tm.tm_mon + 1, tm.tm_mday, tm.tm_hour, tm.tm_min, tm.tm_sec, ms);
+  std::lock_guard<std::mutex> lk(mu);
+  std::cerr << stamp << " qtraj-server[" << getpid() << "] " << text << std::endl;
+}
+
+namespace {
+
+using namespace qtraj::dds;
+using PlanRequest = qtraj_msg_dds__PlanRequest_;
+using PlanReply = qtraj_msg_dds__PlanReply_;
+using PlanFeedback = qtraj_msg_dds__PlanFeedback_;
+using CancelRequest = qtraj_msg_dds__CancelRequest_;
+using MpcOpenRequest = qtraj_msg_dds__MpcOpenRequest_;
+using MpcRequest = qtraj_msg_dds__MpcRequest_;
+using MpcReply = qtraj_msg_dds__MpcReply_;
+using ServerStatus = qtraj_msg_dds__ServerStatus_;
+
+// Heap sample without zeroing: the reply types hold multi-megabyte bounded strings inline, of
+// which only the used part is ever touched. Every field is set before writing.
+template <class T>
+struct HeapSample {
+  HeapSample() : p(static_cast<T*>(std::malloc(sizeof(T)))) {
+    if (!p) throw std::bad_alloc();
+  }
+  ~HeapSample() { std::free(p); }
+  HeapSample(const HeapSample&) = delete;
+  HeapSample& operator=(const HeapSample&) = delete;
+  T* operator->() { return p; }
+  T* get() { return p; }
+  T* p;
+};
+
+std::string fmt(const char* f, double v) {
+  char b[64];
+  std::snprintf(b, sizeof b, f, v);
+  return b;
+}
+
+std::string hostname() {
+  char b[256] = {0};
+  if (gethostname(b, sizeof b - 1) != 0) return "localhost";
+  return b;
+}
+
+bool finite_all(const dds_sequence_double& s) {
+  for (uint32_t i = 0; i < s._length; ++i)
+    if (!std::isfinite(s._buffer[i])) return false;
+  return true;
+}
+
+struct Inflight {
+  JobKind kind;
+  std::string session_id;
+  dds_guid_t participant{};
+  bool have_participant = false;
+};
+
+struct Cached {
+  JobKind kind;
+  std::string session_id;
+  std::shared_ptr<const JobResult> result;
+  double time_s = 0.0;
+};
+
+}  // namespace
+
+struct Service::Impl {
+  ServiceOptions opt;
+  WorkerPool& pool;
+  std::string id;
+  Clock::time_point started = Clock::now();
+
+  Entity participant;
+  std::unique_ptr<Topics> topics;
+  Entity plan_request_reader, cancel_reader, mpc_open_reader, mpc_request_reader;
+  Entity plan_reply_writer, feedback_writer, mpc_reply_writer, status_writer;
+  Entity waitset, guard;
+
+  std::atomic<int> drain_requests{0};
+  std::atomic<uint64_t> received{0}, ignored{0};
+
+  std::mutex mu;  // inflight, cache, publication map, matched sets
+  std::map<RequestKey, Inflight> inflight;
+  std::map<RequestKey, Cached> cache;
+  std::deque<RequestKey> cache_order;
+  std::map<dds_instance_handle_t, dds_guid_t> publication_participant;
+  std::set<std::string> matched_plan, matched_mpc;
+
+  Impl(ServiceOptions o, WorkerPool& p) : opt(std::move(o)), pool(p) {
+    if (opt.server_id.empty()) {
+      std::random_device rd;
+      char b[16];
+      std::snprintf(b, sizeof b, "%04x", rd() & 0xffffu);
+      id = hostname() + ":" + std::to_string(getpid()) + ":" + b;
+    } else {
+      id = opt.server_id;
+    }
+    if (id.size() > 64) id.resize(64);
+    participant = make_participant(opt.domain);
+    topics = std::make_unique<Topics>(participant.get());
+    const dds_entity_t pp = participant.get();
+    plan_request_reader = make_reader(pp, topics->plan_request.get(), QosKind::kRequestReply);
+    cancel_reader = make_reader(pp, topics->plan_cancel.get(), QosKind::kRequestReply);
+    mpc_open_reader = make_reader(pp, topics->mpc_open.get(), QosKind::kRequestReply);
+    mpc_request_reader = make_reader(pp, topics->mpc_request.get(), QosKind::kRequestReply);
+    plan_reply_writer = make_writer(pp, topics->plan_reply.get(), QosKind::kRequestReply);
+    feedback_writer = make_writer(pp, topics->plan_feedback.get(), QosKind::kFeedback);
+    mpc_reply_writer = make_writer(pp, topics->mpc_reply.get(), QosKind::kRequestReply);
+    status_writer = make_writer(pp, topics->server_status.get(), QosKind::kStatus);
+    waitset = Entity(dds_create_waitset(pp), "dds_create_waitset");
+    guard = Entity(dds_create_guardcondition(pp), "dds_create_guardcondition");
+    check(dds_waitset_attach(waitset.get(), guard.get(), 0), "dds_waitset_attach");
+    for (dds_entity_t r : {plan_request_reader.get(), cancel_reader.get(), mpc_open_reader.get(),
+                           mpc_request_reader.get()}) {
+      check(dds_set_status_mask(r, DDS_DATA_AVAILABLE_STATUS), "dds_set_status_mask");
+      check(dds_waitset_attach(waitset.get(), r, r), "dds_waitset_attach");
+    }
+  }
+
+  // ---- routing helpers ----
+
+  bool participant_of(dds_entity_t reader, dds_instance_handle_t pub, dds_guid_t* out) {
+    {
+      std::lock_guard<std::mutex> lk(mu);
+      auto it = publication_participant.find(pub);
+      if (it != publication_participant.end()) {
+        *out = it->second;
+        return true;
+      }
+    }
+    if (!publisher_participant(reader, pub, out)) return false;
+    std::lock_guard<std::mutex> lk(mu);
+    if (publication_participant.size() > 4096) publication_participant.clear();
+    publication_participant[pub] = *out;
+    return true;
+  }
+
+  // Volatile replies written before the client's reader has matched are lost: wait for it.
+  void await_route(dds_entity_t writer, std::set<std::string>& known, const Inflight& f,
+                   double timeout_s) {
+    if (!f.have_participant) return;
+    const std::string k(reinterpret_cast<const char*>(f.participant.v), sizeof f.participant.v);
+    {
+      std::lock_guard<std::mutex> lk(mu);
+      if (known.count(k)) return;
+    }
+    const auto end = Clock::now() + std::chrono::duration<double>(timeout_s);
+    while (!writer_matched_participant(writer, f.participant)) {
+      if (Clock::now() > end) return;  // write anyway; the client's retry covers a loss
+      dds_sleepfor(DDS_MSECS(5));
+    }
+    std::lock_guard<std::mutex> lk(mu);
+    if (known.size() > 4096) known.clear();
+    known.insert(k);
+  }
+
+  // ---- replies ----
+
+  void write_plan_reply(const RequestKey& key, const JobResult& r, const Inflight& f) {
+    HeapSample<PlanReply> s;
+    s->request_id.client_id = key.client;
+    s->request_id.sequence_number = key.sequence;
+    copy_bounded(s->server_id, id);
+    s->status = static_cast<int32_t>(r.status);
+    copy_bounded(s->message, r.message);
+    s->iterations = r.iterations;
+    s->objective = r.objective;
+    s->constraint_violation = r.constraint_violation;
+    s->horizon_s = r.horizon;
+    s->solve_time_s = r.solve_time_s;
+    s->queue_time_s = r.queue_time_s;
+    if (!copy_bounded(s->trajectory_json, r.trajectory_json)) {
+      s->status = static_cast<int32_t>(SolveStatus::kInternalError);
+      copy_bounded(s->message, "the trajectory (" + std::to_string(r.trajectory_json.size()) +
+                                   " bytes) exceeds the reply's bound; lower output.sample_rate");
+      s->trajectory_json[0] = '\0';
+    }
+    await_route(plan_reply_writer.get(), matched_plan, f, 2.0);
+    try {
+      write_checked(plan_reply_writer.get(), s.get(), "dds_write(plan_reply)");
+    } catch (const DdsError& e) {
+      log_line(std::string("reply to ") + key.str() + " lost: " + e.what());
+    }
+  }
+
+  void write_mpc_reply(const RequestKey& key, JobKind kind, const std::string& session_id,
+                       double time_s, const JobResult& r, const Inflight& f) {
+    MpcReply s;
+    s.request_id.client_id = key.client;
+    s.request_id.sequence_number = key.sequence;
+    copy_bounded(s.server_id, id);
+    copy_bounded(s.session_id, session_id);
+    s.kind = kind == JobKind::kMpcOpen     ? qtraj_msg_dds__MpcRequest_Constants_OPEN
+             : kind == JobKind::kMpcClose ? qtraj_msg_dds__MpcRequest_Constants_CLOSE
+                                          : qtraj_msg_dds__MpcRequest_Constants_UPDATE;
+    s.status = static_cast<int32_t>(r.status);
+    copy_bounded(s.message, r.message);
+    s.iterations = r.iterations;
+    s.objective = r.objective;
+    s.constraint_violation = r.constraint_violation;
+    s.solve_time_s = r.solve_time_s;
+    s.time_s = time_s;
+    s.interval_s = r.interval_s;
+    s.nx = r.nx;
+    s.nu = r.nu;
+    s.intervals = r.intervals;
+    std::vector<double> u0;
+    if (r.nu > 0 && r.controls.size() >= static_cast<size_t>(r.nu))
+      u0.assign(r.controls.begin(), r.controls.begin() + r.nu);
+    s.control = view_sequence(u0);
+    s.controls = view_sequence(r.controls);
+    s.states = view_sequence(r.states);
+    if (r.controls.size() > 16384 || r.states.size() > 65536 || u0.size() > 64) {
+      s.status = static_cast<int32_t>(SolveStatus::kInternalError);
+      copy_bounded(s.message, "the plan exceeds the reply's sequence bounds");
+      static const std::vector<double> none;
+      s.control = s.controls = s.states = view_sequence(none);
+    }
+    await_route(mpc_reply_writer.get(), matched_mpc, f, kind == JobKind::kMpcUpdate ? 0.5 : 2.0);
+    try {
+      write_checked(mpc_reply_writer.get(), &s, "dds_write(mpc_reply)");
+    } catch (const DdsError& e) {
+      log_line(std::string("reply to ") + key.str() + " lost: " + e.what());
+    }
+  }
+
+  void send_reply(const RequestKey& key, JobKind kind, const std::string& session_id, double time_s,
+                  const JobResult& r, const Inflight& f) {
+    if (kind == JobKind::kPlan) write_plan_reply(key, r, f);
+    else write_mpc_reply(key, kind, session_id, time_s, r, f);
+  }
+
+  void remember(const RequestKey& key, JobKind kind, const std::string& session_id, double time_s,
+                const JobResult& r) {
+    if (r.status == SolveStatus::kBusy) return;  // a retry of a BUSY request deserves a new try
+    std::lock_guard<std::mutex> lk(mu);
+    if (cache.count(key)) return;
+    cache[key] = Cached{kind, session_id, std::make_shared<JobResult>(r), time_s};
+    cache_order.push_back(key);
+    while (static_cast<int>(cache_order.size()) > opt.reply_cache_entries) {
+      cache.erase(cache_order.front());
+      cache_order.pop_front();
+    }
+  }
+
+  // Answers at once, from the receiving thread (rejections, duplicates).
+  void answer_now(const RequestKey& key, JobKind kind, const std::string& session_id, double time_s,
+                  SolveStatus st, const std::string& message, const Inflight& f,
+                  const std::string& what) {
+    JobResult r;
+    r.status = st;
+    r.message = message;
+    send_reply(key, kind, session_id, time_s, r, f);
+    remember(key, kind, session_id, time_s, r);
+    log_line(std::string(to_string(kind)) + " id=" + key.str() + " " + what + " status=" +
+             qtraj::to_string(st) + " (" + message + ")");
+  }
+
+  // True when the request was handled as a repeat (cached reply resent, or still in flight).
+  bool repeat(const RequestKey& key, const Inflight& f) {
+    Cached c;
+    {
+      std::lock_guard<std::mutex> lk(mu);
+      if (inflight.count(key)) {
+        log_line("id=" + key.str() + " repeated while in flight: the pending reply will answer it");
+        return true;
+      }
+      auto it = cache.find(key);
+      if (it == cache.end()) return false;
+      c = it->second;
+    }
+    send_reply(key, c.kind, c.session_id, c.time_s, *c.result, f);
+    log_line(std::string(to_string(c.kind)) + " id=" + key.str() +
+             " repeated: answered from the reply cache, not solved again");
+    return true;
+  }
+
+  Inflight route_of(dds_entity_t reader, const dds_sample_info_t& info, JobKind kind,
+                    const std::string& session_id) {
+    Inflight f{kind, session_id, {}, false};
+    f.have_participant = participant_of(reader, info.publication_handle, &f.participant);
+    return f;
+  }
+
+  double plan_budget(double requested) const {
+    double b = requested > 0 ? requested : opt.default_time_budget_s;
+    if (opt.max_time_budget_s > 0) b = b > 0 ? std::min(b, opt.max_time_budget_s) : opt.max_time_budget_s;
+    return b;
+  }
+
+  std::string base_dir_of(const std::string& requested) const {
+    return opt.allow_client_paths && !requested.empty() ? requested : opt.task_dir;
+  }
+
+  void admit(Job job, const Inflight& f) {
+    const RequestKey key = job.key;
+    const JobKind kind = job.kind;
+    const std::string sid = job.session_id;
+    const double t = job.time_s;
+    {
+      std::lock_guard<std::mutex> lk(mu);
+      inflight[key] = f;
+    }
+    const WorkerPool::Admit a = pool.submit(std::move(job));
+    if (a == WorkerPool::Admit::kQueued) return;
+    {
+      std::lock_guard<std::mutex> lk(mu);
+      inflight.erase(key);
+    }
+    switch (a) {
+      case WorkerPool::Admit::kBusy:
+        answer_now(key, kind, sid, t, SolveStatus::kBusy,
+                   "the queue is full (" + std::to_string(pool.load().queue_capacity) +
+                       " waiting); retry later or on another server",
+                   f, "rejected");
+        break;
+      case WorkerPool::Admit::kNoSession:
+        answer_now(key, kind, sid, t, SolveStatus::kInvalidRequest,
+                   "session_id: no open session '" + sid + "' of this client on this server", f,
+                   "rejected");
+        break;
+      case WorkerPool::Admit::kLostSession:
+        answer_now(key, kind, sid, t, SolveStatus::kInternalError,
+                   "session_id: the session was lost when its worker process crashed; open it again",
+                   f, "rejected");
+        break;
+      case WorkerPool::Admit::kQueued: break;
+    }
+  }
+
+  // ---- requests ----
+
+  void on_plan(const PlanRequest& s, const dds_sample_info_t& info) {
+    if (from_bounded(s.server_id) != id) {
+      ++ignored;
+      return;
+    }
+    ++received;
+    const RequestKey key{s.request_id.client_id, s.request_id.sequence_number};
+    const Inflight f = route_of(plan_request_reader.get(), info, JobKind::kPlan, "");
+    if (repeat(key, f)) return;
+    auto reject = [&](const std::string& m) {
+      answer_now(key, JobKind::kPlan, "", 0, SolveStatus::kInvalidRequest, m, f, "rejected");
+    };
+    if (drain_requests.load() > 0) {
+      answer_now(key, JobKind::kPlan, "", 0, SolveStatus::kBusy,
+                 "the server is draining (shutting down); use another server", f, "rejected");
+      return;
+    }
+    if (s.task_json[0] == '\0') return reject("task_json: empty");
+    if (!std::isfinite(s.time_budget_s) || s.time_budget_s < 0)
+      return reject("time_budget_s: must be finite and >= 0, got " + fmt("%g", s.time_budget_s));
+    if (s.max_iterations < 0) return reject("max_iterations: must be >= 0");
+    Job job;
+    job.kind = JobKind::kPlan;
+    job.key = key;
+    job.task_text = from_bounded(s.task_json);
+    job.base_dir = base_dir_of(from_bounded(s.base_dir));
+    job.time_budget_s = plan_budget(s.time_budget_s);
+    job.max_iterations = s.max_iterations;
+    job.want_feedback = s.want_feedback;
+    job.received = Clock::now();
+    admit(std::move(job), f);
+  }
+
+  void on_cancel(const CancelRequest& s) {
+    if (from_bounded(s.server_id) != id) return;
+    const RequestKey key{s.request_id.client_id, s.request_id.sequence_number};
+    const bool found = pool.cancel(key);
+    log_line("cancel id=" + key.str() + (found ? " delivered" : " for no queued or running plan"));
+  }
+
+  static std::string session_key(uint64_t client, const std::string& sid) {
+    char b[24];
+    std::snprintf(b, sizeof b, "%016" PRIx64 "/", client);
+    return b + sid;
+  }
+
+  void on_mpc_open(const MpcOpenRequest& s, const dds_sample_info_t& info) {
+    if (from_bounded(s.server_id) != id) {
+      ++ignored;
+      return;
+    }
+    ++received;
+    const RequestKey key{s.request_id.client_id, s.request_id.sequence_number};
+    const std::string sid = from_bounded(s.session_id);
+    const Inflight f = route_of(mpc_open_reader.get(), info, JobKind::kMpcOpen, sid);
+    if (repeat(key, f)) return;
+    auto reject = [&](const std::string& m) {
+      answer_now(key, JobKind::kMpcOpen, sid, s.time_s, SolveStatus::kInvalidRequest, m, f, "rejected");
+    };
+    if (drain_requests.load() > 0) {
+      answer_now(key, JobKind::kMpcOpen, sid, s.time_s, SolveStatus::kBusy,
+                 "the server is draining (shutting down); use another server", f, "rejected");
+      return;
+    }
+    if (sid.empty()) return reject("session_id: empty");
+    if (s.task_json[0] == '\0') return reject("task_json: empty");
+    if (!std::isfinite(s.time_s)) return reject("time_s: must be finite");
+    if (!finite_all(s.state)) return reject("state: must be finite");
+    if (!std::isfinite(s.time_budget_s) || s.time_budget_s < 0)
+      return reject("time_budget_s: must be finite and >= 0");
+    if (s.max_iterations < 0) return reject("max_iterations: must be >= 0");
+    Job job;
+    job.kind = JobKind::kMpcOpen;
+    job.key = key;
+    job.session_id = sid;
+    job.session = session_key(key.client, sid);
+    job.task_text = from_bounded(s.task_json);
+    job.base_dir = base_dir_of(from_bounded(s.base_dir));
+    job.time_s = s.time_s;
+    job.state = from_sequence(s.state);
+    job.max_iterations = s.max_iterations;
+    job.time_budget_s = plan_budget(s.time_budget_s);
+    job.received = Clock::now();
+    admit(std::move(job), f);
+  }
+
+  void on_mpc_request(const MpcRequest& s, const dds_sample_info_t& info) {
+    if (from_bounded(s.server_id) != id) {
+      ++ignored;
+      return;
+    }
+    ++received;
+    const RequestKey key{s.request_id.client_id, s.request_id.sequence_number};
+    const std::string sid = from_bounded(s.session_id);
+    const bool close = s.kind == qtraj_msg_dds__MpcRequest_Constants_CLOSE;
+    const JobKind kind = close ? JobKind::kMpcClose : JobKind::kMpcUpdate;
+    const Inflight f = route_of(mpc_request_reader.get(), info, kind, sid);
+    if (repeat(key, f)) return;
+    auto reject = [&](const std::string& m) {
+      answer_now(key, kind, sid, s.time_s, SolveStatus::kInvalidRequest, m, f, "rejected");
+    };
+    if (s.kind != qtraj_msg_dds__MpcRequest_Constants_UPDATE && !close)
+      return reject("kind: must be UPDATE (1) or CLOSE (2) on rt/qtraj/mpc_request, got " +
+                    std::to_string(s.kind));
+    if (sid.empty()) return reject("session_id: empty");
+    if (!close) {
+      if (!std::isfinite(s.time_s)) return reject("time_s: must be finite");
+      if (s.state._length == 0) return reject("state: empty");
+      if (!finite_all(s.state)) return reject("state: must be finite");
+      if (!std::isfinite(s.time_budget_s) || s.time_budget_s < 0)
+        return reject("time_budget_s: must be finite and >= 0");
+      if (s.max_iterations < 0) return reject("max_iterations: must be >= 0");
+    }
+    Job job;
+    job.kind = kind;
+    job.key = key;
+    job.session_id = sid;
+    job.session = session_key(key.client, sid);
+    job.time_s = s.time_s;
+    job.state = from_sequence(s.state);
+    job.max_iterations = s.max_iterations;
+    job.time_budget_s = s.time_budget_s > 0 ? s.time_budget_s : opt.mpc_update_budget_s;
+    job.received = Clock::now();
+    admit(std::move(job), f);
+  }
+
+  template <class T, class Fn>
+  void take_all(dds_entity_t reader, int batch, Fn fn) {
+    void* samples[32] = {nullptr};
+    dds_sample_info_t infos[32];
+    if (batch > 32) batch = 32;
+    for (;;) {
+      const dds_return_t n = dds_take(reader, samples, infos, static_cast<size_t>(batch),
+                                      static_cast<uint32_t>(batch));
+      if (n < 0) {
+        log_line(std::string("dds_take: ") + dds_strretcode(n));
+        return;
+      }
+      if (n == 0) return;
+      for (dds_return_t i = 0; i < n; ++i) {
+        if (!infos[i].valid_data) continue;
+        try {
+          fn(*static_cast<const T*>(samples[i]), infos[i]);
+        } catch (const std::exception& e) {
+          log_line(std::string("request handling failed: ") + e.what());
+        }
+      }
+      check(dds_return_loan(reader, samples, n), "dds_return_loan");
+      if (n < batch) return;
+    }
+  }
+
+  // ---- results from the pool (slot threads) ----
+
+  void on_done(const Job& job, JobResult&& r) {
+    Inflight f{job.kind, job.session_id, {}, false};
+    {
+      std::lock_guard<std::mutex> lk(mu);
+      auto it = inflight.find(job.key);
+      if (it != inflight.end()) {
+        f = it->second;
+        inflight.erase(it);
+      }
+    }
+    send_reply(job.key, job.kind, job.session_id, job.time_s, r, f);
+    remember(job.key, job.kind, job.session_id, job.time_s, r);
+    if (job.kind == JobKind::kMpcUpdate && !opt.log_mpc_updates && r.status != SolveStatus::kInternalError)
+      return;
+    std::string line = std::string(to_string(job.kind)) + " id=" + job.key.str();
+    if (!job.session_id.empty()) line += " session=" + job.session_id;
+    line += " task=" + (r.task.empty() ? std::string("-") : r.task) +
+            " status=" + qtraj::to_string(r.status) + " iterations=" + std::to_string(r.iterations) +
+            " queue=" + fmt("%.3f", r.queue_time_s) + "s solve=" + fmt("%.3f", r.solve_time_s) +
+            "s worker=" + std::to_string(r.worker);
+    if (!is_success(r.status) && !r.message.empty()) line += " (" + r.message + ")";
+    log_line(line);
+  }
+
+  void on_progress(const Job& job, const Progress& p) {
+    if (!job.want_feedback) return;
+    PlanFeedback s;
+    s.request_id.client_id = job.key.client;
+    s.request_id.sequence_number = job.key.sequence;
+    copy_bounded(s.server_id, id);
+    s.iteration = p.iteration;
+    s.round = p.round;
+    s.objective = p.objective;
+    s.primal_infeasibility = p.inf_pr;
+    s.dual_infeasibility = p.inf_du;
+    s.elapsed_s = p.elapsed_s;
+    const dds_return_t rc = dds_write(feedback_writer.get(), &s);
+    if (rc != DDS_RETCODE_OK) log_line(std::string("feedback for ") + job.key.str() + " dropped: " + dds_strretcode(rc));
+  }
+
+  // ---- status ----
+
+  void publish_status(bool accepting) {
+    const WorkerPool::Load l = pool.load();
+    ServerStatus s;
+    copy_bounded(s.server_id, id);
+    copy_bounded(s.hostname, hostname());
+    s.pid = static_cast<int32_t>(getpid());
+    copy_bounded(s.version, QTRAJ_VERSION);
+    s.protocol_version = kProtocolVersion;
+    s.workers = l.workers;
+    s.workers_busy = l.busy;
+    s.queue_length = l.queued;
+    s.queue_capacity = l.queue_capacity;
+    s.mpc_sessions = l.sessions;
+    s.accepting = accepting;
+    s.requests_received = received.load();
+    s.requests_solved = l.solved;
+    s.worker_restarts = l.restarts;
+    s.uptime_s = std::chrono::duration<double>(Clock::now() - started).count();
+    s.heartbeat_period_s = opt.heartbeat_period_s;
+    s.max_time_budget_s = opt.max_time_budget_s;
+    const dds_return_t rc = dds_write(status_writer.get(), &s);
+    if (rc != DDS_RETCODE_OK) log_line(std::string("status heartbeat not written: ") + dds_strretcode(rc));
+  }
+
+  int run() {
+    pool.start([this](const Job& j, JobResult&& r) { on_done(j, std::move(r)); },
+               [this](const Job& j, const Progress& p) { on_progress(j, p); });
+    const WorkerPool::Load l0 = pool.load();
+    log_line("server " + id + " serving on domain " +
+             (opt.domain < 0 ? std::string("default") : std::to_string(opt.domain)) + " with " +
+             std::to_string(l0.workers) + " worker processes, queue " +
+             std::to_string(l0.queue_capacity));
+    publish_status(true);
+    auto next_beat = Clock::now();
+    auto last_beat = Clock::now();
+    WorkerPool::Load last{};
+    Clock::time_point drain_started{};
+    bool draining = false, canceled = false;
+    const auto period = std::chrono::duration_cast<Clock::duration>(
+        std::chrono::duration<double>(opt.heartbeat_period_s));
+    for (;;) {
+      dds_attach_t triggered[8];
+      const dds_return_t n = dds_waitset_wait(waitset.get(), triggered, 8, DDS_MSECS(50));
+      if (n < 0) throw DdsError("dds_waitset_wait", n);
+      bool trig = false;
+      check(dds_read_guardcondition(guard.get(), &trig), "dds_read_guardcondition");
+      if (trig) check(dds_take_guardcondition(guard.get(), &trig), "dds_take_guardcondition");
+      take_all<PlanRequest>(plan_request_reader.get(), 1,
+                            [this](const PlanRequest& s, const dds_sample_info_t& i) { on_plan(s, i); });
+      take_all<MpcOpenRequest>(mpc_open_reader.get(), 1,
+                               [this](const MpcOpenRequest& s, const dds_sample_info_t& i) { on_mpc_open(s, i); });
+      take_all<MpcRequest>(mpc_request_reader.get(), 32,
+                           [this](const MpcRequest& s, const dds_sample_info_t& i) { on_mpc_request(s, i); });
+      take_all<CancelRequest>(cancel_reader.get(), 32,
+                              [this](const CancelRequest& s, const dds_sample_info_t&) { on_cancel(s); });
+
+      const int drains = drain_requests.load();
+      if (drains > 0 && !draining) {
+        draining = true;
+        drain_started = Clock::now();
+        const auto l = pool.load();
+        log_line("draining: no new work; " + std::to_string(l.busy + l.queued) +
+                 " request(s) in flight will be answered");
+        publish_status(false);
+      }
+      const auto now = Clock::now();
+      const WorkerPool::Load l = pool.load();
+      const bool changed = l.busy != last.busy || l.queued != last.queued || l.sessions != last.sessions;
+      if (now >= next_beat || (changed && now - last_beat > std::chrono::milliseconds(100))) {
+        publish_status(!draining);
+        last = l;
+        last_beat = now;
+        next_beat = now + period;
+      }
+      if (draining) {
+        const bool timed_out =
+            std::chrono::duration<double>(now - drain_started).count() > opt.drain_timeout_s;
+        if (!canceled && (drains > 1 || timed_out)) {
+          canceled = true;
+          log_line("drain: canceling the running solves");
+          pool.cancel_running();
+        }
+        if (pool.wait_idle(0.0)) break;
+      }
+    }
+    pool.stop();
+    // Let the last replies reach their readers, then leave the status set.
+    dds_wait_for_acks(plan_reply_writer.get(), DDS_SECS(2));
+    dds_wait_for_acks(mpc_reply_writer.get(), DDS_SECS(2));
+    ServerStatus key{};
+    copy_bounded(key.server_id, id);
+    const dds_return_t rc = dds_writedispose(status_writer.get(), &key);
+    if (rc != DDS_RETCODE_OK) log_line(std::string("status dispose: ") + dds_strretcode(rc));
+    dds_wait_for_acks(status_writer.get(), DDS_SECS(1));
+    log_line("server " + id + " drained; " + std::to_string(received.load()) +
+             " request(s) received; exiting");
+    return 0;
+  }
+};
+
+Service::Service(ServiceOptions options, WorkerPool& pool)
+    : impl_(std::make_unique<Impl>(std::move(options), pool)) {}
+Service::~Service() {
+  impl_->pool.stop();  // no pool thread may call into the service once it is gone
+}
+const std::string& Service::server_id() const { return impl_->id; }
+int Service::run() { return impl_->run(); }
+void Service::request_drain() {
+  impl_->drain_requests.fetch_add(1);
+  dds_set_guardcondition(impl_->guard.get(), true);
+}
+
+}  // namespace qtraj::server

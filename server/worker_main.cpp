@@ -1,0 +1,226 @@
+// qtraj-worker: one solver process of qtraj-server's pool. It never touches DDS: it reads jobs
+// from fd 3, writes progress and results to fd 4 and polls the cancel word in the shared page on
+// fd 5 once per NLP iteration (server/worker_protocol.hpp). It owns its solver memory and its MPC
+// sessions. Bad input never ends it; a crash ends only it (the server answers and respawns).
+#include <execinfo.h>
+#include <sys/mman.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <map>
+#include <memory>
+#include <string>
+
+#include "server/mpc_session.hpp"
+#include "server/worker_protocol.hpp"
+#include "solver/solve.hpp"
+#include "task/task.hpp"
+#include "task/trajectory_io.hpp"
+
+namespace qtraj::worker {
+namespace {
+
+using json = nlohmann::json;
+using Clock = std::chrono::steady_clock;
+
+SharedControl* g_control = nullptr;
+
+struct JobContext {
+  uint64_t job = 0;
+  bool feedback = false;
+  Clock::time_point last_progress{};
+};
+
+SolveCallbacks make_callbacks(JobContext* ctx) {
+  SolveCallbacks cb;
+  cb.on_iteration = [ctx](const IterationInfo& it) {
+    if (g_control && g_control->cancel_job.load(std::memory_order_relaxed) == ctx->job) return false;
+    if (ctx->feedback) {
+      const auto now = Clock::now();
+      if (now - ctx->last_progress >= std::chrono::milliseconds(50)) {
+        ctx->last_progress = now;
+        write_frame(kResultFd, MsgType::kProgress,
+                    {{"job", ctx->job},
+                     {"iteration", it.iteration},
+                     {"round", it.round},
+                     {"objective", it.objective},
+                     {"inf_pr", it.primal_infeasibility},
+                     {"inf_du", it.dual_infeasibility},
+                     {"elapsed_s", it.elapsed_s}});
+      }
+    }
+    return true;
+  };
+  return cb;
+}
+
+json solution_header(uint64_t job, const Solution& s) {
+  return {{"job", job},
+          {"status", static_cast<int>(s.status)},
+          {"message", s.message},
+          {"iterations", s.iterations},
+          {"objective", std::isfinite(s.objective) ? s.objective : 0.0},
+          {"constraint_violation",
+           std::isfinite(s.constraint_violation) ? s.constraint_violation : -1.0},
+          {"horizon", s.horizon},
+          {"solve_time_s", s.solve_time_s}};
+}
+
+json error_header(uint64_t job, SolveStatus st, const std::string& msg) {
+  return {{"job", job}, {"status", static_cast<int>(st)}, {"message", msg}};
+}
+
+std::vector<double> flatten(const Eigen::MatrixXd& m) {  // row-major
+  std::vector<double> v(static_cast<size_t>(m.size()));
+  for (Eigen::Index r = 0; r < m.rows(); ++r)
+    for (Eigen::Index c = 0; c < m.cols(); ++c) v[static_cast<size_t>(r * m.cols() + c)] = m(r, c);
+  return v;
+}
+
+void add_step(json* h, const MpcStep& step) {
+  (*h)["interval_s"] = step.interval;
+  (*h)["nx"] = step.x.cols();
+  (*h)["nu"] = step.u.cols();
+  (*h)["intervals"] = step.u.rows();
+  (*h)["states"] = flatten(step.x);
+  (*h)["controls"] = flatten(step.u);
+  (*h)["message"] = step.message;
+}
+
+class Worker {
+ public:
+  void run() {
+    write_frame(kResultFd, MsgType::kReady, {{"pid", static_cast<long>(getpid())}});
+    FrameReader reader(kJobFd);
+    Frame f;
+    for (;;) {
+      const ReadStatus rs = reader.read(&f, -1);
+      if (rs != ReadStatus::kFrame) return;  // server gone or protocol error: exit quietly
+      const uint64_t job = f.header.value("job", uint64_t{0});
+      json reply;
+      std::string blob;
+      try {
+        switch (f.type) {
+          case MsgType::kPlan: reply = plan(job, f, &blob); break;
+          case MsgType::kMpcOpen: reply = mpc_open(job, f); break;
+          case MsgType::kMpcUpdate: reply = mpc_update(job, f); break;
+          case MsgType::kMpcClose: reply = mpc_close(job, f); break;
+          default: reply = error_header(job, SolveStatus::kInternalError, "unknown job type"); break;
+        }
+      } catch (const TaskError& e) {
+        reply = error_header(job, SolveStatus::kInvalidRequest, e.what());
+        blob.clear();
+      } catch (const std::exception& e) {
+        reply = error_header(job, SolveStatus::kInternalError, std::string("worker: ") + e.what());
+        blob.clear();
+      }
+      if (g_control) g_control->running_job.store(0);
+      if (!write_frame(kResultFd, MsgType::kResult, reply, blob)) return;
+    }
+  }
+
+ private:
+  json plan(uint64_t job, const Frame& f, std::string* blob) {
+    JobContext ctx{job, f.header.value("feedback", false), {}};
+    Task task = parse_task_text(f.blob, f.header.value("base_dir", std::string()));
+    const double budget = f.header.value("time_budget_s", 0.0);
+    const int max_iter = f.header.value("max_iterations", 0);
+    if (budget > 0) task.problem.solver.max_wall_time = budget;
+    if (max_iter > 0) task.problem.solver.max_iter = max_iter;
+    const Solution s = solve(task.problem, make_callbacks(&ctx));
+    json h = solution_header(job, s);
+    h["task"] = task.name;
+    if (s.x.size() > 0) *blob = trajectory_to_json(task, s).dump();
+    return h;
+  }
+
+  json mpc_open(uint64_t job, const Frame& f) {
+    JobContext ctx{job, false, {}};
+    const std::string key = f.header.at("session").get<std::string>();
+    sessions_.erase(key);
+    MpcStep first;
+    auto session = std::make_unique<MpcSession>(
+        f.blob, f.header.value("base_dir", std::string()), f.header.value("time_s", 0.0),
+        f.header.value("state", std::vector<double>{}), f.header.value("time_budget_s", 0.0),
+        f.header.value("max_iterations", 0), make_callbacks(&ctx), &first);
+    json h = solution_header(job, first.solution);
+    h["task"] = session->task().name;
+    if (first.x.size() == 0) {  // nothing to warm-start from: the session is not kept
+      h["message"] = first.message + "; the session was not opened";
+      if (is_success(first.solution.status)) h["status"] = static_cast<int>(SolveStatus::kSolverFailure);
+      return h;
+    }
+    add_step(&h, first);
+    sessions_[key] = std::move(session);
+    return h;
+  }
+
+  json mpc_update(uint64_t job, const Frame& f) {
+    JobContext ctx{job, false, {}};
+    const std::string key = f.header.at("session").get<std::string>();
+    auto it = sessions_.find(key);
+    if (it == sessions_.end())
+      return error_header(job, SolveStatus::kInvalidRequest, "session_id: no open session");
+    const MpcStep step = it->second->update(
+        f.header.value("time_s", 0.0), f.header.value("state", std::vector<double>{}),
+        f.header.value("max_iterations", 0), f.header.value("time_budget_s", 0.0),
+        make_callbacks(&ctx));
+    json h = solution_header(job, step.solution);
+    h["task"] = it->second->task().name;
+    add_step(&h, step);
+    return h;
+  }
+
+  json mpc_close(uint64_t job, const Frame& f) {
+    const std::string key = f.header.at("session").get<std::string>();
+    auto it = sessions_.find(key);
+    if (it == sessions_.end())
+      return error_header(job, SolveStatus::kInvalidRequest, "session_id: no open session");
+    json h = error_header(job, SolveStatus::kOk,
+                          "closed after " + std::to_string(it->second->updates()) + " updates");
+    h["task"] = it->second->task().name;
+    sessions_.erase(it);
+    return h;
+  }
+
+  std::map<std::string, std::unique_ptr<MpcSession>> sessions_;
+};
+
+}  // namespace
+}  // namespace qtraj::worker
+
+namespace {
+// A crash leaves a trace in the server's log (the worker's stderr), then ends only this process.
+void on_fatal_signal(int sig) {
+  static const char msg[] = "qtraj-worker: fatal signal, backtrace:\n";
+  (void)!write(2, msg, sizeof msg - 1);
+  void* frames[64];
+  const int n = backtrace(frames, 64);
+  backtrace_symbols_fd(frames, n, 2);
+  signal(sig, SIG_DFL);
+  raise(sig);
+}
+}  // namespace
+
+int main() {
+  using namespace qtraj::worker;
+  closefrom(kControlFd + 1);  // nothing of the server's (DDS sockets, other workers' pipes)
+  for (int sig : {SIGSEGV, SIGBUS, SIGFPE, SIGILL, SIGABRT}) std::signal(sig, on_fatal_signal);
+  // The server manages this process: terminal signals are for the server, which drains and then
+  // closes the job pipe (the worker exits on EOF).
+  std::signal(SIGINT, SIG_IGN);
+  std::signal(SIGTERM, SIG_IGN);
+  std::signal(SIGPIPE, SIG_IGN);
+  void* page = mmap(nullptr, sizeof(SharedControl), PROT_READ | PROT_WRITE, MAP_SHARED, kControlFd, 0);
+  if (page == MAP_FAILED) {
+    std::fprintf(stderr, "qtraj-worker: cannot map the control page (fd %d): not started by qtraj-server?\n",
+                 kControlFd);
+    return 2;
+  }
+  g_control = static_cast<SharedControl*>(page);
+  Worker w;
+  w.run();
+  return 0;
+}

@@ -1,0 +1,538 @@
+#include "server/worker_pool.hpp"
+
+#include <fcntl.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/mman.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cinttypes>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <stdexcept>
+
+#include "server/worker_protocol.hpp"
+
+extern char** environ;
+
+namespace qtraj::server {
+
+std::string RequestKey::str() const {
+  char b[48];
+  std::snprintf(b, sizeof b, "%016" PRIx64 ":%" PRId64, client, sequence);
+  return b;
+}
+
+const char* to_string(JobKind k) {
+  switch (k) {
+    case JobKind::kPlan: return "plan";
+    case JobKind::kMpcOpen: return "mpc-open";
+    case JobKind::kMpcUpdate: return "mpc-update";
+    case JobKind::kMpcClose: return "mpc-close";
+  }
+  return "?";
+}
+
+struct WorkerPool::Slot {
+  int index = 0;
+  pid_t pid = -1;
+  int job_fd = -1, result_fd = -1, memfd = -1;
+  worker::SharedControl* control = nullptr;
+  worker::FrameReader reader{-1};
+  // Guarded by the pool's mutex.
+  std::deque<Job> mpc;
+  bool busy = false;
+  uint64_t running_job = 0;
+  RequestKey running_key;
+  JobKind running_kind = JobKind::kPlan;
+  int sessions = 0;
+};
+
+namespace {
+
+int high_fd(int fd) {  // moves fd above the worker's fixed numbers (3..5), close-on-exec
+  const int h = fcntl(fd, F_DUPFD_CLOEXEC, 10);
+  close(fd);
+  return h;
+}
+
+void close_fd(int& fd) {
+  if (fd >= 0) close(fd);
+  fd = -1;
+}
+
+std::string describe_exit(int status) {
+  if (WIFSIGNALED(status)) return std::string("killed by signal ") + strsignal(WTERMSIG(status));
+  if (WIFEXITED(status)) return "exited with code " + std::to_string(WEXITSTATUS(status));
+  return "ended";
+}
+
+}  // namespace
+
+WorkerPool::WorkerPool(PoolOptions options, LogFn log) : opt_(std::move(options)), log_(std::move(log)) {
+  if (opt_.workers < 1) opt_.workers = 1;
+  if (opt_.reserved_mpc_workers >= opt_.workers) opt_.reserved_mpc_workers = opt_.workers - 1;
+  if (opt_.reserved_mpc_workers < 0) opt_.reserved_mpc_workers = 0;
+  for (int i = 0; i < opt_.workers; ++i) {
+    auto s = std::make_unique<Slot>();
+    s->index = i;
+    if (!spawn(*s)) {
+      for (auto& o : slots_) kill_process(*o);
+      kill_process(*s);
+      throw std::runtime_error("cannot start worker process " + opt_.worker_path);
+    }
+    slots_.push_back(std::move(s));
+  }
+}
+
+WorkerPool::~WorkerPool() { stop(); }
+
+bool WorkerPool::spawn(Slot& s) {
+  int to_w[2], from_w[2];
+  if (pipe2(to_w, O_CLOEXEC) != 0) return false;
+  if (pipe2(from_w, O_CLOEXEC) != 0) {
+    close(to_w[0]);
+    close(to_w[1]);
+    return false;
+  }
+  for (int* fd : {&to_w[0], &to_w[1], &from_w[0], &from_w[1]}) *fd = high_fd(*fd);
+  int memfd = memfd_create("qtraj-worker-control", MFD_CLOEXEC);
+  if (memfd >= 0) memfd = high_fd(memfd);
+  void* page = MAP_FAILED;
+  if (memfd >= 0 && ftruncate(memfd, sizeof(worker::SharedControl)) == 0)
+    page = mmap(nullptr, sizeof(worker::SharedControl), PROT_READ | PROT_WRITE, MAP_SHARED, memfd, 0);
+  auto fail = [&](const char* what) {
+    log_(std::string("worker spawn: ") + what + ": " + strerror(errno));
+    for (int fd : {to_w[0], to_w[1], from_w[0], from_w[1], memfd})
+      if (fd >= 0) close(fd);
+    if (page != MAP_FAILED) munmap(page, sizeof(worker::SharedControl));
+    return false;
+  };
+  if (page == MAP_FAILED) return fail("shared control page");
+  auto* control = new (page) worker::SharedControl;
+  control->cancel_job.store(0);
+  control->running_job.store(0);
+
+  posix_spawn_file_actions_t fa;
+  posix_spawn_file_actions_init(&fa);
+  posix_spawn_file_actions_adddup2(&fa, to_w[0], worker::kJobFd);
+  posix_spawn_file_actions_adddup2(&fa, from_w[1], worker::kResultFd);
+  posix_spawn_file_actions_adddup2(&fa, memfd, worker::kControlFd);
+  posix_spawn_file_actions_addopen(&fa, 1, "/dev/null", O_WRONLY, 0);  // solver chatter
+  posix_spawnattr_t attr;
+  posix_spawnattr_init(&attr);
+  sigset_t none, defaults;
+  sigemptyset(&none);
+  sigemptyset(&defaults);
+  sigaddset(&defaults, SIGTERM);
+  sigaddset(&defaults, SIGINT);
+  sigaddset(&defaults, SIGPIPE);
+  posix_spawnattr_setsigmask(&attr, &none);
+  posix_spawnattr_setsigdefault(&attr, &defaults);
+  posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSIGMASK | POSIX_SPAWN_SETSIGDEF);
+  std::string path = opt_.worker_path;
+  char* argv[] = {path.data(), nullptr};
+  pid_t pid = -1;
+  const int rc = posix_spawn(&pid, path.c_str(), &fa, &attr, argv, environ);
+  posix_spawn_file_actions_destroy(&fa);
+  posix_spawnattr_destroy(&attr);
+  if (rc != 0) {
+    errno = rc;
+    return fail("posix_spawn");
+  }
+  close(to_w[0]);
+  close(from_w[1]);
+  s.pid = pid;
+  s.job_fd = to_w[1];
+  s.result_fd = from_w[0];
+  s.memfd = memfd;
+  s.control = control;
+  s.reader.reset(s.result_fd);
+  worker::Frame f;
+  if (s.reader.read(&f, 20000) != worker::ReadStatus::kFrame || f.type != worker::MsgType::kReady) {
+    log_("worker " + std::to_string(s.index) + " (pid " + std::to_string(pid) +
+         ") did not report ready");
+    kill_process(s);
+    return false;
+  }
+  return true;
+}
+
+void WorkerPool::kill_process(Slot& s) {
+  if (s.pid > 0) {
+    kill(s.pid, SIGKILL);
+    int st = 0;
+    while (waitpid(s.pid, &st, 0) < 0 && errno == EINTR) {
+    }
+  }
+  s.pid = -1;
+  close_fd(s.job_fd);
+  close_fd(s.result_fd);
+  if (s.control) munmap(s.control, sizeof(worker::SharedControl));
+  s.control = nullptr;
+  close_fd(s.memfd);
+}
+
+void WorkerPool::start(DoneFn done, ProgressFn progress) {
+  done_ = std::move(done);
+  progress_ = std::move(progress);
+  for (int i = 0; i < static_cast<int>(slots_.size()); ++i) threads_.emplace_back([this, i] { run_slot(i); });
+}
+
+bool WorkerPool::can_take_plans(int i) const { return i >= opt_.reserved_mpc_workers; }
+
+WorkerPool::Admit WorkerPool::submit(Job job) {
+  Job superseded;
+  bool have_superseded = false;
+  {
+    std::lock_guard<std::mutex> lk(mu_);
+    if (stop_) return Admit::kBusy;
+    job.job_id = next_job_++;
+    switch (job.kind) {
+      case JobKind::kPlan:
+        if (static_cast<int>(plans_.size()) >= opt_.plan_queue_capacity) return Admit::kBusy;
+        plans_.push_back(std::move(job));
+        break;
+      case JobKind::kMpcOpen: {
+        int queued_opens = 0;
+        for (auto& s : slots_)
+          for (auto& j : s->mpc) queued_opens += j.kind == JobKind::kMpcOpen;
+        if (queued_opens >= opt_.plan_queue_capacity) return Admit::kBusy;
+        lost_sessions_.erase(job.session);
+        int slot;
+        auto it = session_slot_.find(job.session);
+        if (it != session_slot_.end()) {
+          slot = it->second;  // re-open on the slot that holds it (the worker replaces it)
+        } else {
+          const int first = opt_.reserved_mpc_workers > 0 ? 0 : 0;
+          const int last = opt_.reserved_mpc_workers > 0 ? opt_.reserved_mpc_workers : opt_.workers;
+          slot = first;
+          for (int i = first; i < last; ++i) {
+            const auto& a = *slots_[i];
+            const auto& b = *slots_[slot];
+            if (a.sessions < b.sessions || (a.sessions == b.sessions && a.busy < b.busy)) slot = i;
+          }
+          session_slot_[job.session] = slot;
+          ++slots_[slot]->sessions;
+        }
+        slots_[slot]->mpc.push_back(std::move(job));
+        break;
+      }
+      case JobKind::kMpcUpdate:
+      case JobKind::kMpcClose: {
+        auto it = session_slot_.find(job.session);
+        if (it == session_slot_.end())
+          return lost_sessions_.count(job.session) ? Admit::kLostSession : Admit::kNoSession;
+        auto& q = slots_[it->second]->mpc;
+        if (job.kind == JobKind::kMpcUpdate) {
+          // A newer measurement makes a queued update of the same session pointless.
+          for (auto& j : q)
+            if (j.kind == JobKind::kMpcUpdate && j.session == job.session) {
+              superseded = std::move(j);
+              j = std::move(job);
+              have_superseded = true;
+              break;
+            }
+          if (!have_superseded) q.push_back(std::move(job));
+        } else {
+          q.push_back(std::move(job));
+        }
+        break;
+      }
+    }
+  }
+  cv_.notify_all();
+  if (have_superseded) {
+    JobResult r;
+    r.status = SolveStatus::kBusy;
+    r.message = "superseded by a newer update of the session before it started";
+    done_(superseded, std::move(r));
+  }
+  return Admit::kQueued;
+}
+
+bool WorkerPool::cancel(const RequestKey& key) {
+  Job queued;
+  {
+    std::lock_guard<std::mutex> lk(mu_);
+    for (auto it = plans_.begin(); it != plans_.end(); ++it)
+      if (it->key == key) {
+        queued = std::move(*it);
+        plans_.erase(it);
+        goto found_queued;
+      }
+    for (auto& s : slots_)
+      if (s->busy && s->running_key == key && s->control) {
+        s->control->cancel_job.store(s->running_job);
+        return true;
+      }
+    return false;
+  }
+found_queued:
+  idle_cv_.notify_all();
+  JobResult r;
+  r.status = SolveStatus::kCanceled;
+  r.message = "canceled while queued";
+  done_(queued, std::move(r));
+  return true;
+}
+
+void WorkerPool::cancel_running() {
+  std::lock_guard<std::mutex> lk(mu_);
+  for (auto& s : slots_)
+    if (s->busy && s->control) s->control->cancel_job.store(s->running_job);
+}
+
+bool WorkerPool::wait_idle(double timeout_s) {
+  std::unique_lock<std::mutex> lk(mu_);
+  return idle_cv_.wait_for(lk, std::chrono::duration<double>(timeout_s), [this] {
+    if (!plans_.empty()) return false;
+    for (auto& s : slots_)
+      if (s->busy || !s->mpc.empty()) return false;
+    return true;
+  });
+}
+
+void WorkerPool::stop() {
+  std::deque<Job> left;
+  {
+    std::lock_guard<std::mutex> lk(mu_);
+    if (stop_ && threads_.empty()) return;
+    stop_ = true;
+    left.swap(plans_);
+    for (auto& s : slots_) {
+      for (auto& j : s->mpc) left.push_back(std::move(j));
+      s->mpc.clear();
+    }
+  }
+  cv_.notify_all();
+  for (auto& t : threads_) t.join();
+  threads_.clear();
+  if (done_)
+    for (auto& j : left) {
+      JobResult r;
+      r.status = SolveStatus::kBusy;
+      r.message = "the server stopped before the request started";
+      done_(j, std::move(r));
+    }
+  for (auto& s : slots_) {
+    // Closing the job pipe ends a worker; give it a moment, then make sure.
+    close_fd(s->job_fd);
+    if (s->pid > 0) {
+      for (int k = 0; k < 50; ++k) {
+        int st = 0;
+        if (waitpid(s->pid, &st, WNOHANG) == s->pid) {
+          s->pid = -1;
+          break;
+        }
+        usleep(20000);
+      }
+    }
+    kill_process(*s);
+  }
+}
+
+WorkerPool::Load WorkerPool::load() const {
+  std::lock_guard<std::mutex> lk(mu_);
+  Load l;
+  l.workers = static_cast<int>(slots_.size());
+  l.queued = static_cast<int>(plans_.size());
+  for (auto& s : slots_) {
+    l.busy += s->busy;
+    l.queued += static_cast<int>(s->mpc.size());
+  }
+  l.sessions = static_cast<int>(session_slot_.size());
+  l.queue_capacity = opt_.plan_queue_capacity;
+  l.solved = solved_;
+  l.restarts = restarts_;
+  return l;
+}
+
+void WorkerPool::run_slot(int i) {
+  Slot& s = *slots_[i];
+  for (;;) {
+    Job job;
+    {
+      std::unique_lock<std::mutex> lk(mu_);
+      cv_.wait(lk, [&] { return stop_ || !s.mpc.empty() || (can_take_plans(i) && !plans_.empty()); });
+      if (stop_) return;
+      if (!s.mpc.empty()) {
+        job = std::move(s.mpc.front());
+        s.mpc.pop_front();
+      } else {
+        job = std::move(plans_.front());
+        plans_.pop_front();
+      }
+      s.busy = true;
+      s.running_job = job.job_id;
+      s.running_key = job.key;
+      s.running_kind = job.kind;
+      ++solved_;
+    }
+    JobResult r;
+    bool lost = false;
+    if (job.kind == JobKind::kMpcUpdate || job.kind == JobKind::kMpcClose) {
+      std::lock_guard<std::mutex> lk(mu_);
+      lost = session_slot_.count(job.session) == 0;  // its worker crashed while this was queued
+    }
+    if (lost) {
+      r.status = SolveStatus::kInternalError;
+      r.message = "session_id: the session was lost when its worker process crashed; open it again";
+    } else {
+      r = execute(s, job);
+    }
+    r.worker = i;
+    {
+      std::lock_guard<std::mutex> lk(mu_);
+      if (job.kind == JobKind::kMpcClose || (job.kind == JobKind::kMpcOpen && r.controls.empty())) {
+        auto it = session_slot_.find(job.session);
+        if (it != session_slot_.end() && it->second == i) {
+          session_slot_.erase(it);
+          --s.sessions;
+        }
+      }
+    }
+    done_(job, std::move(r));
+    {
+      std::lock_guard<std::mutex> lk(mu_);
+      s.busy = false;
+      s.running_job = 0;
+    }
+    idle_cv_.notify_all();
+  }
+}
+
+JobResult WorkerPool::execute(Slot& s, const Job& job) {
+  using nlohmann::json;
+  JobResult r;
+  r.queue_time_s = std::chrono::duration<double>(Clock::now() - job.received).count();
+  if (s.pid <= 0 && !spawn(s)) {
+    r.message = "no worker process available (respawn failed)";
+    return r;
+  }
+  json h{{"job", job.job_id}, {"max_iterations", job.max_iterations},
+         {"time_budget_s", job.time_budget_s}};
+  worker::MsgType type = worker::MsgType::kPlan;
+  const std::string* blob = nullptr;
+  switch (job.kind) {
+    case JobKind::kPlan:
+      type = worker::MsgType::kPlan;
+      h["feedback"] = job.want_feedback;
+      h["base_dir"] = job.base_dir;
+      blob = &job.task_text;
+      break;
+    case JobKind::kMpcOpen:
+      type = worker::MsgType::kMpcOpen;
+      h["session"] = job.session;
+      h["time_s"] = job.time_s;
+      h["state"] = job.state;
+      h["base_dir"] = job.base_dir;
+      blob = &job.task_text;
+      break;
+    case JobKind::kMpcUpdate:
+      type = worker::MsgType::kMpcUpdate;
+      h["session"] = job.session;
+      h["time_s"] = job.time_s;
+      h["state"] = job.state;
+      break;
+    case JobKind::kMpcClose:
+      type = worker::MsgType::kMpcClose;
+      h["session"] = job.session;
+      break;
+  }
+  const auto start = Clock::now();
+  const bool limited = job.time_budget_s > 0;
+  const auto deadline =
+      start + std::chrono::duration_cast<Clock::duration>(
+                  std::chrono::duration<double>(job.time_budget_s + opt_.kill_grace_s));
+  bool killed_for_time = false;
+  bool sent = worker::write_frame(s.job_fd, type, h, blob ? *blob : std::string());
+  worker::Frame f;
+  while (sent) {
+    const worker::ReadStatus rs = s.reader.read(&f, limited ? 100 : 1000);
+    if (rs == worker::ReadStatus::kTimeout) {
+      if (limited && Clock::now() > deadline) {
+        killed_for_time = true;
+        kill(s.pid, SIGKILL);
+      }
+      continue;
+    }
+    if (rs != worker::ReadStatus::kFrame) break;
+    if (f.type == worker::MsgType::kProgress) {
+      if (f.header.value("job", uint64_t{0}) != job.job_id || !progress_) continue;
+      Progress p;
+      p.iteration = f.header.value("iteration", 0);
+      p.round = f.header.value("round", 0);
+      p.objective = f.header.value("objective", 0.0);
+      p.inf_pr = f.header.value("inf_pr", 0.0);
+      p.inf_du = f.header.value("inf_du", 0.0);
+      p.elapsed_s = f.header.value("elapsed_s", 0.0);
+      progress_(job, p);
+      continue;
+    }
+    if (f.type != worker::MsgType::kResult || f.header.value("job", uint64_t{0}) != job.job_id) continue;
+    const int st = f.header.value("status", static_cast<int>(SolveStatus::kInternalError));
+    r.status = (st >= 0 && st <= static_cast<int>(SolveStatus::kInternalError))
+                   ? static_cast<SolveStatus>(st)
+                   : SolveStatus::kInternalError;
+    r.message = f.header.value("message", std::string());
+    r.task = f.header.value("task", std::string());
+    r.iterations = f.header.value("iterations", 0);
+    r.objective = f.header.value("objective", 0.0);
+    r.constraint_violation = f.header.value("constraint_violation", 0.0);
+    r.horizon = f.header.value("horizon", 0.0);
+    r.solve_time_s = f.header.value("solve_time_s", 0.0);
+    r.interval_s = f.header.value("interval_s", 0.0);
+    r.nx = f.header.value("nx", 0);
+    r.nu = f.header.value("nu", 0);
+    r.intervals = f.header.value("intervals", 0);
+    if (f.header.contains("controls")) r.controls = f.header["controls"].get<std::vector<double>>();
+    if (f.header.contains("states")) r.states = f.header["states"].get<std::vector<double>>();
+    r.trajectory_json = std::move(f.blob);
+    return r;
+  }
+  // The worker died (crash, or killed by the watchdog) or broke the protocol: answer, respawn.
+  int status = 0;
+  std::string how = "broke the pipe protocol";
+  if (s.pid > 0) {
+    kill(s.pid, SIGKILL);
+    while (waitpid(s.pid, &status, 0) < 0 && errno == EINTR) {
+    }
+    how = describe_exit(status);
+    s.pid = -1;
+  }
+  kill_process(s);
+  std::vector<std::string> lost;
+  {
+    std::lock_guard<std::mutex> lk(mu_);
+    ++restarts_;
+    for (auto it = session_slot_.begin(); it != session_slot_.end();) {
+      if (it->second == s.index) {
+        lost.push_back(it->first);
+        lost_sessions_.insert(it->first);
+        it = session_slot_.erase(it);
+      } else {
+        ++it;
+      }
+    }
+    s.sessions = 0;
+  }
+  if (killed_for_time) {
+    r.status = SolveStatus::kTimeLimit;
+    r.message = "the solve did not stop within its time budget (" + std::to_string(job.time_budget_s) +
+                " s) plus the kill grace; its worker was killed and no iterate is available";
+  } else {
+    r.status = SolveStatus::kInternalError;
+    r.message = "the worker process " + how + " during the solve; it was restarted";
+  }
+  r.solve_time_s = std::chrono::duration<double>(Clock::now() - start).count();
+  log_("worker " + std::to_string(s.index) + " " + how + " running " + to_string(job.kind) + " " +
+       job.key.str() + "; " + std::to_string(lost.size()) + " MPC session(s) lost; respawning");
+  if (!spawn(s)) log_("worker " + std::to_string(s.index) + " could not be respawned; will retry");
+  return r;
+}
+
+}  // namespace qtraj::server

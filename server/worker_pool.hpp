@@ -1,0 +1,155 @@
+#pragma once
+// WorkerPool: a fixed pool of qtraj-worker processes, one thread per process slot, a bounded
+// plan queue shared by the slots and one MPC queue per slot (a session is pinned to the slot
+// whose process holds its previous solution). No DDS types here: the service maps requests to
+// Jobs and JobResults to replies.
+//
+// Processes are started with posix_spawn + exec (never a bare fork of this multi-threaded
+// process), talk over pipes, and are respawned when they crash; the job they were running is
+// answered INTERNAL_ERROR and the sessions they held are reported lost. A job that overruns its
+// time budget by more than the kill grace is killed and answered TIME_LIMIT.
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <set>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "solver/status.hpp"
+
+namespace qtraj::server {
+
+using Clock = std::chrono::steady_clock;
+
+struct RequestKey {
+  uint64_t client = 0;
+  int64_t sequence = 0;
+  bool operator<(const RequestKey& o) const {
+    return client != o.client ? client < o.client : sequence < o.sequence;
+  }
+  bool operator==(const RequestKey& o) const { return client == o.client && sequence == o.sequence; }
+  std::string str() const;  // "<client hex>:<sequence>"
+};
+
+enum class JobKind { kPlan, kMpcOpen, kMpcUpdate, kMpcClose };
+const char* to_string(JobKind k);
+
+struct Job {
+  JobKind kind = JobKind::kPlan;
+  uint64_t job_id = 0;         // assigned by the pool
+  RequestKey key;
+  std::string session;         // MPC: "<client hex>/<session_id>"
+  std::string session_id;      // MPC: as the client named it
+  std::string task_text;       // plan, open
+  std::string base_dir;
+  double time_s = 0.0;         // MPC
+  std::vector<double> state;   // MPC
+  int max_iterations = 0;
+  double time_budget_s = 0.0;  // 0: none
+  bool want_feedback = false;
+  Clock::time_point received;
+  uint64_t tag = 0;            // opaque to the pool (the service's reply routing)
+};
+
+struct JobResult {
+  SolveStatus status = SolveStatus::kInternalError;
+  std::string message;
+  std::string task;            // the task's name, for the log
+  int iterations = 0;
+  double objective = 0.0;
+  double constraint_violation = 0.0;
+  double horizon = 0.0;
+  double solve_time_s = 0.0;
+  double queue_time_s = 0.0;
+  std::string trajectory_json;  // plans
+  // MPC plans.
+  double interval_s = 0.0;
+  int nx = 0, nu = 0, intervals = 0;
+  std::vector<double> controls, states;
+  int worker = -1;              // slot that ran it, -1 if none
+};
+
+struct Progress {
+  int iteration = 0, round = 0;
+  double objective = 0.0, inf_pr = 0.0, inf_du = 0.0, elapsed_s = 0.0;
+};
+
+struct PoolOptions {
+  std::string worker_path;        // the qtraj-worker executable
+  int workers = 2;
+  int plan_queue_capacity = 16;   // queued plans and session opens beyond running ones
+  int reserved_mpc_workers = 0;   // slots 0..n-1 take MPC jobs only (0: every slot takes both)
+  double kill_grace_s = 2.0;      // beyond the budget before a stuck worker is killed
+};
+
+class WorkerPool {
+ public:
+  using DoneFn = std::function<void(const Job&, JobResult&&)>;
+  using ProgressFn = std::function<void(const Job&, const Progress&)>;
+  using LogFn = std::function<void(const std::string&)>;
+
+  // Spawns the worker processes at once (before the caller creates any DDS entity); throws
+  // std::runtime_error when a worker cannot be started.
+  WorkerPool(PoolOptions options, LogFn log);
+  ~WorkerPool();
+  WorkerPool(const WorkerPool&) = delete;
+  WorkerPool& operator=(const WorkerPool&) = delete;
+
+  // Starts the slot threads; results and progress are delivered on them.
+  void start(DoneFn done, ProgressFn progress);
+
+  enum class Admit { kQueued, kBusy, kNoSession, kLostSession };
+  // Queues a job. kBusy: the plan queue is full (the caller answers BUSY). kNoSession /
+  // kLostSession: an MPC update/close for a session this server does not (any longer) hold.
+  Admit submit(Job job);
+
+  // Cancels a plan by request key: a queued plan is answered CANCELED at once (through done),
+  // a running one is asked to stop at its next iteration. False when unknown.
+  bool cancel(const RequestKey& key);
+  // Asks every running job to stop.
+  void cancel_running();
+
+  // Waits until no job is queued or running, or the timeout passes. True when idle.
+  bool wait_idle(double timeout_s);
+  // Stops the threads and the worker processes (jobs still queued are answered BUSY).
+  void stop();
+
+  struct Load {
+    int workers = 0, busy = 0, queued = 0, sessions = 0, queue_capacity = 0;
+    uint64_t solved = 0, restarts = 0;
+  };
+  Load load() const;
+
+ private:
+  struct Slot;
+  void run_slot(int i);
+  bool spawn(Slot& s);
+  void kill_process(Slot& s);
+  JobResult execute(Slot& s, const Job& job);
+  bool can_take_plans(int i) const;
+
+  PoolOptions opt_;
+  LogFn log_;
+  DoneFn done_;
+  ProgressFn progress_;
+  std::vector<std::unique_ptr<Slot>> slots_;
+  std::vector<std::thread> threads_;
+
+  mutable std::mutex mu_;
+  std::condition_variable cv_;       // work arrived / stop
+  std::condition_variable idle_cv_;  // a job finished
+  std::deque<Job> plans_;
+  std::map<std::string, int> session_slot_;
+  std::set<std::string> lost_sessions_;
+  uint64_t next_job_ = 1;
+  uint64_t solved_ = 0, restarts_ = 0;
+  bool stop_ = false;
+};
+
+}  // namespace qtraj::server

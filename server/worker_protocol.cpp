@@ -1,0 +1,102 @@
+#include "server/worker_protocol.hpp"
+
+#include <cerrno>
+#include <chrono>
+#include <cstring>
+
+#include <poll.h>
+#include <unistd.h>
+
+namespace qtraj::worker {
+namespace {
+
+bool write_all(int fd, const char* data, size_t n) {
+  while (n > 0) {
+    const ssize_t w = ::write(fd, data, n);
+    if (w < 0) {
+      if (errno == EINTR) continue;
+      return false;
+    }
+    data += w;
+    n -= static_cast<size_t>(w);
+  }
+  return true;
+}
+
+uint32_t get_u32(const char* p) {
+  uint32_t v;
+  std::memcpy(&v, p, 4);
+  return v;
+}
+
+}  // namespace
+
+bool write_frame(int fd, MsgType type, const nlohmann::json& header, const std::string& blob) {
+  const std::string h = header.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+  uint32_t head[3] = {static_cast<uint32_t>(type), static_cast<uint32_t>(h.size()),
+                      static_cast<uint32_t>(blob.size())};
+  std::string out;
+  out.reserve(12 + h.size() + blob.size());
+  out.append(reinterpret_cast<const char*>(head), sizeof head);
+  out.append(h);
+  out.append(blob);
+  return write_all(fd, out.data(), out.size());
+}
+
+bool FrameReader::try_parse(Frame* frame, bool* error) {
+  *error = false;
+  if (buffer_.size() < 12) return false;
+  const uint32_t type = get_u32(buffer_.data());
+  const uint32_t nh = get_u32(buffer_.data() + 4);
+  const uint32_t nb = get_u32(buffer_.data() + 8);
+  if (nh > kMaxFrameBytes || nb > kMaxFrameBytes) {
+    *error = true;
+    return false;
+  }
+  const size_t total = 12 + static_cast<size_t>(nh) + nb;
+  if (buffer_.size() < total) return false;
+  frame->type = static_cast<MsgType>(type);
+  frame->header = nlohmann::json::parse(buffer_.begin() + 12, buffer_.begin() + 12 + nh, nullptr,
+                                        false);
+  if (frame->header.is_discarded()) {
+    *error = true;
+    return false;
+  }
+  frame->blob.assign(buffer_, 12 + nh, nb);
+  buffer_.erase(0, total);
+  return true;
+}
+
+ReadStatus FrameReader::read(Frame* frame, int timeout_ms) {
+  using clock = std::chrono::steady_clock;
+  const auto deadline = clock::now() + std::chrono::milliseconds(timeout_ms < 0 ? 0 : timeout_ms);
+  char chunk[65536];
+  for (;;) {
+    bool error = false;
+    if (try_parse(frame, &error)) return ReadStatus::kFrame;
+    if (error) return ReadStatus::kProtocolError;
+    int wait_ms = -1;
+    if (timeout_ms >= 0) {
+      const auto left =
+          std::chrono::duration_cast<std::chrono::milliseconds>(deadline - clock::now()).count();
+      if (left <= 0) return ReadStatus::kTimeout;
+      wait_ms = static_cast<int>(left);
+    }
+    pollfd p{fd_, POLLIN, 0};
+    const int r = ::poll(&p, 1, wait_ms);
+    if (r < 0) {
+      if (errno == EINTR) continue;
+      return ReadStatus::kClosed;
+    }
+    if (r == 0) return ReadStatus::kTimeout;
+    const ssize_t n = ::read(fd_, chunk, sizeof chunk);
+    if (n < 0) {
+      if (errno == EINTR || errno == EAGAIN) continue;
+      return ReadStatus::kClosed;
+    }
+    if (n == 0) return ReadStatus::kClosed;
+    buffer_.append(chunk, static_cast<size_t>(n));
+  }
+}
+
+}  // namespace qtraj::worker

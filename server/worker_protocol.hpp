@@ -1,0 +1,76 @@
+#pragma once
+// The pipe protocol between qtraj-server and its qtraj-worker processes (no DDS on either end of
+// it). Ipopt with Debian's MUMPS is not thread-safe, so every solve runs in a worker process of
+// its own; the server talks to each worker over two pipes and one shared-memory page.
+//
+// Worker file descriptors (set up by the server with posix_spawn file actions):
+//   3  jobs, server -> worker          4  results and progress, worker -> server
+//   5  shared memory (memfd), one SharedControl, mapped by both
+//
+// Frame: [u32 type][u32 header bytes][u32 blob bytes][header: JSON text][blob: raw bytes]
+// (host byte order: both ends are on one machine). The header carries the fields of a job or a
+// result; the blob carries bulk text (a task's JSON, a trajectory's JSON).
+#include <atomic>
+#include <cstdint>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+namespace qtraj::worker {
+
+inline constexpr int kJobFd = 3;
+inline constexpr int kResultFd = 4;
+inline constexpr int kControlFd = 5;
+inline constexpr uint32_t kMaxFrameBytes = 64u << 20;  // larger frames are a protocol error
+
+enum class MsgType : uint32_t {
+  kReady = 1,      // worker -> server, once at start: {"pid"}
+  kPlan = 2,       // {"job","time_budget_s","max_iterations","feedback","base_dir"}, blob: task
+  kMpcOpen = 3,    // {"job","session","time_s","state","base_dir","max_iterations",
+                   //  "time_budget_s"}, blob: task
+  kMpcUpdate = 4,  // {"job","session","time_s","state","max_iterations","time_budget_s"}
+  kMpcClose = 5,   // {"job","session"}
+  kProgress = 6,   // worker -> server: {"job","iteration","round","objective","inf_pr",
+                   //  "inf_du","elapsed_s"}
+  kResult = 7,     // worker -> server: {"job","status","message","iterations",...}, blob:
+                   //  trajectory JSON (plans)
+};
+
+// Shared between the server and one worker. The server asks to stop job j by storing j in
+// cancel_job; the worker's per-iteration callback compares it with the job it runs, so a late
+// cancel can never hit the next job. Lock-free 64-bit atomics work across processes.
+struct SharedControl {
+  std::atomic<uint64_t> cancel_job;
+  std::atomic<uint64_t> running_job;
+};
+static_assert(std::atomic<uint64_t>::is_always_lock_free, "shared-memory atomics need lock-free");
+
+struct Frame {
+  MsgType type = MsgType::kReady;
+  nlohmann::json header;
+  std::string blob;
+};
+
+// Writes a whole frame (retrying partial writes and EINTR). False when the pipe is closed.
+bool write_frame(int fd, MsgType type, const nlohmann::json& header, const std::string& blob = {});
+
+enum class ReadStatus { kFrame, kClosed, kTimeout, kProtocolError };
+
+// Reads frames from a pipe with a timeout per call, keeping partial input between calls.
+class FrameReader {
+ public:
+  explicit FrameReader(int fd) : fd_(fd) {}
+  // timeout_ms < 0 waits forever.
+  ReadStatus read(Frame* frame, int timeout_ms);
+  void reset(int fd) {
+    fd_ = fd;
+    buffer_.clear();
+  }
+
+ private:
+  bool try_parse(Frame* frame, bool* error);
+  int fd_;
+  std::string buffer_;
+};
+
+}  // namespace qtraj::worker
