@@ -29,29 +29,14 @@
 #include <nlohmann/json.hpp>
 
 #include "solver/solve.hpp"
+#include "task/mpc_settings.hpp"
 #include "task/task.hpp"
 
 namespace qtraj {
 
-struct Disturbance {
-  double start = 0.0;                            // s
-  double end = 0.0;                              // s
-  Eigen::Vector3d force = Eigen::Vector3d::Zero();  // N, world frame
-};
-
-struct MpcSettings {
-  int max_iterations = 1;
-  double control_period = 0.2;
-  double duration = 10.0;
-  bool warm_start_multipliers = true;
-  std::vector<Disturbance> disturbances;
-};
-
 // Splits the "mpc" section off a task document. Throws TaskError ("mpc.<field>: problem").
 MpcSettings take_mpc_section(nlohmann::json* task);
 
-// The force of the disturbances active at time t (N, world frame).
-Eigen::Vector3d disturbance_at(const MpcSettings& s, double t);
 
 struct MpcStep {
   Solution solution;       // of this update (status, iterations, objective, ...)

@@ -10,6 +10,7 @@
 
 #include "solver/model_registry.hpp"
 #include "solver/ocp_problem.hpp"
+#include "task/mpc_settings.hpp"
 
 namespace qtraj {
 
@@ -31,6 +32,7 @@ struct Task {
   std::shared_ptr<const ModelInfo> model_instance;
   OcpProblem problem;
   nlohmann::json json;          // the task as given
+  MpcSettings mpc;              // the "mpc" section (defaults when absent)
 };
 
 // Reads and parses a JSON task file; base_dir is the file's directory. Throws TaskError.

@@ -175,7 +175,7 @@ class TaskParser {
     check_keys(j_, "", {"name", "description", "model", "model_options", "model_parameters", "horizon",
                         "free_parameters", "integrator", "initial_state", "terminal_state",
                         "bounds", "cost", "obstacles", "obstacle_relaxation", "initial_guess",
-                        "solver", "output"});
+                        "solver", "output", "mpc"});
     task_.json = j_;
     parse_name();
     parse_model();
@@ -194,6 +194,7 @@ class TaskParser {
     parse_solver();
     parse_output();
     parse_initial_guess();
+    if (const json* m = find(j_, "mpc")) task_.mpc = parse_mpc_settings(*m);
     return std::move(task_);
   }
 

@@ -39,7 +39,9 @@ void solve_and_check(const std::string& rel,
   EXPECT_LT(r.max_continuity_error, adaptive ? 1e-6 : 1e-4) << rel;
   EXPECT_LT(r.max_bound_violation, 1e-7) << rel;
   EXPECT_LT(r.max_boundary_violation, 1e-7) << rel;
-  if (!task.problem.obstacles.empty()) EXPECT_GT(r.min_obstacle_margin, -1e-7) << rel;
+  if (!task.problem.obstacles.empty()) {
+    EXPECT_GT(r.min_obstacle_margin, -1e-7) << rel;
+  }
   EXPECT_LT(s.constraint_violation, 1e-6) << rel;
   // The trajectory file is complete and consistent with the nodes.
   const nlohmann::json out = trajectory_to_json(task, s);
@@ -161,7 +163,9 @@ TEST_P(SqpReference, MatchesIpoptAndPassesTheCheck) {
   EXPECT_LT(r.max_continuity_error, 1e-4);
   EXPECT_LT(r.max_bound_violation, 1e-9);
   EXPECT_LT(r.max_boundary_violation, 1e-9);
-  if (!task.problem.obstacles.empty()) EXPECT_GT(r.min_obstacle_margin, -1e-7);
+  if (!task.problem.obstacles.empty()) {
+    EXPECT_GT(r.min_obstacle_margin, -1e-7);
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(Reference, SqpReference,

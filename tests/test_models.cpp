@@ -204,7 +204,8 @@ TEST(Rk4Integrator, JacobianAndHessianMatchFiniteDifferences) {
   ocp.cost.control_weights = Eigen::VectorXd::Constant(info->nu, 1e-3);
   models::QuadrotorPendulumGrasp model;
   Rk4Integrator<models::QuadrotorPendulumGrasp> rk(model, IntervalSetup::from_problem(ocp));
-  const int nx = rk.nx(), nu = rk.nu(), np = rk.np(), nz = rk.nz();
+  const int nx = rk.nx(), nu = rk.nu(), nz = rk.nz();
+  ASSERT_EQ(rk.np(), 2);
   std::mt19937 rng(7);
   std::uniform_real_distribution<double> U(-1, 1);
   Eigen::VectorXd z(nz);

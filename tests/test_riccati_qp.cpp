@@ -76,8 +76,12 @@ void check_kkt(const OcpQp& qp, const OcpQpSolution& s) {
     EXPECT_LT(gu.cwiseAbs().maxCoeff(), tol) << "stationarity in u at " << j;
     // Complementarity.
     for (int i = 0; i < qp.nu; ++i) {
-      if (std::isfinite(qp.ul[j][i])) EXPECT_LT(s.lam_ul[j][i] * (s.u[j][i] - qp.ul[j][i]), tol);
-      if (std::isfinite(qp.uu[j][i])) EXPECT_LT(s.lam_uu[j][i] * (qp.uu[j][i] - s.u[j][i]), tol);
+      if (std::isfinite(qp.ul[j][i])) {
+        EXPECT_LT(s.lam_ul[j][i] * (s.u[j][i] - qp.ul[j][i]), tol);
+      }
+      if (std::isfinite(qp.uu[j][i])) {
+        EXPECT_LT(s.lam_uu[j][i] * (qp.uu[j][i] - s.u[j][i]), tol);
+      }
       EXPECT_GE(s.lam_ul[j][i], -tol);
       EXPECT_GE(s.lam_uu[j][i], -tol);
     }
