@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/bench_util.hpp"
 #include "solver/solve.hpp"
 #include "solver/trajectory_check.hpp"
 #include "task/task.hpp"
@@ -32,11 +33,6 @@ struct Entry {
   int paper_iter;
 };
 
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
 
 // "window 0.0123 m, window 0.0045 m" or "tracking max 0.0210 m"
 std::string errors(const Task& task, const Solution& s) {
@@ -79,14 +75,7 @@ std::string errors(const Task& task, const Solution& s) {
 int main(int argc, char** argv) {
   int reps = 3;
   std::string only;
-  for (int i = 1; i < argc; ++i) {
-    if (!std::strcmp(argv[i], "--reps") && i + 1 < argc) reps = std::max(1, std::atoi(argv[++i]));
-    else if (!std::strcmp(argv[i], "--only") && i + 1 < argc) only = argv[++i];
-    else {
-      std::fprintf(stderr, "usage: bench_manipulator [--reps N] [--only SUBSTRING]\n");
-      return 2;
-    }
-  }
+  if (!bench::parse_args(argc, argv, "bench_manipulator", &reps, &only)) return 2;
   const std::vector<Entry> entries = {
       {"paper/manipulator_reach_5m.json", "reach 5 m", 6.74, 6},
       {"paper/manipulator_pick_place.json", "pick and place", 420.0, 250},
@@ -120,7 +109,7 @@ int main(int argc, char** argv) {
     std::printf("%-15s %-7s %-6s %9.3f %6d %13.6e %11.2e %-14s | %9s %5s | %s\n", e.label.c_str(),
                 task.problem.integrator.type == IntegratorType::kRk4 ? "rk4" : "cvodes",
                 task.problem.solver.hessian == HessianApproximation::kExact ? "exact" : "lbfgs",
-                median(times), s.iterations, s.objective,
+                bench::median(times), s.iterations, s.objective,
                 check.ok ? check.max_continuity_error : -1.0, to_string(s.status), paper_s, paper_it,
                 is_success(s.status) ? errors(task, s).c_str() : "-");
     std::fflush(stdout);

@@ -17,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/bench_util.hpp"
 #include "solver/solve.hpp"
 #include "solver/trajectory_check.hpp"
 #include "task/task.hpp"
@@ -35,25 +36,13 @@ struct Entry {
   std::string variant;     // "", "exact", "cvodes"
 };
 
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
 
 }  // namespace
 
 int main(int argc, char** argv) {
   int reps = 5;
   std::string only;
-  for (int i = 1; i < argc; ++i) {
-    if (!std::strcmp(argv[i], "--reps") && i + 1 < argc) reps = std::max(1, std::atoi(argv[++i]));
-    else if (!std::strcmp(argv[i], "--only") && i + 1 < argc) only = argv[++i];
-    else {
-      std::fprintf(stderr, "usage: bench_tasks [--reps N] [--only SUBSTRING]\n");
-      return 2;
-    }
-  }
+  if (!bench::parse_args(argc, argv, "bench_tasks", &reps, &only)) return 2;
   const std::vector<Entry> entries = {
       {"paper", "paper/quadrotor_horizontal_10m.json", "quadrotor 10 m", 0.35, 4, "paper", ""},
       {"paper", "paper/quadrotor_horizontal_30m.json", "quadrotor 30 m", 0.46, 5, "paper", ""},
@@ -121,7 +110,7 @@ int main(int argc, char** argv) {
       times.push_back(s.solve_time_s);
     }
     const CheckReport check = check_solution(task.problem, s);
-    const double t = median(times);
+    const double t = bench::median(times);
     const auto& so = task.problem.solver;
     const char* hess = so.hessian == HessianApproximation::kExact         ? "exact"
                        : so.hessian == HessianApproximation::kGaussNewton ? "gn"

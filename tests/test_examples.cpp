@@ -50,6 +50,13 @@ void solve_and_check(const std::string& rel,
   EXPECT_NEAR(out["parameters"]["T"].get<double>(), s.horizon, 1e-12);
 }
 
+// Test names from example paths: "paper/pendulum_swing_up.json" -> "pendulum_swing_up".
+std::string example_name(const ::testing::TestParamInfo<const char*>& info) {
+  std::string n = info.param;
+  n = n.substr(n.find('/') + 1);
+  return n.substr(0, n.find('.'));
+}
+
 }  // namespace
 
 class Example : public ::testing::TestWithParam<const char*> {};
@@ -78,11 +85,7 @@ INSTANTIATE_TEST_SUITE_P(
                       "paper/pendulum_stabilization.json",
                       "paper/pendulum_inverted_horizontal_10m.json",
                       "paper/pendulum_swing_up.json", "paper/quadrotor_time_optimal_6m.json"),
-    [](const auto& info) {
-      std::string n = info.param;
-      n = n.substr(n.find('/') + 1);
-      return n.substr(0, n.find('.'));
-    });
+    example_name);
 
 // The paper's l1 relaxation: the quasi-static guess goes through both obstacles; relaxed rounds
 // with a growing penalty, then an exact round, end with every node outside them.
@@ -118,20 +121,12 @@ INSTANTIATE_TEST_SUITE_P(
                       "paper/pendulum_stabilization.json",
                       "paper/pendulum_inverted_horizontal_10m.json",
                       "paper/pendulum_swing_up.json", "paper/quadrotor_time_optimal_6m.json"),
-    [](const auto& info) {
-      std::string n = info.param;
-      n = n.substr(n.find('/') + 1);
-      return n.substr(0, n.find('.'));
-    });
+    example_name);
 
 INSTANTIATE_TEST_SUITE_P(Reference, Example,
                          ::testing::Values("reference/h10.json", "reference/h30.json",
                                            "reference/v10obs.json", "reference/topt6.json"),
-                         [](const auto& info) {
-                           std::string n = info.param;
-                           n = n.substr(n.find('/') + 1);
-                           return n.substr(0, n.find('.'));
-                         });
+                         example_name);
 
 // qtraj's SQP (Gauss-Newton Hessian, Riccati interior-point QPs) reaches the same optimum as Ipopt
 // on the reference formulation, and its result passes the same independent check.
@@ -170,7 +165,4 @@ TEST_P(SqpReference, MatchesIpoptAndPassesTheCheck) {
 
 INSTANTIATE_TEST_SUITE_P(Reference, SqpReference,
                          ::testing::Values("h10.json", "h30.json", "v10obs.json", "topt6.json"),
-                         [](const auto& info) {
-                           std::string n = info.param;
-                           return n.substr(0, n.find('.'));
-                         });
+                         example_name);
