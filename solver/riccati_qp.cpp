@@ -32,8 +32,7 @@ void OcpQp::resize(int N_, int nx_, int nu_, const std::vector<int>& ng) {
   }
 }
 
-RiccatiIpm::RiccatiIpm(int N, int nx, int nu, const std::vector<int>& ng) : N_(N), nx_(nx), nu_(nu) {
-  (void)ng;
+RiccatiIpm::RiccatiIpm(int N, int nx, int nu) : N_(N), nx_(nx), nu_(nu) {
   x_.assign(N + 1, Eigen::VectorXd::Zero(nx));
   xs_ = x_;
   qt_ = x_;
@@ -230,7 +229,7 @@ void RiccatiIpm::solve_general(const OcpQp& qp, const std::vector<Eigen::VectorX
   }
 }
 
-void RiccatiIpm::solve_kkt(const OcpQp& qp, bool) {
+void RiccatiIpm::solve_kkt(const OcpQp& qp) {
   solve_general(qp, qt_, rt_, true, xs_, us_, pis_, nuE_);
   // Iterative refinement: the residual of the stationarity in u (and in the free part of x_0),
   // which large barrier weights make inexact, is solved for once more and subtracted.
@@ -323,7 +322,7 @@ bool RiccatiIpm::solve(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOpti
     if (!factorize(qp, opt.regularization)) return false;
     for (int i = 0; i < m; ++i) v_[i] = sig_[i] * d[i];
     set_gradients(v_);
-    solve_kkt(qp, false);
+    solve_kkt(qp);
     x_ = xs_;
     u_ = us_;
     for (int i = 0; i < m; ++i) {
@@ -361,7 +360,7 @@ bool RiccatiIpm::solve(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOpti
     auto step = [&](const Eigen::VectorXd& rc) {
       for (int i = 0; i < m; ++i) v_[i] = lam_[i] - (rc[i] + lam_[i] * rp_[i]) / t_[i] + sig_[i] * a0_[i];
       set_gradients(v_);
-      solve_kkt(qp, false);
+      solve_kkt(qp);
       for (int i = 0; i < m; ++i) {
         dt_[i] = row_value(qp, rows_[i], xs_, us_) - a0_[i] + rp_[i];
         dlam_[i] = -(rc[i] + lam_[i] * dt_[i]) / t_[i];
@@ -377,7 +376,7 @@ bool RiccatiIpm::solve(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOpti
     };
     if (m == 0) {
       set_gradients(v_);
-      solve_kkt(qp, false);
+      solve_kkt(qp);
       x_ = xs_;
       u_ = us_;
       nu_iter_ = nuE_;

@@ -42,7 +42,7 @@ struct RiccatiIpmOptions {
 
 class RiccatiIpm {
  public:
-  RiccatiIpm(int N, int nx, int nu, const std::vector<int>& ng);
+  RiccatiIpm(int N, int nx, int nu);
   // Returns false if the iteration failed (not positive definite, no convergence).
   bool solve(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOptions& opt = {});
 
@@ -56,7 +56,8 @@ class RiccatiIpm {
   double row_rhs(const OcpQp& qp, const Row& w) const;
   bool factorize(const OcpQp& qp, double reg);
   // Equality-constrained solve with the current factorisation and gradients qt_, rt_.
-  void solve_kkt(const OcpQp& qp, bool unused);
+  // The barrier-modified equality QP with the current gradients qt_, rt_ -> xs_, us_, pis_, nuE_.
+  void solve_kkt(const OcpQp& qp);
   void solve_general(const OcpQp& qp, const std::vector<Eigen::VectorXd>& gq,
                      const std::vector<Eigen::VectorXd>& gr, bool offsets,
                      std::vector<Eigen::VectorXd>& x, std::vector<Eigen::VectorXd>& u,

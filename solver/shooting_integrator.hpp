@@ -65,7 +65,6 @@ struct IntervalSetup {
     s.integrator = ocp.integrator;
     return s;
   }
-  bool has_running_state_cost() const { return cost.state_weights.size() > 0 && cost.state_weights.any() ; }
 };
 
 // Substitutes the free parameters into the model parameter vector and the horizon, in any scalar.

@@ -35,7 +35,7 @@ SqpSolver::SqpSolver(const OcpProblem& ocp, ShootingIntegrator& integ) : ocp_(oc
   obs_h_.resize((J_ + 1) * nobs_);
   std::vector<int> ng(J_ + 1, nobs_);
   qp_.resize(J_, nxt_, nu_, ng);
-  ipm_ = std::make_unique<RiccatiIpm>(J_, nxt_, nu_, ng);
+  ipm_ = std::make_unique<RiccatiIpm>(J_, nxt_, nu_);
   pi_.assign(J_, Eigen::VectorXd::Zero(nx_));
   lam_obs_ = Eigen::VectorXd::Zero((J_ + 1) * nobs_);
   hess_.resize(nx_ + nu_ + np_, nx_ + nu_ + np_);

@@ -106,7 +106,7 @@ void check_kkt(const OcpQp& qp, const OcpQpSolution& s) {
 
 TEST(RiccatiIpm, EqualityConstrainedQpIsSolvedExactly) {
   OcpQp qp = random_qp(8, 5, 2, 11, false);
-  RiccatiIpm ipm(qp.N, qp.nx, qp.nu, std::vector<int>(qp.N + 1, 1));
+  RiccatiIpm ipm(qp.N, qp.nx, qp.nu);
   OcpQpSolution s;
   ASSERT_TRUE(ipm.solve(qp, s));
   check_kkt(qp, s);
@@ -117,7 +117,7 @@ TEST(RiccatiIpm, EqualityConstrainedQpIsSolvedExactly) {
 TEST(RiccatiIpm, InequalityConstrainedQpsSatisfyKkt) {
   for (unsigned seed = 1; seed <= 5; ++seed) {
     OcpQp qp = random_qp(12, 6, 3, seed, true);
-    RiccatiIpm ipm(qp.N, qp.nx, qp.nu, std::vector<int>(qp.N + 1, 1));
+    RiccatiIpm ipm(qp.N, qp.nx, qp.nu);
     OcpQpSolution s;
     ASSERT_TRUE(ipm.solve(qp, s)) << "seed " << seed;
     check_kkt(qp, s);
