@@ -322,15 +322,28 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
         gl_old_[j].noalias() = jac_[j].transpose() * wpi;
       }
     // Line search on the l1 merit function (skipped for real-time iterations).
+    // Penalty large enough for the step to be a descent direction of the merit function
+    // (Nocedal & Wright 18.36, curvature term dropped): without it a step that must raise the
+    // objective to regain feasibility (e.g. T after a jump to its bound) is cut to nothing.
+    const double infeas = cont_l1_ + obs_l1_;
+    if (infeas > 0.0) mu = std::max(mu, grad_.dot(dw) / (0.5 * infeas));
     const double phi0 = merit(f, mu);
-    const double D = grad_.dot(dw) - mu * (cont_l1_ + obs_l1_);
+    const double D = grad_.dot(dw) - mu * infeas;
+    // The free parameters (T, event times) scale the whole time grid: a linearisation far from
+    // the current value is meaningless, so no step changes one by more than 30 %.
     double alpha = 1.0, ft = 0.0, vt = 0.0;
-    bool accepted = false;
+    for (int k = 0; k < np_; ++k) {
+      const double pk = w[p_index() + k], dk = std::abs(dw[p_index() + k]);
+      const double cap = 0.3 * std::max(std::abs(pk), 1e-3);
+      if (dk > cap) alpha = std::min(alpha, cap / dk);
+    }
+    bool accepted = false, derivatives_at_wt = false;
+    // The last iteration (a real-time iteration in MPC) needs no derivatives at its end point.
+    const bool last_iteration = it + 1 >= opt.max_iter;
     for (int ls = 0; ls < 16; ++ls) {
       wt = w + alpha * dw;
-      // The last iteration (a real-time iteration in MPC) needs no derivatives at its end point.
-      const bool last = it + 1 >= opt.max_iter;
-      const bool ok = evaluate(wt, alpha == 1.0 && !last, &ft, &vt);
+      derivatives_at_wt = ls == 0 && !last_iteration;  // the first trial is usually accepted
+      const bool ok = evaluate(wt, derivatives_at_wt, &ft, &vt);
       // Armijo on the merit function, or (a filter's second door) a clear gain in feasibility
       // for a negligible loss in the objective, which rounding in the merit can otherwise refuse.
       const bool armijo = merit(ft, mu) <= phi0 + 1e-4 * alpha * std::min(D, 0.0);
@@ -353,8 +366,7 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
     w = wt;
     f = ft;
     viol = vt;
-    const bool last_iteration = it + 1 >= opt.max_iter;
-    if (alpha != 1.0 && !last_iteration) evaluate(w, true, &f, &viol);
+    if (!derivatives_at_wt && !last_iteration) evaluate(w, true, &f, &viol);
     if (mode == HessianApproximation::kBfgs && !last_iteration) {
       Eigen::VectorXd sj(nx_ + nu_ + np_), yj(nx_ + nu_ + np_);
       for (int j = 0; j < J_; ++j) {
