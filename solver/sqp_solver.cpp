@@ -322,11 +322,7 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
         gl_old_[j].noalias() = jac_[j].transpose() * wpi;
       }
     // Line search on the l1 merit function (skipped for real-time iterations).
-    // Penalty large enough for the step to be a descent direction of the merit function
-    // (Nocedal & Wright 18.36, curvature term dropped): without it a step that must raise the
-    // objective to regain feasibility (e.g. T after a jump to its bound) is cut to nothing.
     const double infeas = cont_l1_ + obs_l1_;
-    if (infeas > 0.0) mu = std::max(mu, grad_.dot(dw) / (0.5 * infeas));
     const double phi0 = merit(f, mu);
     const double D = grad_.dot(dw) - mu * infeas;
     // The free parameters (T, event times) scale the whole time grid: a linearisation far from
