@@ -342,19 +342,25 @@ struct Client::Impl {
     servers_cv.notify_all();
   }
 
+  // The pending request a reply answers, removed from `pending`; null (and counted as dropped)
+  // for a duplicate or unknown reply.
+  template <class Map>
+  typename Map::mapped_type take_pending(Map& pending, int64_t sequence_number) {
+    std::lock_guard<std::mutex> lk(mu);
+    auto it = pending.find(sequence_number);
+    if (it == pending.end()) {
+      dropped.fetch_add(1);
+      return nullptr;
+    }
+    auto p = it->second;
+    pending.erase(it);
+    return p;
+  }
+
   void on_plan_reply(const qtraj_msg_dds__PlanReply_& s) {
     if (s.request_id.client_id != cid) return;  // another client's reply
-    std::shared_ptr<PendingPlan> p;
-    {
-      std::lock_guard<std::mutex> lk(mu);
-      auto it = plans.find(s.request_id.sequence_number);
-      if (it == plans.end()) {
-        dropped.fetch_add(1);
-        return;
-      }
-      p = it->second;
-      plans.erase(it);
-    }
+    const std::shared_ptr<PendingPlan> p = take_pending(plans, s.request_id.sequence_number);
+    if (!p) return;
     PlanResult r;
     r.id = p->id;
     r.server_id = from_bounded(s.server_id);
@@ -405,17 +411,8 @@ struct Client::Impl {
 
   void on_mpc_reply(const qtraj_msg_dds__MpcReply_& s) {
     if (s.request_id.client_id != cid) return;
-    std::shared_ptr<PendingMpc> p;
-    {
-      std::lock_guard<std::mutex> lk(mu);
-      auto it = mpcs.find(s.request_id.sequence_number);
-      if (it == mpcs.end()) {
-        dropped.fetch_add(1);
-        return;
-      }
-      p = it->second;
-      mpcs.erase(it);
-    }
+    const std::shared_ptr<PendingMpc> p = take_pending(mpcs, s.request_id.sequence_number);
+    if (!p) return;
     MpcPlan m;
     m.id = p->id;
     m.server_id = from_bounded(s.server_id);
