@@ -58,6 +58,38 @@ ModelInfo describe(const Model& model, std::string name, std::string description
   };
   info.dynamics = [model](const double* x, const double* u, const double* p, double t,
                           double* xdot) { model.dynamics(x, u, p, t, xdot); };
+  if constexpr (Model::kHasPointKinematics) {
+    static_assert(Model::nx <= kMaxDirections, "point derivatives need nx AD directions");
+    info.point_derivatives = [model](int i, const double* x, const double* p, double* pos,
+                                     double* jac, const double* weights, double* hess) {
+      constexpr int nx = Model::nx;
+      const int np = static_cast<int>(model.parameters().size());
+      std::vector<Ad> pa(np), xa(nx);
+      Ad pos_a[3], vel_a[3];
+      for (int k = 0; k < np; ++k) pa[k] = Ad(p[k], AdVector::Zero(nx));
+      for (int k = 0; k < nx; ++k) xa[k] = Ad(x[k], AdVector::Unit(nx, k));
+      model.point_kinematics(i, xa.data(), pa.data(), pos_a, vel_a);
+      for (int a = 0; a < 3; ++a) {
+        pos[a] = pos_a[a].value();
+        if (jac)
+          for (int k = 0; k < nx; ++k) jac[a + 3 * k] = pos_a[a].derivatives()[k];
+      }
+      if (hess == nullptr || weights == nullptr) return;
+      // Forward over forward: column k of the Hessian is the gradient of d pos / dx_k.
+      std::vector<Ad2> p2(np), x2(nx);
+      Ad2 pos2[3], vel2[3];
+      for (int k = 0; k < np; ++k) p2[k] = Ad2(pa[k], Ad(0.0, AdVector::Zero(nx)));
+      for (int k = 0; k < nx; ++k) {
+        for (int c = 0; c < nx; ++c) x2[c] = Ad2(xa[c], Ad(c == k ? 1.0 : 0.0, AdVector::Zero(nx)));
+        model.point_kinematics(i, x2.data(), p2.data(), pos2, vel2);
+        for (int c = 0; c < nx; ++c) {
+          double h = 0.0;
+          for (int a = 0; a < 3; ++a) h += weights[a] * pos2[a].d.derivatives()[c];
+          hess[c + nx * k] = h;
+        }
+      }
+    };
+  }
   return info;
 }
 

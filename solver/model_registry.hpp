@@ -42,6 +42,12 @@ struct ModelInfo {
   std::vector<double> arm_mount;
   // Positions of the named points, 3 per point.
   std::function<void(const double* x, const double* p, double* out)> point_positions;
+  // Point i's position at (x, p) and its exact derivatives in the state, by forward AD: jac (when
+  // not null) is d pos / dx, 3 x nx column-major; hess (when not null) is
+  // sum_a weights[a] d2 pos_a / dx2, nx x nx column-major. Null for models without points.
+  std::function<void(int i, const double* x, const double* p, double* pos, double* jac,
+                     const double* weights, double* hess)>
+      point_derivatives;
   // xdot = f(x, u, p, t), in double.
   std::function<void(const double* x, const double* u, const double* p, double t, double* xdot)>
       dynamics;

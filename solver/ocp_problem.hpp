@@ -84,6 +84,22 @@ struct PointTrackingCost {
   double active_to = kInf;            // s
 };
 
+// A model point (the aerial manipulator's end effector, the pendulum's load) that must be at a
+// given place at the end of the horizon: point(x_J) = target. An equality of the NLP (3 rows),
+// with exact first and second derivatives of the point's kinematics.
+struct TerminalPointConstraint {
+  int point = 0;                      // index into the model's points()
+  Eigen::Vector3d target = Eigen::Vector3d::Zero();  // world frame, m
+};
+
+// A linear constraint on the free parameters: lower <= sum_k coefficients[k] p_free[k] <= upper
+// (e.g. t_place - t_pick >= 1 s keeps the paper's 0 < T_pick < T_place < T).
+struct ParameterConstraint {
+  Eigen::VectorXd coefficients;       // one per free parameter
+  double lower = -kInf;
+  double upper = kInf;
+};
+
 struct CostTerms {
   // Running cost, integrated over the horizon: sum_i w_i (x_i - r_i)^2 + sum_k c_k u_k^2.
   Eigen::VectorXd state_weights;      // nx, zeros when unused
@@ -161,6 +177,9 @@ struct OcpProblem {
   Eigen::VectorXd terminal_lower, terminal_upper;
   Eigen::VectorXd state_lower, state_upper;
   Eigen::VectorXd control_lower, control_upper;
+
+  std::vector<TerminalPointConstraint> terminal_points;
+  std::vector<ParameterConstraint> parameter_constraints;
 
   std::vector<Ellipsoid> obstacles;
   ObstacleRelaxation relaxation;

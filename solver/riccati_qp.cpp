@@ -30,6 +30,8 @@ void OcpQp::resize(int N_, int nx_, int nu_, const std::vector<int>& ng) {
     G[j] = Eigen::MatrixXd::Zero(n, nx);
     gl[j] = Eigen::VectorXd::Zero(n);
   }
+  CN.resize(0, nx);
+  dN.resize(0);
 }
 
 RiccatiIpm::RiccatiIpm(int N, int nx, int nu) : N_(N), nx_(nx), nu_(nu) {
@@ -128,10 +130,9 @@ bool RiccatiIpm::factorize(const OcpQp& qp, double reg) {
   }
   // Basis solutions for the terminal equality multipliers: the homogeneous problem with a unit
   // terminal gradient per equality, all at once as matrix recursions.
-  const int nE = static_cast<int>(fixedN_.size());
+  const int nE = static_cast<int>(E_.rows());
   if (nE > 0) {
-    Eigen::MatrixXd Pm = Eigen::MatrixXd::Zero(nx_, nE), W;
-    for (int e = 0; e < nE; ++e) Pm(fixedN_[e], e) = 1.0;
+    Eigen::MatrixXd Pm = E_.transpose(), W;
     for (int j = N_ - 1; j >= 0; --j) {
       W = Pm;
       Kb_[j].noalias() = -Rchol_[j].solve(qp.B[j].transpose() * W);
@@ -151,8 +152,7 @@ bool RiccatiIpm::factorize(const OcpQp& qp, double reg) {
       Xb_[j + 1].noalias() = qp.A[j] * Xb_[j];
       Xb_[j + 1].noalias() += qp.B[j] * Ub_[j];
     }
-    for (int e = 0; e < nE; ++e)
-      for (int a = 0; a < nE; ++a) D_(a, e) = Xb_[N_](fixedN_[a], e);
+    D_.noalias() = E_ * Xb_[N_];
     Dlu_.compute(D_);
     if (!std::isfinite(D_.sum()) || std::abs(Dlu_.determinant()) == 0.0) return false;
   }
@@ -205,12 +205,11 @@ void RiccatiIpm::solve_general(const OcpQp& qp, const std::vector<Eigen::VectorX
                                std::vector<Eigen::VectorXd>& pi, Eigen::VectorXd& nu) {
   backward_vectors(qp, gq, gr, offsets);
   forward(qp, offsets, x, u);
-  const int nE = static_cast<int>(fixedN_.size());
+  const int nE = static_cast<int>(E_.rows());
   nu.setZero(nE);
   if (nE > 0) {
-    Eigen::VectorXd res(nE);
-    for (int a = 0; a < nE; ++a)
-      res[a] = (offsets ? qp.xl[N_][fixedN_[a]] : 0.0) - x[N_][fixedN_[a]];
+    Eigen::VectorXd res = -(E_ * x[N_]);
+    if (offsets) res += eN_;
     nu = Dlu_.solve(res);
     for (int j = 0; j <= N_; ++j) x[j].noalias() += Xb_[j] * nu;
     for (int j = 0; j < N_; ++j) u[j].noalias() += Ub_[j] * nu;
@@ -223,7 +222,7 @@ void RiccatiIpm::solve_general(const OcpQp& qp, const std::vector<Eigen::VectorX
       w_.noalias() += qp.S[j].transpose() * u[j];
       w_.noalias() += qp.A[j].transpose() * pi[j];
     } else {
-      for (int e = 0; e < nE; ++e) w_[fixedN_[e]] += nu[e];
+      w_.noalias() += E_.transpose() * nu;
     }
     pi[j - 1] = w_;
   }
@@ -291,7 +290,18 @@ bool RiccatiIpm::solve(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOpti
     for (int g = 0; g < qp.G[j].rows(); ++g) rows_.push_back({j, 2, g, 1.0});
   }
   const int m = static_cast<int>(rows_.size());
-  const int nE = static_cast<int>(fixedN_.size());
+  const int ncn = N_ > 0 ? static_cast<int>(qp.CN.rows()) : 0;
+  const int nE = static_cast<int>(fixedN_.size()) + ncn;
+  E_.setZero(nE, nx_);
+  eN_.resize(nE);
+  for (size_t e = 0; e < fixedN_.size(); ++e) {
+    E_(e, fixedN_[e]) = 1.0;
+    eN_[e] = qp.xl[N_][fixedN_[e]];
+  }
+  if (ncn > 0) {
+    E_.bottomRows(ncn) = qp.CN;
+    eN_.tail(ncn) = qp.dN;
+  }
   Xb_.assign(N_ + 1, Eigen::MatrixXd::Zero(nx_, nE));
   Ub_.assign(N_, Eigen::MatrixXd::Zero(nu_, nE));
   Kb_ = Ub_;
@@ -424,6 +434,7 @@ bool RiccatiIpm::solve(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOpti
     else sol.lam_g[w.stage][w.index] = lam_[i];
   }
   sol.pi = pi_;
+  sol.nu_cn = nu_iter_.tail(ncn);
   return sol.converged;
 }
 

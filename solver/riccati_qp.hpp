@@ -7,8 +7,10 @@
 //   s.t. x_{j+1} = A_j x_j + B_j u_j + b_j                      j = 0..N-1
 //        xl_j <= x_j <= xu_j,  ul_j <= u_j <= uu_j             (+-inf: no bound)
 //        G_j x_j >= gl_j                                       general rows on the state
+//        CN x_N = dN                                           general terminal equalities
 // Components with xl == xu are equalities: eliminated at stage 0, enforced at stage N through
-// multipliers (a Schur complement over Riccati solutions); elsewhere they stay narrow boxes.
+// multipliers (a Schur complement over Riccati solutions, together with the rows of CN);
+// elsewhere they stay narrow boxes.
 // All memory is sized in the constructor.
 #include <vector>
 
@@ -22,6 +24,8 @@ struct OcpQp {
   std::vector<Eigen::MatrixXd> Q, G;        // N + 1
   std::vector<Eigen::VectorXd> b, r, ul, uu;  // N
   std::vector<Eigen::VectorXd> q, xl, xu, gl; // N + 1
+  Eigen::MatrixXd CN;                        // ne x nx (ne = 0: none); rows independent of the
+  Eigen::VectorXd dN;                        // fixed components of x_N
   void resize(int N, int nx, int nu, const std::vector<int>& ng);  // ng: rows of G per stage
 };
 
@@ -30,6 +34,8 @@ struct OcpQpSolution {
   std::vector<Eigen::VectorXd> pi;    // N: multipliers of x_{j+1} = A x_j + B u_j + b_j
   // Multipliers (>= 0) of lower/upper bounds and general rows, per stage.
   std::vector<Eigen::VectorXd> lam_xl, lam_xu, lam_ul, lam_uu, lam_g;
+  // Multipliers of CN x_N = dN (the Lagrangian has + nu_cn^T (CN x_N - dN)).
+  Eigen::VectorXd nu_cn;
   int iterations = 0;
   bool converged = false;
 };
@@ -70,6 +76,8 @@ class RiccatiIpm {
   int N_, nx_, nu_;
   std::vector<Row> rows_;
   std::vector<int> fixed0_, free0_, fixedN_;
+  Eigen::MatrixXd E_;    // terminal equality rows: unit rows of fixedN_, then CN
+  Eigen::VectorXd eN_;   // their right-hand sides
   Eigen::VectorXd t_, lam_, sig_, dt_, dlam_, tz_, rp_, rc_, v_, a0_;
   std::vector<Eigen::VectorXd> x_, u_, xs_, us_, qt_, rt_, p_, k_, pi_, pis_;
   std::vector<Eigen::VectorXd> cq_, cr_, dx_, du_, dpi_;  // refinement

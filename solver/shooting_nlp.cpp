@@ -31,7 +31,8 @@ ShootingNlp::ShootingNlp(const OcpProblem& ocp, ShootingIntegrator& integrator, 
       relax_(relax),
       penalty_(penalty),
       round_(round),
-      iteration_offset_(iteration_offset) {
+      iteration_offset_(iteration_offset),
+      terminal_(ocp) {
   nx_ = integrator.nx();
   nu_ = integrator.nu();
   np_ = integrator.np();
@@ -39,7 +40,9 @@ ShootingNlp::ShootingNlp(const OcpProblem& ocp, ShootingIntegrator& integrator, 
   nobs_ = static_cast<int>(ocp.obstacles.size());
   nslack_ = (J_ + 1) * nobs_;  // present in the layout always; fixed at 0 when not relaxing
   n_ = (J_ + 1) * nx_ + J_ * nu_ + np_ + nslack_;
-  m_ = J_ * nx_ + (J_ + 1) * nobs_;
+  ntp_ = terminal_.rows();
+  npc_ = static_cast<int>(ocp.parameter_constraints.size());
+  m_ = J_ * nx_ + (J_ + 1) * nobs_ + ntp_ + npc_;
   horizon_index_ = ocp.free_horizon_index();
   const int nz = nx_ + nu_ + np_;
   f_next_.resize(nx_, J_);
@@ -49,8 +52,9 @@ ShootingNlp::ShootingNlp(const OcpProblem& ocp, ShootingIntegrator& integrator, 
   w_values_.assign(n_, 0.0);
   w_jac_.assign(n_, 0.0);
   const int nxu = nx_ + nu_;
-  nnz_jac_ = J_ * nx_ * (nz + 1) + (J_ + 1) * nobs_ * 4;
-  nnz_h_ = J_ * (nxu * (nxu + 1) / 2 + np_ * nxu) + np_ * (np_ + 1) / 2 + 6 + (nx_ - 3);
+  nnz_jac_ = J_ * nx_ * (nz + 1) + (J_ + 1) * nobs_ * 4 + ntp_ * nx_ + npc_ * np_;
+  nnz_h_ = J_ * (nxu * (nxu + 1) / 2 + np_ * nxu) + np_ * (np_ + 1) / 2 +
+           (ntp_ > 0 ? nx_ * (nx_ + 1) / 2 : 6 + (nx_ - 3));
 }
 
 Eigen::VectorXd ShootingNlp::guess_vector() const {
@@ -125,9 +129,14 @@ bool ShootingNlp::get_bounds_info(Index, Number* x_l, Number* x_u, Index, Number
     x_u[p_index() + np_ + s] = relax_ ? kIpoptInf : 0.0;
   }
   for (int r = 0; r < J_ * nx_; ++r) g_l[r] = g_u[r] = 0.0;
-  for (int r = J_ * nx_; r < m_; ++r) {
+  for (int r = J_ * nx_; r < tp_row(); ++r) {
     g_l[r] = 0.0;
     g_u[r] = kIpoptInf;
+  }
+  for (int r = tp_row(); r < pc_row(); ++r) g_l[r] = g_u[r] = 0.0;
+  for (int r = 0; r < npc_; ++r) {
+    g_l[pc_row() + r] = ipopt_bound(ocp_.parameter_constraints[r].lower);
+    g_u[pc_row() + r] = ipopt_bound(ocp_.parameter_constraints[r].upper);
   }
   return true;
 }
@@ -219,6 +228,10 @@ bool ShootingNlp::eval_g(Index, const Number* w, bool, Index, Number* g) {
       g[r] = d.dot(o.A * d) - 1.0 + w[s_index(j, k)];
     }
   }
+  if (ntp_ > 0) terminal_.evaluate(w + x_index(J_), g + tp_row());
+  for (int r = 0; r < npc_; ++r)
+    g[pc_row() + r] =
+        ocp_.parameter_constraints[r].coefficients.dot(Eigen::Map<const Eigen::VectorXd>(w + p_index(), np_));
   return true;
 }
 
@@ -254,6 +267,16 @@ bool ShootingNlp::eval_jac_g(Index, const Number* w, bool, Index, Index nele, In
         jCol[e] = s_index(j, k);
         ++e;
       }
+    for (int r = 0; r < ntp_; ++r)
+      for (int c = 0; c < nx_; ++c, ++e) {
+        iRow[e] = tp_row() + r;
+        jCol[e] = x_index(J_) + c;
+      }
+    for (int r = 0; r < npc_; ++r)
+      for (int k = 0; k < np_; ++k, ++e) {
+        iRow[e] = pc_row() + r;
+        jCol[e] = p_index() + k;
+      }
     return e == nele;
   }
   if (!update_jacobians(w)) return false;
@@ -274,6 +297,15 @@ bool ShootingNlp::eval_jac_g(Index, const Number* w, bool, Index, Index nele, In
       values[e++] = 1.0;
     }
   }
+  if (ntp_ > 0) {
+    Eigen::VectorXd c(ntp_);
+    Eigen::MatrixXd C(ntp_, nx_);
+    terminal_.evaluate(w + x_index(J_), c.data(), &C);
+    for (int r = 0; r < ntp_; ++r)
+      for (int k = 0; k < nx_; ++k) values[e++] = C(r, k);
+  }
+  for (int r = 0; r < npc_; ++r)
+    for (int k = 0; k < np_; ++k) values[e++] = ocp_.parameter_constraints[r].coefficients[k];
   return e == nele;
 }
 
@@ -301,12 +333,13 @@ bool ShootingNlp::eval_h(Index, const Number* w, bool, Number obj_factor, Index,
         iRow[e] = p_index() + a;
         jCol[e] = p_index() + c;
       }
-    for (int r = 0; r < 3; ++r)
+    const int full = ntp_ > 0 ? nx_ : 3;
+    for (int r = 0; r < full; ++r)
       for (int c = 0; c <= r; ++c, ++e) {
         iRow[e] = x_index(J_) + r;
         jCol[e] = x_index(J_) + c;
       }
-    for (int r = 3; r < nx_; ++r, ++e) iRow[e] = jCol[e] = x_index(J_) + r;
+    for (int r = full; r < nx_; ++r, ++e) iRow[e] = jCol[e] = x_index(J_) + r;
     return e == nele;
   }
   if (!integrator_.supports_hessian()) return false;
@@ -340,12 +373,14 @@ bool ShootingNlp::eval_h(Index, const Number* w, bool, Number obj_factor, Index,
   }
   for (int a = 0; a < np_; ++a)
     for (int c = 0; c <= a; ++c) values[e++] = pp(a, c);
-  Eigen::Matrix3d Hj = nobs_ > 0 ? obstacle_hessian(J_) : Eigen::Matrix3d::Zero();
-  Eigen::VectorXd diag = Eigen::VectorXd::Zero(nx_);
-  if (cost.terminal_weights.size() == nx_) diag = 2.0 * obj_factor * cost.terminal_weights;
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c <= r; ++c) values[e++] = Hj(r, c) + (r == c ? diag[r] : 0.0);
-  for (int r = 3; r < nx_; ++r) values[e++] = diag[r];
+  Eigen::MatrixXd HJ = Eigen::MatrixXd::Zero(nx_, nx_);
+  if (nobs_ > 0) HJ.topLeftCorner<3, 3>() = obstacle_hessian(J_);
+  if (cost.terminal_weights.size() == nx_) HJ.diagonal() += 2.0 * obj_factor * cost.terminal_weights;
+  if (ntp_ > 0) terminal_.add_hessian(w + x_index(J_), lambda + tp_row(), 1.0, HJ);
+  const int full = ntp_ > 0 ? nx_ : 3;
+  for (int r = 0; r < full; ++r)
+    for (int c = 0; c <= r; ++c) values[e++] = HJ(r, c);
+  for (int r = full; r < nx_; ++r) values[e++] = HJ(r, r);
   (void)nz;
   return e == nele;
 }

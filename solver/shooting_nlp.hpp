@@ -8,15 +8,19 @@
 // Constraints g (m entries):
 //   [F(x_j, u_j, p) - x_{j+1}]  j = 0..J-1  (continuity, nx each, = 0)
 //   [(p_j - c_k)^T A_k (p_j - c_k) - 1 + s_jk]  j = 0..J, k obstacles (>= 0)
+//   [pos_i(x_J) - target_i]                      terminal points (3 each, = 0)
+//   [a_r^T p_free]                               parameter rows (in [lower_r, upper_r])
 // Initial, terminal, path state bounds and control bounds are bounds on w, not constraints.
 // Objective: sum_j l_j + sum_j u_j^T C u_j + terminal + time weight * T + penalty * sum(s).
 // The Hessian's lower triangle is stored by interval blocks over [x_j, u_j, p_free] plus a block
-// for x_J: no duplicate entries.
+// for x_J (its lower triangle when there are terminal points, else the obstacle block and the
+// diagonal): no duplicate entries.
 #include <chrono>
 #include <vector>
 
 #include <IpTNLP.hpp>
 
+#include "solver/node_constraints.hpp"
 #include "solver/objective_terms.hpp"
 #include "solver/ocp_problem.hpp"
 #include "solver/shooting_integrator.hpp"
@@ -102,7 +106,11 @@ class ShootingNlp final : public Ipopt::TNLP {
   int round_;
   int iteration_offset_;
 
+  TerminalPoints terminal_;
   int nx_, nu_, np_, J_, nobs_, nslack_, n_, m_;
+  int ntp_ = 0, npc_ = 0;  // terminal point rows, parameter rows
+  int tp_row() const { return J_ * nx_ + (J_ + 1) * nobs_; }
+  int pc_row() const { return tp_row() + ntp_; }
   int horizon_index_;  // index in p_free of T, or -1
   Index nnz_jac_ = 0, nnz_h_ = 0;
 

@@ -7,6 +7,7 @@
 #include <stdexcept>
 
 #include "solver/model_registry.hpp"
+#include "solver/node_constraints.hpp"
 #include "solver/shooting_nlp.hpp"
 #include "solver/sqp_solver.hpp"
 
@@ -69,6 +70,26 @@ std::string check_problem(const OcpProblem& ocp, const ModelInfo& model) {
         std::max(ocp.terminal_lower[i], ocp.state_lower[i]) >
             std::min(ocp.terminal_upper[i], ocp.state_upper[i]))
       err << "terminal state " << model.state_names[i] << " is outside its bounds; ";
+  }
+  const int npoints = static_cast<int>(model.point_names.size());
+  bool free_model_parameter = false;
+  for (const auto& f : ocp.free_parameters) free_model_parameter |= f.model_index >= 0;
+  for (const auto& t : ocp.terminal_points) {
+    if (t.point < 0 || t.point >= npoints) err << "terminal point index " << t.point << " is not a point of the model; ";
+    if (!t.target.allFinite()) err << "a terminal point target must be finite; ";
+  }
+  if (!ocp.terminal_points.empty() && free_model_parameter)
+    err << "terminal point constraints take no free model parameter (only T and cost parameters); ";
+  if (!ocp.terminal_points.empty() && ocp.terminal_lower.size() == nx) {
+    int fixed = 0;
+    for (int i = 0; i < nx; ++i) fixed += ocp.terminal_lower[i] == ocp.terminal_upper[i];
+    if (fixed > nx - 3) err << "terminal point constraints need at least 3 free terminal states; ";
+  }
+  for (const auto& c : ocp.parameter_constraints) {
+    if (c.coefficients.size() != static_cast<int>(ocp.free_parameters.size()) || !c.coefficients.allFinite())
+      err << "a parameter constraint needs one finite coefficient per free parameter; ";
+    if (!(c.lower <= c.upper) || (c.lower == -kInf && c.upper == kInf))
+      err << "a parameter constraint needs lower <= upper and at least one finite bound; ";
   }
   bool finite = ocp.guess.x.allFinite() && ocp.guess.u.allFinite() &&
                 ocp.guess.free_parameters.allFinite() && ocp.model_parameters.allFinite();
@@ -165,7 +186,15 @@ double violation(const OcpProblem& ocp, ShootingIntegrator& integ, const Shootin
       const double u = w[nlp.u_index(j) + i];
       v = std::max({v, ocp.control_lower[i] - u, u - ocp.control_upper[i]});
     }
-  return v;
+  if (!ocp.terminal_points.empty()) {
+    TerminalPoints tp(ocp);
+    Eigen::VectorXd c(tp.rows());
+    tp.evaluate(w.data() + nlp.x_index(J), c.data());
+    v = std::max(v, c.cwiseAbs().maxCoeff());
+  }
+  double pl1 = 0.0, pinf = 0.0;
+  parameter_violation(ocp, w.data() + nlp.p_index(), &pl1, &pinf);
+  return std::max(v, pinf);
 }
 
 }  // namespace

@@ -20,7 +20,8 @@ void make_positive_definite(Eigen::Ref<Eigen::MatrixXd> H, double floor) {
 
 }  // namespace
 
-SqpSolver::SqpSolver(const OcpProblem& ocp, ShootingIntegrator& integ) : ocp_(ocp), integ_(integ) {
+SqpSolver::SqpSolver(const OcpProblem& ocp, ShootingIntegrator& integ)
+    : ocp_(ocp), integ_(integ), terminal_(ocp) {
   nx_ = integ.nx();
   nu_ = integ.nu();
   np_ = integ.np();
@@ -33,8 +34,19 @@ SqpSolver::SqpSolver(const OcpProblem& ocp, ShootingIntegrator& integ) : ocp_(oc
   jac_.assign(J_, Eigen::MatrixXd::Zero(nx_ + 1, nx_ + nu_ + np_));
   grad_.resize(n_);
   obs_h_.resize((J_ + 1) * nobs_);
+  ntp_ = terminal_.rows();
+  tp_c_ = Eigen::VectorXd::Zero(ntp_);
+  tp_C_ = Eigen::MatrixXd::Zero(ntp_, nx_);
+  nu_tp_ = Eigen::VectorXd::Zero(ntp_);
+  for (size_t r = 0; r < ocp.parameter_constraints.size(); ++r) {
+    if (std::isfinite(ocp.parameter_constraints[r].lower)) prow_.push_back({static_cast<int>(r), 1.0});
+    if (std::isfinite(ocp.parameter_constraints[r].upper)) prow_.push_back({static_cast<int>(r), -1.0});
+  }
   std::vector<int> ng(J_ + 1, nobs_);
+  ng[0] += static_cast<int>(prow_.size());
   qp_.resize(J_, nxt_, nu_, ng);
+  qp_.CN = Eigen::MatrixXd::Zero(ntp_, nxt_);
+  qp_.dN = Eigen::VectorXd::Zero(ntp_);
   ipm_ = std::make_unique<RiccatiIpm>(J_, nxt_, nu_);
   pi_.assign(J_, Eigen::VectorXd::Zero(nx_));
   lam_obs_ = Eigen::VectorXd::Zero((J_ + 1) * nobs_);
@@ -107,12 +119,23 @@ bool SqpSolver::evaluate(const Eigen::VectorXd& w, bool derivatives, double* f, 
       viol = std::max(viol, -h);
     }
   }
+  tp_l1_ = 0.0;
+  if (ntp_ > 0) {
+    terminal_.evaluate(w.data() + x_index(J_), tp_c_.data(), derivatives ? &tp_C_ : nullptr);
+    tp_l1_ = tp_c_.lpNorm<1>();
+    viol = std::max(viol, tp_c_.cwiseAbs().maxCoeff());
+  }
+  double pc_inf = 0.0;
+  parameter_violation(ocp_, w.data() + p_index(), &pc_l1_, &pc_inf);
+  viol = std::max(viol, pc_inf);
   *f = obj;
   *violation = viol;
   return std::isfinite(obj) && std::isfinite(viol);
 }
 
-double SqpSolver::merit(double f, double mu) const { return f + mu * (cont_l1_ + obs_l1_); }
+double SqpSolver::merit(double f, double mu) const {
+  return f + mu * (cont_l1_ + obs_l1_ + tp_l1_ + pc_l1_);
+}
 
 void SqpSolver::build_qp(const Eigen::VectorXd& w, HessianApproximation mode) {
   const bool exact = mode != HessianApproximation::kGaussNewton;
@@ -151,7 +174,22 @@ void SqpSolver::build_qp(const Eigen::VectorXd& w, HessianApproximation mode) {
       qp_.G[j].row(k).head<3>() = ((o.A + o.A.transpose()) * d).transpose();
       qp_.gl[j][k] = -obs_h_[j * nobs_ + k];
     }
-    if (j == J_) break;
+    if (j == 0)  // parameter rows: sign * a^T (p + dp) >= sign * bound
+      for (size_t r = 0; r < prow_.size(); ++r) {
+        const auto& pc = ocp_.parameter_constraints[prow_[r].first];
+        const double sign = prow_[r].second;
+        const double value = pc.coefficients.dot(w.segment(p_index(), np_));
+        qp_.G[0].row(nobs_ + r).setZero();
+        qp_.G[0].row(nobs_ + r).tail(np_) = sign * pc.coefficients.transpose();
+        qp_.gl[0][nobs_ + r] = sign * ((sign > 0 ? pc.lower : pc.upper) - value);
+      }
+    if (j == J_) {  // terminal points, linearised: C dx_J = -c
+      if (ntp_ > 0) {
+        qp_.CN.leftCols(nx_) = tp_C_;
+        qp_.dN = -tp_c_;
+      }
+      break;
+    }
     const Eigen::MatrixXd& Jj = jac_[j];
     auto& A = qp_.A[j];
     A.setZero();
@@ -217,7 +255,8 @@ void SqpSolver::build_qp(const Eigen::VectorXd& w, HessianApproximation mode) {
     for (int k = 0; k < nobs_; ++k)
       HN.topLeftCorner<3, 3>() -= lam_obs_[J_ * nobs_ + k] * (ocp_.obstacles[k].A + ocp_.obstacles[k].A.transpose());
     if (c.terminal_weights.size() == nx_) HN.diagonal() += 2.0 * c.terminal_weights;
-    if (nobs_ > 0) make_positive_definite(HN, 0.0);
+    if (ntp_ > 0) terminal_.add_hessian(w.data() + x_index(J_), nu_tp_.data(), 1.0, HN);
+    if (nobs_ > 0 || ntp_ > 0) make_positive_definite(HN, 0.0);
     qp_.Q[J_].topLeftCorner(nx_, nx_) = HN;
   }
   if (!exact && c.terminal_weights.size() == nx_)
@@ -301,7 +340,8 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
     double mult = 0.0;
     for (int j = 0; j < J_; ++j) mult = std::max(mult, qps_.pi[j].head(nx_).cwiseAbs().maxCoeff());
     for (int j = 0; j <= J_; ++j)
-      if (nobs_ > 0) mult = std::max(mult, qps_.lam_g[j].cwiseAbs().maxCoeff());
+      if (qps_.lam_g[j].size() > 0) mult = std::max(mult, qps_.lam_g[j].cwiseAbs().maxCoeff());
+    if (ntp_ > 0) mult = std::max(mult, qps_.nu_cn.cwiseAbs().maxCoeff());
     mu = std::max(mu, 1.1 * mult + 1e-12);
     // Converged: feasible and the step is negligible relative to the iterate.
     double rel_step = 0.0;
@@ -322,7 +362,7 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
         gl_old_[j].noalias() = jac_[j].transpose() * wpi;
       }
     // Line search on the l1 merit function (skipped for real-time iterations).
-    const double infeas = cont_l1_ + obs_l1_;
+    const double infeas = cont_l1_ + obs_l1_ + tp_l1_ + pc_l1_;
     const double phi0 = merit(f, mu);
     const double D = grad_.dot(dw) - mu * infeas;
     // The free parameters (T, event times) scale the whole time grid: a linearisation far from
@@ -359,6 +399,8 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
       evaluate(w, true, &f, &viol);
       break;
     }
+    if (std::getenv("QTRAJ_SQP_TRACE"))
+      std::fprintf(stderr, "it %d alpha %.3g mu %.3g f %.6e viol %.3e -> %.6e %.3e qp %d\n", it, alpha, mu, f, viol, ft, vt, qps_.iterations);
     w = wt;
     f = ft;
     viol = vt;
@@ -378,6 +420,7 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
     for (int j = 0; j < J_; ++j) pi_[j] = qps_.pi[j].head(nx_);
     for (int j = 0; j <= J_; ++j)
       for (int k = 0; k < nobs_; ++k) lam_obs_[j * nobs_ + k] = qps_.lam_g[j][k];
+    if (ntp_ > 0) nu_tp_ = qps_.nu_cn;
     const double elapsed =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     if (callbacks.on_iteration) {

@@ -4,15 +4,22 @@
 //
 // QP at the iterate w, stage j (free parameters p carried as constant extra states):
 //   dx~_{j+1} = [dF/dx dF/dp; 0 I] dx~_j + [dF/du; 0] du_j + [F_j - x_{j+1}; 0]
-//   bounds of the NLP shifted by the iterate; obstacles linearised at the nodes.
+//   bounds of the NLP shifted by the iterate; obstacles linearised at the nodes; terminal points
+//   linearised at x_J (general terminal equalities of the QP); parameter rows (linear) as general
+//   rows of stage 0, where the free parameters enter the augmented state.
 // Hessian: Gauss-Newton (the quadratic weights of the cost terms, at the nodes), damped BFGS on
 // each interval's block (ACADO's choice, as in the paper), or the exact Hessian of the
 // Lagrangian (RK4 only), made positive definite block by block.
 // Globalisation: backtracking on the l1 merit function f + mu (|c|_1 + |obstacle violation|_1).
 // Real-time iteration (MPC): max_iter = 1 from a shifted previous solution.
+// Diagnostics: QTRAJ_SQP_TRACE=1 in the environment prints one line per iteration to stderr
+// (step length, merit weight, objective and violation before and after, QP iterations).
 #include <chrono>
 #include <memory>
+#include <utility>
+#include <vector>
 
+#include "solver/node_constraints.hpp"
 #include "solver/objective_terms.hpp"
 #include "solver/ocp_problem.hpp"
 #include "solver/riccati_qp.hpp"
@@ -36,7 +43,10 @@ class SqpSolver {
 
   const OcpProblem& ocp_;
   ShootingIntegrator& integ_;
+  TerminalPoints terminal_;
   int nx_, nu_, np_, J_, nobs_, nxt_;
+  int ntp_ = 0;                             // terminal point rows
+  std::vector<std::pair<int, double>> prow_;  // parameter rows of stage 0: (constraint, +1 lower / -1 upper)
   int x_index(int j) const { return j * (nx_ + nu_); }
   int u_index(int j) const { return j * (nx_ + nu_) + nx_; }
   int p_index() const { return (J_ + 1) * nx_ + J_ * nu_; }
@@ -48,13 +58,16 @@ class SqpSolver {
   std::vector<Eigen::MatrixXd> jac_;      // J x (nx + 1, nz)
   Eigen::VectorXd grad_;                  // n (objective gradient)
   Eigen::VectorXd obs_h_;                 // (J + 1) * nobs
-  double cont_l1_ = 0.0, obs_l1_ = 0.0;
+  Eigen::VectorXd tp_c_;                  // terminal point residuals
+  Eigen::MatrixXd tp_C_;                  // and their Jacobian in x_J
+  double cont_l1_ = 0.0, obs_l1_ = 0.0, tp_l1_ = 0.0, pc_l1_ = 0.0;
 
   OcpQp qp_;
   std::unique_ptr<RiccatiIpm> ipm_;
   OcpQpSolution qps_;
   std::vector<Eigen::VectorXd> pi_;       // multipliers of the continuity constraints
   Eigen::VectorXd lam_obs_;
+  Eigen::VectorXd nu_tp_;                 // multipliers of the terminal points
   Eigen::MatrixXd hess_;
   std::vector<Eigen::MatrixXd> bfgs_;    // J blocks over [x_j, u_j, p], interval part only
   std::vector<Eigen::VectorXd> gl_old_;  // interval gradients of the Lagrangian before a step

@@ -1,6 +1,7 @@
 #include "solver/trajectory_check.hpp"
 
 #include <algorithm>
+#include <vector>
 
 #include "solver/model_registry.hpp"
 #include "solver/reference_integrator.hpp"
@@ -37,6 +38,23 @@ CheckReport check_solution(const OcpProblem& ocp, const Solution& s, double rtol
       return r;
     }
     const Eigen::VectorXd next = s.x.row(j + 1).transpose();
+    if (j == J - 1 && !ocp.terminal_points.empty()) {
+      // At the node x_J (a boundary condition) and at the re-integrated end state.
+      const Eigen::VectorXd xJ = next;
+      for (const Eigen::VectorXd* xe : {&xJ, static_cast<const Eigen::VectorXd*>(&x_end)}) {
+        std::vector<double> pts(3 * model->point_names.size());
+        model->point_positions(xe->data(), s.model_parameters.data(), pts.data());
+        for (const auto& t : ocp.terminal_points) {
+          if (t.point < 0 || 3 * t.point + 2 >= static_cast<int>(pts.size())) {
+            r.message = "a terminal point is not a point of the model";
+            return r;
+          }
+          const double e = (Eigen::Vector3d(pts[3 * t.point], pts[3 * t.point + 1], pts[3 * t.point + 2]) - t.target).norm();
+          if (xe == &xJ) r.max_boundary_violation = std::max(r.max_boundary_violation, e);
+          else r.max_terminal_point_error = std::max(r.max_terminal_point_error, e);
+        }
+      }
+    }
     const double e = (x_end - next).cwiseAbs().maxCoeff() / std::max(1.0, next.cwiseAbs().maxCoeff());
     if (e > r.max_continuity_error) {
       r.max_continuity_error = e;
@@ -64,6 +82,12 @@ CheckReport check_solution(const OcpProblem& ocp, const Solution& s, double rtol
     for (int i = 0; i < nu; ++i)
       r.max_bound_violation = std::max(
           {r.max_bound_violation, ocp.control_lower[i] - s.u(j, i), s.u(j, i) - ocp.control_upper[i]});
+  if (s.free_parameters.size() == static_cast<int>(ocp.free_parameters.size()))
+    for (const auto& c : ocp.parameter_constraints) {
+      if (c.coefficients.size() != s.free_parameters.size()) continue;
+      const double v = c.coefficients.dot(s.free_parameters);
+      r.max_boundary_violation = std::max({r.max_boundary_violation, c.lower - v, v - c.upper});
+    }
   r.ok = true;
   return r;
 }

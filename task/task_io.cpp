@@ -175,7 +175,7 @@ class TaskParser {
     check_keys(j_, "", {"name", "description", "model", "model_options", "model_parameters", "horizon",
                         "free_parameters", "integrator", "initial_state", "terminal_state",
                         "bounds", "cost", "obstacles", "obstacle_relaxation", "initial_guess",
-                        "solver", "output", "mpc"});
+                        "solver", "output", "mpc", "parameter_constraints"});
     task_.json = j_;
     parse_name();
     parse_model();
@@ -183,6 +183,7 @@ class TaskParser {
     parse_model_parameters();
     parse_horizon();
     parse_free_parameters();
+    parse_parameter_constraints();
     check_model_at_hover();
     parse_integrator();
     parse_bounds();
@@ -447,6 +448,46 @@ class TaskParser {
     }
   }
 
+  // [{"terms": {"t_place": 1, "t_pick": -1}, "lower": 1.0, "upper": 4.0}, ...]: linear
+  // constraints on the free parameters (T when the horizon is free, and those of free_parameters).
+  void parse_parameter_constraints() {
+    const json* v = find(j_, "parameter_constraints");
+    if (!v) return;
+    if (!v->is_array()) fail("parameter_constraints", "expected an array of {\"terms\", \"lower\", \"upper\"}");
+    std::vector<std::string> free;
+    for (const auto& fp : ocp().free_parameters) free.push_back(fp.name);
+    for (size_t k = 0; k < v->size(); ++k) {
+      const std::string f = item("parameter_constraints", k);
+      const json& e = (*v)[k];
+      require_object(e, f);
+      check_keys(e, f, {"terms", "lower", "upper"});
+      const json* t = find(e, "terms");
+      if (!t) fail(child(f, "terms"), "missing (an object: free parameter name -> coefficient)");
+      require_object(*t, child(f, "terms"));
+      if (t->empty()) fail(child(f, "terms"), "needs at least one free parameter");
+      ParameterConstraint c;
+      c.coefficients = Eigen::VectorXd::Zero(static_cast<int>(free.size()));
+      for (auto it = t->begin(); it != t->end(); ++it) {
+        const std::string ft = child(child(f, "terms"), it.key());
+        const int i = index_of(free, it.key());
+        if (i < 0)
+          fail(ft, "'" + it.key() + "' is not a free parameter (declared: " + join(free) + ")");
+        c.coefficients[i] = number(it.value(), ft);
+      }
+      if (const json* lo = find(e, "lower")) c.lower = number(*lo, child(f, "lower"));
+      if (const json* hi = find(e, "upper")) c.upper = number(*hi, child(f, "upper"));
+      if (c.lower == -kInf && c.upper == kInf) fail(f, "needs \"lower\", \"upper\" or both");
+      if (!(c.lower <= c.upper)) fail(f, "lower " + num(c.lower) + " is above upper " + num(c.upper));
+      Eigen::VectorXd p0(static_cast<int>(free.size()));
+      for (size_t i = 0; i < free.size(); ++i) p0[i] = ocp().free_parameters[i].initial;
+      const double v0 = c.coefficients.dot(p0);
+      if (v0 < c.lower || v0 > c.upper)
+        fail(f, "the initial values of the free parameters give " + num(v0) + ", outside [" +
+                    num(c.lower) + ", " + num(c.upper) + "]");
+      ocp().parameter_constraints.push_back(c);
+    }
+  }
+
   void check_model_at_hover() {
     if (!model().hover_state || !model().dynamics) return;
     Eigen::VectorXd x(nx()), xdot(nx());
@@ -564,7 +605,8 @@ class TaskParser {
     std::string base = "hover", constrain = terminal && !v ? "none" : "all";
     if (v) {
       require_object(*v, field);
-      check_keys(*v, field, {"base", "constrain", "position", "values"});
+      if (terminal) check_keys(*v, field, {"base", "constrain", "position", "values", "points"});
+      else check_keys(*v, field, {"base", "constrain", "position", "values"});
       if (const json* b = find(*v, "base")) base = choice(*b, child(field, "base"), {"hover", "zero"});
       if (const json* c = find(*v, "constrain")) {
         constrain = terminal ? choice(*c, child(field, "constrain"), {"all", "listed", "none"})
@@ -635,6 +677,45 @@ class TaskParser {
     goal_ = b.value;
     for (int i = 0; i < nx(); ++i)
       if (b.lower[i] == -kInf && b.upper[i] == kInf) goal_[i] = start_[i];
+    parse_terminal_points();
+  }
+
+  // terminal_state.points: {"end_effector": [x, y, z]}: the point is there at T (an equality of
+  // the NLP). Where the terminal position x, y, z is free, the guess's goal moves the base by the
+  // point's offset from its target at the start configuration.
+  void parse_terminal_points() {
+    const json* v = find(j_, "terminal_state");
+    const json* pts = v ? find(*v, "points") : nullptr;
+    if (!pts) return;
+    const std::string f = "terminal_state.points";
+    require_object(*pts, f);
+    if (pts->empty()) fail(f, "needs at least one point (model " + model().name + " has points " +
+                                  join(model().point_names) + ")");
+    std::vector<double> at_start(3 * model().point_names.size());
+    if (model().point_positions && !at_start.empty())
+      model().point_positions(start_.data(), ocp().model_parameters.data(), at_start.data());
+    int fixed = 0;
+    for (int i = 0; i < nx(); ++i) fixed += ocp().terminal_lower[i] == ocp().terminal_upper[i];
+    for (auto it = pts->begin(); it != pts->end(); ++it) {
+      const std::string fp = child(f, it.key());
+      const int i = index_of(model().point_names, it.key());
+      if (i < 0)
+        fail(fp, "unknown point '" + it.key() + "' (model " + model().name + " has points " +
+                     (model().point_names.empty() ? std::string("none") : join(model().point_names)) + ")");
+      TerminalPointConstraint c;
+      c.point = i;
+      c.target = vec3(it.value(), fp);
+      ocp().terminal_points.push_back(c);
+      const char* xyz[3] = {"x", "y", "z"};
+      for (int a = 0; a < 3; ++a) {
+        const int k = index_of(model().state_names, xyz[a]);
+        if (k >= 0 && ocp().terminal_lower[k] == -kInf && ocp().terminal_upper[k] == kInf)
+          goal_[k] = start_[k] + c.target[a] - at_start[3 * i + a];
+      }
+    }
+    if (fixed > nx() - 3 * static_cast<int>(ocp().terminal_points.size()))
+      fail(f, "the terminal state fixes " + std::to_string(fixed) + " of " + std::to_string(nx()) +
+                  " states: a terminal point needs 3 free ones (use terminal_state.constrain \"listed\")");
   }
 
   void parse_cost() {
@@ -994,7 +1075,8 @@ class TaskParser {
       }
     }
     auto& g = ocp().guess;
-    const Eigen::VectorXd base = hover_.size() == nx() ? hover_ : Eigen::VectorXd::Zero(nx());
+    // States that are not interpolated keep their initial value (e.g. the arm's configuration).
+    const Eigen::VectorXd base = start_.size() == nx() ? start_ : Eigen::VectorXd::Zero(nx());
     g.x = base.transpose().replicate(J() + 1, 1);
     g.u = Eigen::MatrixXd::Zero(J(), nu());
     for (int j = 0; j <= J(); ++j) {

@@ -3,7 +3,7 @@
 // bounds, boundary conditions), and its end effector does what the task asks. The errors are
 // measured on the trajectory file's dense samples (reference integration from each node), not on
 // the solver's own nodes, and printed:
-//   reach        distance to the target at T;
+//   reach        distance to the target of its terminal point constraint at T;
 //   pick/place   distance to each time window's target at its (free) centre time;
 //   drag/crank   RMS and max distance to the reference path over the active window.
 #include <gtest/gtest.h>
@@ -25,11 +25,8 @@ struct Case {
   const char* file;
   double max_window_error;    // m, each time window's target at its centre time
   double max_tracking_error;  // m, max over the active window of each point-tracking term
-  bool reach = false;         // the reach task: its target is the end effector's terminal goal
+  bool reach = false;         // the reach task: a terminal point constraint on the end effector
 };
-
-// manipulator_reach_5m.json states the reach through the terminal configuration; its target:
-const Eigen::Vector3d kReachTarget(5.094647, -0.19145, -1.10641);
 
 Eigen::Vector3d sample_point(const nlohmann::json& samples, size_t k) {
   return {samples[k][0].get<double>(), samples[k][1].get<double>(), samples[k][2].get<double>()};
@@ -72,12 +69,16 @@ void solve_and_measure(const Case& c) {
   EXPECT_EQ(out["model_parameters"]["arm_mount"].size(), 6u);
 
   if (c.reach) {
-    const double e = (sample_point(ee, ee.size() - 1) - kReachTarget).norm();
-    const double d = (sample_point(ee, 0) - kReachTarget).norm();
-    std::printf("[ error    ] %-32s reach: end effector %.2e m from the target at T (started %.3f m away)\n",
-                c.file, e, d);
+    ASSERT_EQ(p.terminal_points.size(), 1u);
+    const Eigen::Vector3d target = p.terminal_points[0].target;
+    const double e = (sample_point(ee, ee.size() - 1) - target).norm();
+    const double d = (sample_point(ee, 0) - target).norm();
+    std::printf("[ error    ] %-32s reach: end effector %.2e m from the target at T (started %.3f m "
+                "away; independent check %.2e m)\n",
+                c.file, e, d, r.max_terminal_point_error);
     EXPECT_GT(d, 4.9);
-    EXPECT_LT(e, 1e-3);
+    EXPECT_LT(e, 1e-5);
+    EXPECT_LT(r.max_terminal_point_error, 1e-4);  // the RK4 discretisation error, as continuity
   }
   for (size_t i = 0; i < p.cost.time_windows.size(); ++i) {
     const TimeWindowCost& w = p.cost.time_windows[i];

@@ -2,6 +2,7 @@
 // optimal-control QPs with bounds, general rows, a fixed initial state and terminal equalities.
 #include <gtest/gtest.h>
 
+#include <limits>
 #include <random>
 
 #include "solver/riccati_qp.hpp"
@@ -126,4 +127,81 @@ TEST(RiccatiIpm, InequalityConstrainedQpsSatisfyKkt) {
     for (int j = 0; j < qp.N; ++j) max_lam = std::max({max_lam, s.lam_ul[j].maxCoeff(), s.lam_uu[j].maxCoeff()});
     EXPECT_GT(max_lam, 1e-3) << "seed " << seed;
   }
+}
+
+// General terminal equalities CN x_N = dN (the SQP's linearised terminal points) beside fixed
+// terminal components: the solution and the multipliers of CN equal those of the dense KKT system
+// of the same equality-constrained QP.
+TEST(RiccatiIpm, GeneralTerminalEqualitiesMatchTheDenseKktSolution) {
+  const int N = 7, nx = 5, nu = 2;
+  OcpQp qp = random_qp(N, nx, nu, 23, false);
+  const double inf = std::numeric_limits<double>::infinity();
+  qp.xl[0][nx - 1] = -inf;  // x_0's last component free and unbounded
+  qp.xu[0][nx - 1] = inf;
+  qp.xu[N][2] = inf;
+  qp.G[N / 2].setZero();    // the general row made inactive: 0 >= -1e3
+  qp.gl[N / 2][0] = -1e3;
+  std::mt19937 rng(5);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  qp.CN.resize(2, nx);
+  qp.dN.resize(2);
+  for (int r = 0; r < 2; ++r) {
+    for (int c = 0; c < nx; ++c) qp.CN(r, c) = n01(rng);
+    qp.dN[r] = 0.3 * n01(rng);
+  }
+  RiccatiIpm ipm(N, nx, nu);
+  OcpQpSolution s;
+  ASSERT_TRUE(ipm.solve(qp, s));
+  ASSERT_EQ(s.nu_cn.size(), 2);
+
+  // Dense KKT over z = [x_0 .. x_N, u_0 .. u_{N-1}].
+  const int nz = (N + 1) * nx + N * nu;
+  auto xi = [&](int j) { return j * nx; };
+  auto ui = [&](int j) { return (N + 1) * nx + j * nu; };
+  Eigen::MatrixXd H = Eigen::MatrixXd::Zero(nz, nz);
+  Eigen::VectorXd g = Eigen::VectorXd::Zero(nz);
+  for (int j = 0; j <= N; ++j) {
+    H.block(xi(j), xi(j), nx, nx) = qp.Q[j];
+    g.segment(xi(j), nx) = qp.q[j];
+    if (j < N) {
+      H.block(ui(j), ui(j), nu, nu) = qp.R[j];
+      H.block(ui(j), xi(j), nu, nx) = qp.S[j];
+      H.block(xi(j), ui(j), nx, nu) = qp.S[j].transpose();
+      g.segment(ui(j), nu) = qp.r[j];
+    }
+  }
+  const int me = N * nx + (nx - 1) + 2 + 2;  // dynamics, fixed x_0, fixed x_N[0..1], CN
+  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(me, nz);
+  Eigen::VectorXd b = Eigen::VectorXd::Zero(me);
+  int r = 0;
+  for (int j = 0; j < N; ++j, r += nx) {  // A x_j + B u_j - x_{j+1} = -b_j
+    A.block(r, xi(j), nx, nx) = qp.A[j];
+    A.block(r, ui(j), nx, nu) = qp.B[j];
+    A.block(r, xi(j + 1), nx, nx) = -Eigen::MatrixXd::Identity(nx, nx);
+    b.segment(r, nx) = -qp.b[j];
+  }
+  for (int i = 0; i < nx - 1; ++i, ++r) {
+    A(r, xi(0) + i) = 1.0;
+    b[r] = qp.xl[0][i];
+  }
+  for (int i = 0; i < 2; ++i, ++r) {
+    A(r, xi(N) + i) = 1.0;
+    b[r] = qp.xl[N][i];
+  }
+  A.block(r, xi(N), 2, nx) = qp.CN;
+  b.segment(r, 2) = qp.dN;
+  Eigen::MatrixXd K = Eigen::MatrixXd::Zero(nz + me, nz + me);
+  K.topLeftCorner(nz, nz) = H;
+  K.topRightCorner(nz, me) = A.transpose();
+  K.bottomLeftCorner(me, nz) = A;
+  Eigen::VectorXd rhs(nz + me);
+  rhs << -g, b;
+  const Eigen::VectorXd sol = K.fullPivLu().solve(rhs);
+  for (int j = 0; j <= N; ++j)
+    EXPECT_LT((s.x[j] - sol.segment(xi(j), nx)).cwiseAbs().maxCoeff(), 1e-7) << "x at " << j;
+  for (int j = 0; j < N; ++j)
+    EXPECT_LT((s.u[j] - sol.segment(ui(j), nu)).cwiseAbs().maxCoeff(), 1e-7) << "u at " << j;
+  EXPECT_LT((qp.CN * s.x[N] - qp.dN).cwiseAbs().maxCoeff(), 1e-9);
+  // H z + g + A^T y = 0: y of the CN rows is nu_cn (Lagrangian + nu^T (CN x_N - dN)).
+  EXPECT_LT((s.nu_cn - sol.tail(2)).cwiseAbs().maxCoeff(), 1e-6 * (1.0 + sol.tail(2).cwiseAbs().maxCoeff()));
 }

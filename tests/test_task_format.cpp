@@ -194,7 +194,7 @@ TEST(TaskFormat, FullTaskMapsToOcpProblem) {
   EXPECT_DOUBLE_EQ(g.x(5, 2), 1.0);
   EXPECT_EQ(g.x(5, 12), h[12]);
   EXPECT_EQ(g.x(8, 3), 1.5);             // override 3.0 clamped to bounds.state.roll
-  EXPECT_EQ(g.x(7, 3), 0.0);
+  EXPECT_EQ(g.x(7, 3), 0.1);             // not interpolated: keeps the initial state's value
   EXPECT_EQ(g.x(10, 0), 10.0);
   EXPECT_EQ(g.u(0, 0), 314.0);           // override 1000 clamped to bounds.control.dV1
   EXPECT_EQ(g.u(0, 1), 0.0);

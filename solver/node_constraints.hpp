@@ -1,0 +1,51 @@
+#pragma once
+// Constraints that live at single nodes, beside the bounds and the obstacles, shared by the Ipopt
+// adapter and the SQP:
+//   terminal points     pos_i(x_J) - target_i = 0          (3 rows each, nonlinear in x_J)
+//   parameter rows      lower <= a^T p_free <= upper        (linear)
+// See TerminalPointConstraint and ParameterConstraint in solver/ocp_problem.hpp.
+#include <algorithm>
+#include <memory>
+
+#include <Eigen/Core>
+
+#include "solver/model_registry.hpp"
+#include "solver/ocp_problem.hpp"
+
+namespace qtraj {
+
+class TerminalPoints {
+ public:
+  // Throws std::invalid_argument when the problem has terminal points and the model has no point
+  // derivatives.
+  explicit TerminalPoints(const OcpProblem& ocp);
+  int rows() const { return 3 * static_cast<int>(ocp_.terminal_points.size()); }
+  int nx() const { return nx_; }
+  // c = pos(x_J) - target (rows()), and C = dc/dx_J (rows() x nx) when C is not null.
+  void evaluate(const double* xJ, double* c, Eigen::MatrixXd* C = nullptr) const;
+  // H += scale * sum_r mult[r] d2 c_r / dx_J^2 (nx x nx).
+  void add_hessian(const double* xJ, const double* mult, double scale,
+                   Eigen::Ref<Eigen::MatrixXd> H) const;
+
+ private:
+  const OcpProblem& ocp_;
+  std::shared_ptr<const ModelInfo> model_;
+  int nx_ = 0;
+};
+
+// max(0, lower - a^T p, a^T p - upper) of every parameter row, summed (l1) or its max (inf).
+inline void parameter_violation(const OcpProblem& ocp, const double* p_free, double* l1,
+                                double* linf) {
+  *l1 = 0.0;
+  *linf = 0.0;
+  const int np = static_cast<int>(ocp.free_parameters.size());
+  for (const auto& c : ocp.parameter_constraints) {
+    double v = 0.0;
+    for (int k = 0; k < np; ++k) v += c.coefficients[k] * p_free[k];
+    const double e = std::max({0.0, c.lower - v, v - c.upper});
+    *l1 += e;
+    *linf = std::max(*linf, e);
+  }
+}
+
+}  // namespace qtraj
