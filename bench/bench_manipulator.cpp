@@ -7,8 +7,9 @@
 //   bench_manipulator [--reps N] [--only SUBSTRING]
 //
 // Errors are measured on the trajectory file's dense samples (reference integration from each
-// node): for a time window, the end effector's distance to its target at the window's centre
-// time; for a point-tracking term, the max distance to the reference over the active window.
+// node): for a terminal point, the distance to its target at T; for a time window, the end
+// effector's distance to its target at the window's centre time; for a point-tracking term, the
+// max distance to the reference over the active window.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -45,6 +46,11 @@ std::string errors(const Task& task, const Solution& s) {
   };
   std::string r;
   char buf[96];
+  for (const auto& t : task.problem.terminal_points) {
+    std::snprintf(buf, sizeof buf, "%sterminal point at T %.2e m", r.empty() ? "" : ", ",
+                  (at(ee.size() - 1) - t.target).norm());
+    r += buf;
+  }
   for (const auto& w : task.problem.cost.time_windows) {
     const double tc = w.free_index >= 0 ? s.free_parameters[w.free_index] : w.center_time;
     size_t best = 0;

@@ -373,13 +373,13 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
       const double cap = 0.3 * std::max(std::abs(pk), 1e-3);
       if (dk > cap) alpha = std::min(alpha, cap / dk);
     }
-    bool accepted = false, derivatives_at_wt = false;
+    bool accepted = false;
     // The last iteration (a real-time iteration in MPC) needs no derivatives at its end point.
     const bool last_iteration = it + 1 >= opt.max_iter;
     for (int ls = 0; ls < 16; ++ls) {
       wt = w + alpha * dw;
-      derivatives_at_wt = ls == 0 && !last_iteration;  // the first trial is usually accepted
-      const bool ok = evaluate(wt, derivatives_at_wt, &ft, &vt);
+      // Values only: a rejected trial costs no derivatives (they follow once a point is accepted).
+      const bool ok = evaluate(wt, false, &ft, &vt);
       // Armijo on the merit function, or (a filter's second door) a clear gain in feasibility
       // for a negligible loss in the objective, which rounding in the merit can otherwise refuse.
       const bool armijo = merit(ft, mu) <= phi0 + 1e-4 * alpha * std::min(D, 0.0);
@@ -404,7 +404,7 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
     w = wt;
     f = ft;
     viol = vt;
-    if (!derivatives_at_wt && !last_iteration) evaluate(w, true, &f, &viol);
+    if (!last_iteration) evaluate(w, true, &f, &viol);
     if (mode == HessianApproximation::kBfgs && !last_iteration) {
       Eigen::VectorXd sj(nx_ + nu_ + np_), yj(nx_ + nu_ + np_);
       for (int j = 0; j < J_; ++j) {

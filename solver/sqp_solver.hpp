@@ -15,6 +15,7 @@
 // Diagnostics: QTRAJ_SQP_TRACE=1 in the environment prints one line per iteration to stderr
 // (step length, merit weight, objective and violation before and after, QP iterations).
 #include <chrono>
+#include <cstdlib>
 #include <memory>
 #include <utility>
 #include <vector>
