@@ -76,6 +76,15 @@ std::string errors(const Task& task, const Solution& s) {
   return r.empty() ? "-" : r;
 }
 
+// "sqp-gn", "ipopt-lbfgs", ...: the NLP method and its Hessian.
+std::string method_label(const SolverOptions& o) {
+  const char* h = o.hessian == HessianApproximation::kExact          ? "exact"
+                  : o.hessian == HessianApproximation::kGaussNewton  ? "gn"
+                  : o.hessian == HessianApproximation::kBfgs         ? "bfgs"
+                                                                     : "lbfgs";
+  return std::string(o.method == NlpMethod::kSqp ? "sqp-" : "ipopt-") + h;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -89,7 +98,7 @@ int main(int argc, char** argv) {
       {"paper/manipulator_crank.json", "crank", -1.0, -1},
   };
   std::printf("qtraj bench_manipulator: %d repetitions per task, median wall time of solve()\n", reps);
-  std::printf("%-15s %-7s %-6s %9s %6s %13s %11s %-14s | %9s %5s | %s\n", "task", "integ", "hess",
+  std::printf("%-15s %-7s %-11s %9s %6s %13s %11s %-14s | %9s %5s | %s\n", "task", "integ", "method",
               "median_s", "iter", "objective", "continuity", "status", "paper_s", "iter",
               "end-effector errors");
   for (const Entry& e : entries) {
@@ -112,9 +121,9 @@ int main(int argc, char** argv) {
     char paper_s[32] = "-", paper_it[16] = "-";
     if (e.paper_s > 0) std::snprintf(paper_s, sizeof paper_s, "%.2f", e.paper_s);
     if (e.paper_iter > 0) std::snprintf(paper_it, sizeof paper_it, "%d", e.paper_iter);
-    std::printf("%-15s %-7s %-6s %9.3f %6d %13.6e %11.2e %-14s | %9s %5s | %s\n", e.label.c_str(),
+    std::printf("%-15s %-7s %-11s %9.3f %6d %13.6e %11.2e %-14s | %9s %5s | %s\n", e.label.c_str(),
                 task.problem.integrator.type == IntegratorType::kRk4 ? "rk4" : "cvodes",
-                task.problem.solver.hessian == HessianApproximation::kExact ? "exact" : "lbfgs",
+                method_label(task.problem.solver).c_str(),
                 bench::median(times), s.iterations, s.objective,
                 check.ok ? check.max_continuity_error : -1.0, to_string(s.status), paper_s, paper_it,
                 is_success(s.status) ? errors(task, s).c_str() : "-");
