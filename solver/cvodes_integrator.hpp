@@ -135,6 +135,12 @@ class CvodesIntegrator final : public ShootingIntegrator {
     return true;
   }
 
+  bool running_cost_gauss_newton(int j, const double* x, const double* u, const double* p_free,
+                                 Eigen::Ref<Eigen::MatrixXd> H) override {
+    if (!ok_ || j < 0 || j >= setup_.intervals) return false;
+    return qtraj::running_cost_gauss_newton<Ad>(model_, setup_, j, x, u, p_free, H);
+  }
+
  private:
   static constexpr int sens_method() { return CV_STAGGERED; }
 
@@ -167,8 +173,8 @@ class CvodesIntegrator final : public ShootingIntegrator {
     if (!s.model_parameters.allFinite()) return fail("non-finite model parameter");
     bool free_horizon = false;
     for (int k : s.free_model_index) {
-      if (k < -1 || k >= nmp) return fail("free parameter index out of range");
-      if (k < 0) free_horizon = true;
+      if (k < FreeParameter::kCostOnly || k >= nmp) return fail("free parameter index out of range");
+      if (k == FreeParameter::kHorizon) free_horizon = true;
     }
     if (!free_horizon && !(std::isfinite(s.horizon) && s.horizon > 0.0))
       return fail("horizon must be finite and > 0");

@@ -101,6 +101,11 @@ class Rk4Integrator final : public ShootingIntegrator {
     return H.allFinite();
   }
 
+  bool running_cost_gauss_newton(int j, const double* x, const double* u, const double* pf,
+                                 Eigen::Ref<Eigen::MatrixXd> H) override {
+    return qtraj::running_cost_gauss_newton<Ad>(model_, setup_, j, x, u, pf, H);
+  }
+
   // The discrete map in any scalar: RK4 on [x; c] with M substeps over [t_j, t_j+1].
   template <class S>
   void propagate(int j, const S* x, const S* u, const S* pf, S* x_next, S& cost) const {

@@ -11,6 +11,7 @@
 // exact Hessian available) and CvodesIntegrator (adaptive, error-controlled, derivatives by
 // CVODES forward sensitivities). Both are templated on the model and made by make_integrator().
 // An integrator owns all its scratch memory; one per worker, never shared between threads.
+#include <array>
 #include <memory>
 #include <string>
 #include <vector>
@@ -41,6 +42,13 @@ class ShootingIntegrator {
   virtual bool evaluate_hessian(int /*j*/, const double* /*x*/, const double* /*u*/,
                                 const double* /*p_free*/, const double* /*lambda*/,
                                 double /*sigma*/, Eigen::Ref<Eigen::MatrixXd> /*H*/) {
+    return false;
+  }
+  // Gauss-Newton Hessian of the running cost on interval j (see running_cost_gauss_newton below):
+  // H (nz x nz, [x, u, p] order, positive semi-definite) = 2 h J_r^T J_r, the running cost written
+  // as a sum of squared residuals r. False when the integrator does not provide it.
+  virtual bool running_cost_gauss_newton(int /*j*/, const double* /*x*/, const double* /*u*/,
+                                         const double* /*p_free*/, Eigen::Ref<Eigen::MatrixXd> /*H*/) {
     return false;
   }
   virtual std::string name() const = 0;
@@ -168,6 +176,104 @@ S running_cost(const Model& model, const IntervalSetup& s, const S* x, const S* 
     (void)p_free;
   }
   return L;
+}
+
+// The running cost as a sum of squares, L(x, u, t) = sum_i r_i^2 term by term (see CostTerms):
+//   state weights     sqrt(w_i) (x_i - ref_i)
+//   control weights   sqrt(c_k) (u_k - ref_k)
+//   time window       sqrt(g(t - t_c)) sqrt(W_a) (pos_a - target_a),  sqrt(g) sqrt(V_a) vel_a
+//                     with sqrt(g) = sqrt(rho / sqrt(2 pi)) exp(-rho^2 (t - t_c)^2 / 4)
+//   point tracking    sqrt(W_a) (pos_a - r_a(t)),  sqrt(V_a) (vel_a - r_dot_a(t))  while active
+// visit(r) is called once per residual whose weight is not zero.
+template <class Model, class S, class Visit>
+void running_cost_residuals(const Model& model, const IntervalSetup& s, const S* x, const S* u,
+                            const S* p, const S* p_free, const S& t, Visit&& visit) {
+  using std::sqrt;
+  const auto& c = s.cost;
+  for (int i = 0; i < static_cast<int>(c.state_weights.size()); ++i) {
+    if (c.state_weights[i] == 0.0) continue;
+    visit(S(sqrt(c.state_weights[i]) * (x[i] - c.state_reference[i])));
+  }
+  const bool control_ref = c.control_reference.size() == c.control_weights.size();
+  for (int k = 0; k < static_cast<int>(c.control_weights.size()); ++k) {
+    if (c.control_weights[k] == 0.0) continue;
+    const S e = control_ref ? S(u[k] - c.control_reference[k]) : u[k];
+    visit(S(sqrt(c.control_weights[k]) * e));
+  }
+  if constexpr (Model::kHasPointKinematics) {
+    using std::exp;
+    for (const auto& w : c.time_windows) {
+      S pos[3], vel[3];
+      model.point_kinematics(w.point, x, p, pos, vel);
+      const S tc = w.free_index >= 0 ? p_free[w.free_index] : S(w.center_time + 0.0 * t);
+      const S dt = t - tc;
+      const S sg = sqrt(w.rho / 2.5066282746310002) * exp(-0.25 * w.rho * w.rho * dt * dt);
+      for (int a = 0; a < 3; ++a) {
+        if (w.position_weights[a] != 0.0)
+          visit(S(sqrt(w.position_weights[a]) * sg * (pos[a] - w.target[a])));
+        if (w.velocity_weights[a] != 0.0) visit(S(sqrt(w.velocity_weights[a]) * sg * vel[a]));
+      }
+    }
+    for (const auto& k : c.point_tracking) {
+      const double tv = value_of(t);
+      if (tv < k.active_from || tv > k.active_to) continue;
+      S pos[3], vel[3], r[3], r_dot[3];
+      model.point_kinematics(k.point, x, p, pos, vel);
+      tracking_reference(k, t, r, r_dot);
+      for (int a = 0; a < 3; ++a) {
+        if (k.position_weights[a] != 0.0) visit(S(sqrt(k.position_weights[a]) * (pos[a] - r[a])));
+        if (k.velocity_weights[a] != 0.0)
+          visit(S(sqrt(k.velocity_weights[a]) * (vel[a] - r_dot[a])));
+      }
+    }
+  } else {
+    (void)model;
+    (void)p;
+    (void)p_free;
+  }
+}
+
+// Gauss-Newton Hessian of interval j's running cost l(z) = int_{t_j}^{t_j+1} L dt, z = [x, u, p],
+// by the rectangle rule at node j:  H = 2 h J_r^T J_r,  J_r = dr/dz at (x_j, u_j, p_free, t_j),
+// h = T / J, r the residuals of running_cost_residuals. The free parameters enter J_r through
+// the model parameters, the time windows' centre times and (T free) the node time t_j = j T / J;
+// h itself is held constant. AdS: an Eigen::AutoDiffScalar with room for nz directions
+// (fixed-size when nz is known at compile time, then nothing is allocated).
+template <class AdS, class Model>
+bool running_cost_gauss_newton(const Model& model, const IntervalSetup& s, int j, const double* x,
+                               const double* u, const double* p_free,
+                               Eigen::Ref<Eigen::MatrixXd> H) {
+  constexpr int kMax = 48;  // model and free parameters
+  using Der = typename AdS::DerType;
+  // With fixed-size AD the number of directions is a compile-time constant (so are the seeding
+  // loops' bounds).
+  constexpr int kFixed = Der::RowsAtCompileTime;
+  const int nz = kFixed > 0 ? kFixed : Model::nx + Model::nu + static_cast<int>(s.free_model_index.size());
+  const int np = nz - Model::nx - Model::nu;
+  if (np != static_cast<int>(s.free_model_index.size()) || np > kMax || np < 0 ||
+      static_cast<int>(s.model_parameters.size()) > kMax || H.rows() != nz || H.cols() != nz)
+    return false;
+  std::array<AdS, Model::nx> xa;
+  std::array<AdS, Model::nu> ua;
+  constexpr int kFree = kFixed > 0 ? (kFixed - Model::nx - Model::nu > 0 ? kFixed - Model::nx - Model::nu : 1) : kMax;
+  std::array<AdS, kFree> pa;
+  std::array<AdS, kMax> pm;
+  pa.fill(AdS(0.0));
+  for (int i = 0; i < Model::nx; ++i) xa[i] = AdS(x[i], nz, i);
+  for (int i = 0; i < Model::nu; ++i) ua[i] = AdS(u[i], nz, Model::nx + i);
+  for (int i = 0; i < np; ++i) pa[i] = AdS(p_free[i], nz, Model::nx + Model::nu + i);
+  AdS T;
+  bind_parameters(s, pa.data(), T, pm.data());
+  const AdS h = T / static_cast<double>(s.intervals);
+  const AdS t = h * static_cast<double>(j);
+  H.setZero();
+  running_cost_residuals(model, s, xa.data(), ua.data(), pm.data(), pa.data(), t,
+                         [&](const AdS& r) {
+                           const Der& d = r.derivatives();
+                           if (d.size() == nz) H.noalias() += d * d.transpose();
+                         });
+  H *= 2.0 * h.value();
+  return H.allFinite();
 }
 
 }  // namespace qtraj

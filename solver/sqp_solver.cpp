@@ -179,10 +179,30 @@ void SqpSolver::build_qp(const Eigen::VectorXd& w, HessianApproximation mode) {
       qp_.R[j].setZero();
     }
   }
+  // z = [x, u, p] of an interval block -> the QP's stage blocks over [x, p | u].
+  auto scatter = [&](int j, const Eigen::MatrixXd& Hz) {
+    const int nxu = nx_ + nu_;
+    qp_.Q[j].topLeftCorner(nx_, nx_) += Hz.topLeftCorner(nx_, nx_);
+    qp_.S[j].leftCols(nx_) += Hz.block(nx_, 0, nu_, nx_);
+    qp_.R[j] += Hz.block(nx_, nx_, nu_, nu_);
+    if (np_ > 0) {
+      qp_.Q[j].topRightCorner(nx_, np_) += Hz.block(0, nxu, nx_, np_);
+      qp_.Q[j].bottomLeftCorner(np_, nx_) += Hz.block(nxu, 0, np_, nx_);
+      qp_.Q[j].bottomRightCorner(np_, np_) += Hz.block(nxu, nxu, np_, np_);
+      qp_.S[j].rightCols(np_) += Hz.block(nx_, nxu, nu_, np_);
+    }
+  };
   if (!exact) {
+    // The running cost's Gauss-Newton blocks from the integrator (state and control weights,
+    // time windows and point tracking, free parameters included), else the quadratic weights.
+    const double* p = w.data() + p_index();
     for (int j = 0; j < J_; ++j) {
-      if (c.state_weights.size() == nx_) qp_.Q[j].diagonal().head(nx_) += 2.0 * h * c.state_weights;
-      if (c.control_weights.size() == nu_) qp_.R[j].diagonal() += 2.0 * h * c.control_weights;
+      if (integ_.running_cost_gauss_newton(j, w.data() + x_index(j), w.data() + u_index(j), p, hess_)) {
+        scatter(j, hess_);
+      } else {
+        if (c.state_weights.size() == nx_) qp_.Q[j].diagonal().head(nx_) += 2.0 * h * c.state_weights;
+        if (c.control_weights.size() == nu_) qp_.R[j].diagonal() += 2.0 * h * c.control_weights;
+      }
       if (c.control_sum_weights.size() == nu_) qp_.R[j].diagonal() += 2.0 * c.control_sum_weights;
     }
   } else {
