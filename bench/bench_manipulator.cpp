@@ -4,7 +4,10 @@
 // 6.74 s / 6 SQP iterations; section V.D: pick and place about 7 minutes / 250 SQP iterations;
 // drag and crank: "several minutes", no figure).
 //
-//   bench_manipulator [--reps N] [--only SUBSTRING]
+//   bench_manipulator [--reps N] [--only SUBSTRING] [--method M] [--tol X] [--max-iter N] [--cvodes]
+//
+// --method ipopt-lbfgs | ipopt-exact | sqp-gn | sqp-bfgs | sqp-exact, --tol (sets tol and
+// constr_viol_tol), --max-iter and --cvodes (rtol = atol = 1e-8) override the task files.
 //
 // Errors are measured on the trajectory file's dense samples (reference integration from each
 // node): for a time window, the end effector's distance to its target at the window's centre
@@ -70,11 +73,67 @@ std::string errors(const Task& task, const Solution& s) {
   return r.empty() ? "-" : r;
 }
 
+struct Overrides {
+  std::string method;
+  double tol = 0.0;
+  int max_iter = 0;
+  bool cvodes = false;
+};
+
+// Takes the override options out of argv (the rest goes to bench::parse_args); false on a bad one.
+bool parse_overrides(int& argc, char** argv, Overrides* o) {
+  int n = 1;
+  for (int i = 1; i < argc; ++i) {
+    const bool has = i + 1 < argc;
+    if (!std::strcmp(argv[i], "--method") && has) o->method = argv[++i];
+    else if (!std::strcmp(argv[i], "--tol") && has) o->tol = std::atof(argv[++i]);
+    else if (!std::strcmp(argv[i], "--max-iter") && has) o->max_iter = std::atoi(argv[++i]);
+    else if (!std::strcmp(argv[i], "--cvodes")) o->cvodes = true;
+    else argv[n++] = argv[i];
+  }
+  argc = n;
+  static const char* methods[] = {"", "ipopt-lbfgs", "ipopt-exact", "sqp-gn", "sqp-bfgs", "sqp-exact"};
+  for (const char* m : methods)
+    if (o->method == m) return true;
+  std::fprintf(stderr, "bench_manipulator: unknown --method %s\n", o->method.c_str());
+  return false;
+}
+
+void apply(const Overrides& o, OcpProblem& p) {
+  auto& s = p.solver;
+  if (!o.method.empty()) {
+    s.method = o.method.rfind("sqp", 0) == 0 ? NlpMethod::kSqp : NlpMethod::kIpopt;
+    const std::string h = o.method.substr(o.method.find('-') + 1);
+    s.hessian = h == "gn"      ? HessianApproximation::kGaussNewton
+                : h == "bfgs"  ? HessianApproximation::kBfgs
+                : h == "exact" ? HessianApproximation::kExact
+                               : HessianApproximation::kLimitedMemory;
+  }
+  if (o.tol > 0.0) s.tol = s.constr_viol_tol = o.tol;
+  if (o.max_iter > 0) s.max_iter = o.max_iter;
+  if (o.cvodes) {
+    p.integrator.type = IntegratorType::kCvodes;
+    p.integrator.rtol = p.integrator.atol = 1e-8;
+  }
+}
+
+const char* method_name(const SolverOptions& so) {
+  const bool sqp = so.method == NlpMethod::kSqp;
+  switch (so.hessian) {
+    case HessianApproximation::kExact: return sqp ? "sqp-exact" : "ipopt-exact";
+    case HessianApproximation::kGaussNewton: return "sqp-gn";
+    case HessianApproximation::kBfgs: return "sqp-bfgs";
+    default: return sqp ? "sqp-?" : "ipopt-lbfgs";
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   int reps = 3;
   std::string only;
+  Overrides overrides;
+  if (!parse_overrides(argc, argv, &overrides)) return 2;
   if (!bench::parse_args(argc, argv, "bench_manipulator", &reps, &only)) return 2;
   const std::vector<Entry> entries = {
       {"paper/manipulator_reach_5m.json", "reach 5 m", 6.74, 6},
@@ -83,7 +142,7 @@ int main(int argc, char** argv) {
       {"paper/manipulator_crank.json", "crank", -1.0, -1},
   };
   std::printf("qtraj bench_manipulator: %d repetitions per task, median wall time of solve()\n", reps);
-  std::printf("%-15s %-7s %-6s %9s %6s %13s %11s %-14s | %9s %5s | %s\n", "task", "integ", "hess",
+  std::printf("%-15s %-7s %-11s %9s %6s %13s %11s %-14s | %9s %5s | %s\n", "task", "integ", "method",
               "median_s", "iter", "objective", "continuity", "status", "paper_s", "iter",
               "end-effector errors");
   for (const Entry& e : entries) {
@@ -96,6 +155,7 @@ int main(int argc, char** argv) {
       std::printf("%-15s cannot load: %s\n", e.label.c_str(), ex.what());
       continue;
     }
+    apply(overrides, task.problem);
     std::vector<double> times;
     Solution s;
     for (int r = 0; r < reps; ++r) {
@@ -106,9 +166,9 @@ int main(int argc, char** argv) {
     char paper_s[32] = "-", paper_it[16] = "-";
     if (e.paper_s > 0) std::snprintf(paper_s, sizeof paper_s, "%.2f", e.paper_s);
     if (e.paper_iter > 0) std::snprintf(paper_it, sizeof paper_it, "%d", e.paper_iter);
-    std::printf("%-15s %-7s %-6s %9.3f %6d %13.6e %11.2e %-14s | %9s %5s | %s\n", e.label.c_str(),
+    std::printf("%-15s %-7s %-11s %9.3f %6d %13.6e %11.2e %-14s | %9s %5s | %s\n", e.label.c_str(),
                 task.problem.integrator.type == IntegratorType::kRk4 ? "rk4" : "cvodes",
-                task.problem.solver.hessian == HessianApproximation::kExact ? "exact" : "lbfgs",
+                method_name(task.problem.solver),
                 bench::median(times), s.iterations, s.objective,
                 check.ok ? check.max_continuity_error : -1.0, to_string(s.status), paper_s, paper_it,
                 is_success(s.status) ? errors(task, s).c_str() : "-");
