@@ -120,9 +120,11 @@ TEST_P(ManipulatorExample, SolvesPassesTheCheckAndReachesItsTargets) { solve_and
 INSTANTIATE_TEST_SUITE_P(
     Paper, ManipulatorExample,
     ::testing::Values(Case{"manipulator_reach_5m.json", 0.02, 0.0, true},
-                      Case{"manipulator_pick_place.json", 0.03, 0.0},
-                      Case{"manipulator_drag.json", 0.0, 0.08},
-                      Case{"manipulator_crank.json", 0.0, 0.08}),
+                      // SQP with the point costs' Gauss-Newton Hessian at tol 1e-8: pick 3.5 mm,
+                      // place 0.8 mm; drag max 6.1 cm, crank max 3.6 cm (the cost's optimum).
+                      Case{"manipulator_pick_place.json", 0.01, 0.0},
+                      Case{"manipulator_drag.json", 0.0, 0.07},
+                      Case{"manipulator_crank.json", 0.0, 0.05}),
     [](const auto& info) {
       std::string n = info.param.file;
       return n.substr(0, n.find('.'));
