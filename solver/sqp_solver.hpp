@@ -5,9 +5,11 @@
 // QP at the iterate w, stage j (free parameters p carried as constant extra states):
 //   dx~_{j+1} = [dF/dx dF/dp; 0 I] dx~_j + [dF/du; 0] du_j + [F_j - x_{j+1}; 0]
 //   bounds of the NLP shifted by the iterate; obstacles linearised at the nodes.
-// Hessian: Gauss-Newton (the quadratic weights of the cost terms, at the nodes), damped BFGS on
-// each interval's block (ACADO's choice, as in the paper), or the exact Hessian of the
-// Lagrangian (RK4 only), made positive definite block by block.
+// Hessian: Gauss-Newton (the running cost as squared residuals, 2 h J_r^T J_r at each node:
+// quadratic weights, time windows and point tracking, free parameters included, from
+// ShootingIntegrator::running_cost_gauss_newton; plus the node terms' weights), damped BFGS on
+// each interval's block started from the Gauss-Newton blocks (ACADO's choice, as in the paper),
+// or the exact Hessian of the Lagrangian (RK4 only), made positive definite block by block.
 // Globalisation: backtracking on the l1 merit function f + mu (|c|_1 + |obstacle violation|_1).
 // Real-time iteration (MPC): max_iter = 1 from a shifted previous solution.
 #include <chrono>
