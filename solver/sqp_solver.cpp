@@ -300,14 +300,16 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
     for (int j = 0; j < J_; ++j) pi_[j] = ocp_.guess.lambda.segment(j * nx_, nx_);
   if (mode == HessianApproximation::kBfgs) {
     // Better: the running cost's Gauss-Newton blocks at the start (point costs and free
-    // parameters included), when the integrator has them. They carry the cost's scale, so the
-    // first update keeps them instead of rescaling to a multiple of the identity
-    // (reference h30: 13 -> 7 iterations; the manipulator's pick and place converges, 173).
+    // parameters included), when the integrator has them and they give the states curvature.
+    // They carry the cost's scale, so the first update keeps them instead of rescaling to a
+    // multiple of the identity (the manipulator's pick and place then converges in 173
+    // iterations instead of none in 500). A cost on the controls alone says nothing about the
+    // states' scale: then the rescaled start as before.
     bool all = true;
     for (int j = 0; j < J_ && all; ++j) {
       all = integ_.running_cost_gauss_newton(j, w.data() + x_index(j), w.data() + u_index(j),
                                              w.data() + p_index(), hess_) &&
-            hess_.cwiseAbs().maxCoeff() > 0.0;
+            hess_.topLeftCorner(nx_, nx_).cwiseAbs().maxCoeff() > 0.0;
       if (all) bfgs_[j] = hess_ + 1e-8 * Eigen::MatrixXd::Identity(hess_.rows(), hess_.cols());
     }
     if (all) bfgs_scaled_ = true;
