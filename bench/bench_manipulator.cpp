@@ -4,10 +4,11 @@
 // 6.74 s / 6 SQP iterations; section V.D: pick and place about 7 minutes / 250 SQP iterations;
 // drag and crank: "several minutes", no figure).
 //
-//   bench_manipulator [--reps N] [--only SUBSTRING] [--method M] [--tol X] [--max-iter N] [--cvodes]
+//   bench_manipulator [--reps N] [--only SUBSTRING] [--method M] [--tol X] [--constr-viol-tol X]
+//                     [--max-iter N] [--cvodes]
 //
-// --method ipopt-lbfgs | ipopt-exact | sqp-gn | sqp-bfgs | sqp-exact, --tol (sets tol and
-// constr_viol_tol), --max-iter and --cvodes (rtol = atol = 1e-8) override the task files.
+// --method ipopt-lbfgs | ipopt-exact | sqp-gn | sqp-bfgs | sqp-exact, --tol, --constr-viol-tol,
+// --max-iter and --cvodes (rtol = atol = 1e-8) override the task files' settings.
 //
 // Errors are measured on the trajectory file's dense samples (reference integration from each
 // node): for a time window, the end effector's distance to its target at the window's centre
@@ -76,6 +77,7 @@ std::string errors(const Task& task, const Solution& s) {
 struct Overrides {
   std::string method;
   double tol = 0.0;
+  double constr_viol_tol = 0.0;
   int max_iter = 0;
   bool cvodes = false;
 };
@@ -87,6 +89,7 @@ bool parse_overrides(int& argc, char** argv, Overrides* o) {
     const bool has = i + 1 < argc;
     if (!std::strcmp(argv[i], "--method") && has) o->method = argv[++i];
     else if (!std::strcmp(argv[i], "--tol") && has) o->tol = std::atof(argv[++i]);
+    else if (!std::strcmp(argv[i], "--constr-viol-tol") && has) o->constr_viol_tol = std::atof(argv[++i]);
     else if (!std::strcmp(argv[i], "--max-iter") && has) o->max_iter = std::atoi(argv[++i]);
     else if (!std::strcmp(argv[i], "--cvodes")) o->cvodes = true;
     else argv[n++] = argv[i];
@@ -109,7 +112,8 @@ void apply(const Overrides& o, OcpProblem& p) {
                 : h == "exact" ? HessianApproximation::kExact
                                : HessianApproximation::kLimitedMemory;
   }
-  if (o.tol > 0.0) s.tol = s.constr_viol_tol = o.tol;
+  if (o.tol > 0.0) s.tol = o.tol;
+  if (o.constr_viol_tol > 0.0) s.constr_viol_tol = o.constr_viol_tol;
   if (o.max_iter > 0) s.max_iter = o.max_iter;
   if (o.cvodes) {
     p.integrator.type = IntegratorType::kCvodes;
