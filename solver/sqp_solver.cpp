@@ -217,10 +217,30 @@ void SqpSolver::build_qp(const Eigen::VectorXd& w, HessianApproximation mode) {
       qp_.R[j].setZero();
     }
   }
+  // z = [x, u, p] of an interval block -> the QP's stage blocks over [x, p | u].
+  auto scatter = [&](int j, const Eigen::MatrixXd& Hz) {
+    const int nxu = nx_ + nu_;
+    qp_.Q[j].topLeftCorner(nx_, nx_) += Hz.topLeftCorner(nx_, nx_);
+    qp_.S[j].leftCols(nx_) += Hz.block(nx_, 0, nu_, nx_);
+    qp_.R[j] += Hz.block(nx_, nx_, nu_, nu_);
+    if (np_ > 0) {
+      qp_.Q[j].topRightCorner(nx_, np_) += Hz.block(0, nxu, nx_, np_);
+      qp_.Q[j].bottomLeftCorner(np_, nx_) += Hz.block(nxu, 0, np_, nx_);
+      qp_.Q[j].bottomRightCorner(np_, np_) += Hz.block(nxu, nxu, np_, np_);
+      qp_.S[j].rightCols(np_) += Hz.block(nx_, nxu, nu_, np_);
+    }
+  };
   if (!exact) {
+    // The running cost's Gauss-Newton blocks from the integrator (state and control weights,
+    // time windows and point tracking, free parameters included), else the quadratic weights.
+    const double* p = w.data() + p_index();
     for (int j = 0; j < J_; ++j) {
-      if (c.state_weights.size() == nx_) qp_.Q[j].diagonal().head(nx_) += 2.0 * h * c.state_weights;
-      if (c.control_weights.size() == nu_) qp_.R[j].diagonal() += 2.0 * h * c.control_weights;
+      if (integ_.running_cost_gauss_newton(j, w.data() + x_index(j), w.data() + u_index(j), p, hess_)) {
+        scatter(j, hess_);
+      } else {
+        if (c.state_weights.size() == nx_) qp_.Q[j].diagonal().head(nx_) += 2.0 * h * c.state_weights;
+        if (c.control_weights.size() == nu_) qp_.R[j].diagonal() += 2.0 * h * c.control_weights;
+      }
       if (c.control_sum_weights.size() == nu_) qp_.R[j].diagonal() += 2.0 * c.control_sum_weights;
     }
   } else {
@@ -273,8 +293,10 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
   const auto& opt = ocp_.solver;
   const HessianApproximation mode = opt.hessian;
   const bool exact = mode == HessianApproximation::kExact;
+  std::vector<Eigen::MatrixXd> bfgs_start;
   if (mode == HessianApproximation::kBfgs) {
-    // Start from the Gauss-Newton blocks (plus a small diagonal) in [x, u, p] order.
+    // Start from the quadratic weights' blocks (plus a small diagonal) in [x, u, p] order,
+    // rescaled at the first update; replaced below by the integrator's Gauss-Newton blocks.
     const int nz = nx_ + nu_ + np_;
     const double T = ocp_.free_horizon_index() >= 0 ? ocp_.guess.free_parameters[ocp_.free_horizon_index()]
                                                     : ocp_.horizon;
@@ -283,6 +305,7 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
       if (ocp_.cost.state_weights.size() == nx_) B.diagonal().head(nx_) += 2.0 * (T / J_) * ocp_.cost.state_weights;
       if (ocp_.cost.control_weights.size() == nu_) B.diagonal().segment(nx_, nu_) += 2.0 * (T / J_) * ocp_.cost.control_weights;
     }
+    bfgs_start = bfgs_;
     gl_old_.assign(J_, Eigen::VectorXd::Zero(nz));
   }
   if (mode == HessianApproximation::kLimitedMemory) {
@@ -314,6 +337,23 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
     w[p_index() + k] = std::clamp(w[p_index() + k], ocp_.free_parameters[k].lower, ocp_.free_parameters[k].upper);
   if (ocp_.guess.lambda.size() == J_ * nx_)
     for (int j = 0; j < J_; ++j) pi_[j] = ocp_.guess.lambda.segment(j * nx_, nx_);
+  if (mode == HessianApproximation::kBfgs) {
+    // Better: the running cost's Gauss-Newton blocks at the start (point costs and free
+    // parameters included), when the integrator has them and they give the states curvature.
+    // They carry the cost's scale, so the first update keeps them instead of rescaling to a
+    // multiple of the identity (the manipulator's pick and place then converges in 173
+    // iterations instead of none in 500). A cost on the controls alone says nothing about the
+    // states' scale: then the rescaled start as before.
+    bool all = true;
+    for (int j = 0; j < J_ && all; ++j) {
+      all = integ_.running_cost_gauss_newton(j, w.data() + x_index(j), w.data() + u_index(j),
+                                             w.data() + p_index(), hess_) &&
+            hess_.topLeftCorner(nx_, nx_).cwiseAbs().maxCoeff() > 0.0;
+      if (all) bfgs_[j] = hess_ + 1e-8 * Eigen::MatrixXd::Identity(hess_.rows(), hess_.cols());
+    }
+    if (all) bfgs_scaled_ = true;
+    else bfgs_ = bfgs_start;
+  }
 
   double f = 0.0, viol = 0.0, mu = 0.0;
   if (!evaluate(w, true, &f, &viol)) {
