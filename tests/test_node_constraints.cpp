@@ -5,7 +5,7 @@
 //     of each mistake;
 //   - a pendulum task with a terminal load point, and one whose two time windows are kept apart by
 //     a parameter constraint, are solved by Ipopt (exact Hessian, which uses the point constraint's
-//     second derivatives) and by the SQP to the same optimum; the constraints hold at the solution
+//     second derivatives) and by the SQP (exact and Gauss-Newton) to the same optimum; the constraints hold at the solution
 //     and under the independent check.
 #include <gtest/gtest.h>
 
@@ -202,9 +202,9 @@ TEST(ParameterConstraint, KeepsTwoTimeWindowsApartWithIpoptAndSqp) {
   j["parameter_constraints"] = nlohmann::json::parse(R"([{"terms": {"t2": 1, "t1": -1}, "lower": 1.2}])");
   Task ti, ts;
   const Solution si = solve_with(j, "ipopt", "exact", &ti);
-  const Solution ss = solve_with(j, "sqp", "exact", &ts);
+  const Solution ss = solve_with(j, "sqp", "gauss-newton", &ts);
   expect_checked(ti, si, "ipopt exact");
-  expect_checked(ts, ss, "sqp exact");
+  expect_checked(ts, ss, "sqp gauss-newton");
   for (const Solution* s : {&si, &ss}) {
     const double gap = s->free_parameters[1] - s->free_parameters[0];
     EXPECT_GE(gap, 1.2 - 1e-8);
