@@ -6,6 +6,61 @@
 
 namespace qtraj {
 
+Obstacles::Obstacles(const OcpProblem& ocp) : ocp_(ocp) {
+  for (const auto& o : ocp.obstacles) on_points_ |= o.point >= 0;
+  if (!on_points_) return;
+  model_ = model_for(ocp);
+  nx_ = model_->nx;
+  if (!model_->point_derivatives)
+    throw std::invalid_argument("model '" + ocp.model + "' has no points for an obstacle to act on");
+}
+
+void Obstacles::evaluate(const double* x, double* h, Eigen::MatrixXd* grad) const {
+  const int n = size();
+  if (grad) grad->setZero();  // sized by the caller: size() x nx
+  Eigen::Matrix<double, 3, Eigen::Dynamic> jac(3, nx_);
+  for (int k = 0; k < n; ++k) {
+    const auto& o = ocp_.obstacles[k];
+    Eigen::Vector3d pos;
+    if (o.point < 0) {
+      pos = Eigen::Map<const Eigen::Vector3d>(x);
+    } else {
+      model_->point_derivatives(o.point, x, ocp_.model_parameters.data(), pos.data(),
+                                grad ? jac.data() : nullptr, nullptr, nullptr);
+    }
+    const Eigen::Vector3d d = pos - o.center;
+    h[k] = d.dot(o.A * d) - 1.0;
+    if (!grad) continue;
+    const Eigen::Vector3d g = (o.A + o.A.transpose()) * d;
+    if (o.point < 0) grad->row(k).head<3>() = g.transpose();
+    else grad->row(k) = g.transpose() * jac;
+  }
+}
+
+void Obstacles::add_hessian(const double* x, const double* mult, double scale,
+                            Eigen::Ref<Eigen::MatrixXd> H) const {
+  Eigen::Matrix<double, 3, Eigen::Dynamic> jac(3, nx_);
+  Eigen::MatrixXd hp(nx_, nx_);
+  for (int k = 0; k < size(); ++k) {
+    const double m = scale * mult[k];
+    if (m == 0.0) continue;
+    const auto& o = ocp_.obstacles[k];
+    const Eigen::Matrix3d S = o.A + o.A.transpose();
+    if (o.point < 0) {
+      H.topLeftCorner<3, 3>() += m * S;
+      continue;
+    }
+    // d2h = J^T S J + sum_a g_a d2 pos_a, with g = S (pos - c).
+    Eigen::Vector3d pos;
+    model_->point_derivatives(o.point, x, ocp_.model_parameters.data(), pos.data(), jac.data(),
+                              nullptr, nullptr);
+    const Eigen::Vector3d g = m * (S * (pos - o.center));
+    model_->point_derivatives(o.point, x, ocp_.model_parameters.data(), pos.data(), nullptr,
+                              g.data(), hp.data());
+    H.topLeftCorner(nx_, nx_) += m * (jac.transpose() * S * jac) + hp;
+  }
+}
+
 TerminalPoints::TerminalPoints(const OcpProblem& ocp) : ocp_(ocp) {
   if (ocp.terminal_points.empty()) return;
   model_ = model_for(ocp);

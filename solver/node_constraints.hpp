@@ -1,6 +1,8 @@
 #pragma once
-// Constraints that live at single nodes, beside the bounds and the obstacles, shared by the Ipopt
-// adapter and the SQP:
+// Constraints that live at single nodes, beside the bounds, shared by the Ipopt adapter, the SQP
+// and the checks:
+//   obstacles           h_k(x_j) = (p - c_k)^T A_k (p - c_k) - 1 >= 0, p the vehicle position
+//                       or a model point (every node)
 //   terminal points     pos_i(x_J) - target_i = 0          (3 rows each, nonlinear in x_J)
 //   parameter rows      lower <= a^T p_free <= upper        (linear)
 // See TerminalPointConstraint and ParameterConstraint in solver/ocp_problem.hpp.
@@ -13,6 +15,28 @@
 #include "solver/ocp_problem.hpp"
 
 namespace qtraj {
+
+class Obstacles {
+ public:
+  // Throws std::invalid_argument when an obstacle names a point and the model has none.
+  explicit Obstacles(const OcpProblem& ocp);
+  int size() const { return static_cast<int>(ocp_.obstacles.size()); }
+  // Some obstacle acts on a model point: its gradient spans all of x, not just x[0..2].
+  bool on_points() const { return on_points_; }
+  // h (size()) at state x, and grad = dh/dx when grad is not null (sized by the caller,
+  // size() x nx).
+  void evaluate(const double* x, double* h, Eigen::MatrixXd* grad = nullptr) const;
+  // H += scale * sum_k mult[k] d2 h_k / dx2 (nx x nx; only the top-left 3 x 3 block without
+  // point obstacles).
+  void add_hessian(const double* x, const double* mult, double scale,
+                   Eigen::Ref<Eigen::MatrixXd> H) const;
+
+ private:
+  const OcpProblem& ocp_;
+  std::shared_ptr<const ModelInfo> model_;
+  int nx_ = 0;
+  bool on_points_ = false;
+};
 
 class TerminalPoints {
  public:

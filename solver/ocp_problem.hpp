@@ -30,11 +30,13 @@ struct IntegratorOptions {
   int max_steps = 20000;   // CVODES steps per interval
 };
 
-// Ellipsoid obstacle: the vehicle position p (state entries 0..2) must satisfy
-// (p - center)^T A (p - center) >= 1 at every node.
+// Ellipsoid obstacle: the vehicle position p (state entries 0..2), or a named model point (the
+// pendulum's load, the end effector), must satisfy (p - center)^T A (p - center) >= 1 at every
+// node.
 struct Ellipsoid {
   Eigen::Vector3d center = Eigen::Vector3d::Zero();
   Eigen::Matrix3d A = Eigen::Matrix3d::Identity();
+  int point = -1;  // -1: the vehicle position; else an index into the model's points()
 };
 
 // The paper's l1 relaxation of obstacle constraints: h + s >= 0, s >= 0, penalty * sum(s) in the

@@ -32,6 +32,7 @@ ShootingNlp::ShootingNlp(const OcpProblem& ocp, ShootingIntegrator& integrator, 
       penalty_(penalty),
       round_(round),
       iteration_offset_(iteration_offset),
+      obstacles_(ocp),
       terminal_(ocp) {
   nx_ = integrator.nx();
   nu_ = integrator.nu();
@@ -52,9 +53,11 @@ ShootingNlp::ShootingNlp(const OcpProblem& ocp, ShootingIntegrator& integrator, 
   w_values_.assign(n_, 0.0);
   w_jac_.assign(n_, 0.0);
   const int nxu = nx_ + nu_;
-  nnz_jac_ = J_ * nx_ * (nz + 1) + (J_ + 1) * nobs_ * 4 + ntp_ * nx_ + npc_ * np_;
+  obs_cols_ = obstacles_.on_points() ? nx_ : 3;
+  const bool full_terminal = ntp_ > 0 || obstacles_.on_points();
+  nnz_jac_ = J_ * nx_ * (nz + 1) + (J_ + 1) * nobs_ * (obs_cols_ + 1) + ntp_ * nx_ + npc_ * np_;
   nnz_h_ = J_ * (nxu * (nxu + 1) / 2 + np_ * nxu) + np_ * (np_ + 1) / 2 +
-           (ntp_ > 0 ? nx_ * (nx_ + 1) / 2 : 6 + (nx_ - 3));
+           (full_terminal ? nx_ * (nx_ + 1) / 2 : 6 + (nx_ - 3));
 }
 
 Eigen::VectorXd ShootingNlp::guess_vector() const {
@@ -63,14 +66,10 @@ Eigen::VectorXd ShootingNlp::guess_vector() const {
   for (int j = 0; j < J_; ++j) w.segment(u_index(j), nu_) = ocp_.guess.u.row(j).transpose();
   if (np_ > 0) w.segment(p_index(), np_) = ocp_.guess.free_parameters;
   // Slacks start where the guess violates the obstacle constraints (the paper's relaxation).
-  for (int j = 0; j <= J_; ++j) {
-    const Eigen::Vector3d pos = w.segment<3>(x_index(j));
-    for (int k = 0; k < nobs_; ++k) {
-      const auto& o = ocp_.obstacles[k];
-      const Eigen::Vector3d d = pos - o.center;
-      const double h = d.dot(o.A * d) - 1.0;
-      w[s_index(j, k)] = relax_ ? std::max(0.0, -h) + 1e-3 : 0.0;
-    }
+  Eigen::VectorXd h(nobs_);
+  for (int j = 0; j <= J_ && nobs_ > 0; ++j) {
+    obstacles_.evaluate(w.data() + x_index(j), h.data());
+    for (int k = 0; k < nobs_; ++k) w[s_index(j, k)] = relax_ ? std::max(0.0, -h[k]) + 1e-3 : 0.0;
   }
   return w;
 }
@@ -220,13 +219,9 @@ bool ShootingNlp::eval_g(Index, const Number* w, bool, Index, Number* g) {
   for (int j = 0; j < J_; ++j)
     for (int i = 0; i < nx_; ++i) g[j * nx_ + i] = f_next_(i, j) - w[x_index(j + 1) + i];
   int r = J_ * nx_;
-  for (int j = 0; j <= J_; ++j) {
-    const Eigen::Map<const Eigen::Vector3d> pos(w + x_index(j));
-    for (int k = 0; k < nobs_; ++k, ++r) {
-      const auto& o = ocp_.obstacles[k];
-      const Eigen::Vector3d d = pos - o.center;
-      g[r] = d.dot(o.A * d) - 1.0 + w[s_index(j, k)];
-    }
+  for (int j = 0; j <= J_ && nobs_ > 0; ++j, r += nobs_) {
+    obstacles_.evaluate(w + x_index(j), g + r);
+    for (int k = 0; k < nobs_; ++k) g[r + k] += w[s_index(j, k)];
   }
   if (ntp_ > 0) terminal_.evaluate(w + x_index(J_), g + tp_row());
   for (int r = 0; r < npc_; ++r)
@@ -259,7 +254,7 @@ bool ShootingNlp::eval_jac_g(Index, const Number* w, bool, Index, Index nele, In
     int r = J_ * nx_;
     for (int j = 0; j <= J_; ++j)
       for (int k = 0; k < nobs_; ++k, ++r) {
-        for (int a = 0; a < 3; ++a, ++e) {
+        for (int a = 0; a < obs_cols_; ++a, ++e) {
           iRow[e] = r;
           jCol[e] = x_index(j) + a;
         }
@@ -288,13 +283,15 @@ bool ShootingNlp::eval_jac_g(Index, const Number* w, bool, Index, Index nele, In
       values[e++] = -1.0;
     }
   }
-  for (int j = 0; j <= J_; ++j) {
-    const Eigen::Map<const Eigen::Vector3d> pos(w + x_index(j));
-    for (int k = 0; k < nobs_; ++k) {
-      const auto& o = ocp_.obstacles[k];
-      const Eigen::Vector3d grad = (o.A + o.A.transpose()) * (pos - o.center);
-      for (int a = 0; a < 3; ++a) values[e++] = grad[a];
-      values[e++] = 1.0;
+  if (nobs_ > 0) {
+    Eigen::VectorXd h(nobs_);
+    Eigen::MatrixXd G(nobs_, nx_);
+    for (int j = 0; j <= J_; ++j) {
+      obstacles_.evaluate(w + x_index(j), h.data(), &G);
+      for (int k = 0; k < nobs_; ++k) {
+        for (int a = 0; a < obs_cols_; ++a) values[e++] = G(k, a);
+        values[e++] = 1.0;
+      }
     }
   }
   if (ntp_ > 0) {
@@ -333,7 +330,7 @@ bool ShootingNlp::eval_h(Index, const Number* w, bool, Number obj_factor, Index,
         iRow[e] = p_index() + a;
         jCol[e] = p_index() + c;
       }
-    const int full = ntp_ > 0 ? nx_ : 3;
+    const int full = ntp_ > 0 || obstacles_.on_points() ? nx_ : 3;
     for (int r = 0; r < full; ++r)
       for (int c = 0; c <= r; ++c, ++e) {
         iRow[e] = x_index(J_) + r;
@@ -347,22 +344,13 @@ bool ShootingNlp::eval_h(Index, const Number* w, bool, Number obj_factor, Index,
   const double* p = w + p_index();
   Eigen::MatrixXd pp = Eigen::MatrixXd::Zero(np_, np_);
   Index e = 0;
-  // Obstacle Hessian at a node: sum_k lambda_jk (A_k + A_k^T).
-  auto obstacle_hessian = [&](int j) {
-    Eigen::Matrix3d Ho = Eigen::Matrix3d::Zero();
-    for (int k = 0; k < nobs_; ++k) {
-      const double mult = lambda[J_ * nx_ + j * nobs_ + k];
-      Ho += mult * (ocp_.obstacles[k].A + ocp_.obstacles[k].A.transpose());
-    }
-    return Ho;
-  };
   for (int j = 0; j < J_; ++j) {
     if (!integrator_.evaluate_hessian(j, w + x_index(j), w + u_index(j), p, lambda + j * nx_,
                                       obj_factor, hess_)) {
       eval_failed_ = true;
       return false;
     }
-    if (nobs_ > 0) hess_.topLeftCorner<3, 3>() += obstacle_hessian(j);
+    if (nobs_ > 0) obstacles_.add_hessian(w + x_index(j), lambda + J_ * nx_ + j * nobs_, 1.0, hess_);
     if (cost.control_sum_weights.size() == nu_)
       for (int i = 0; i < nu_; ++i) hess_(nx_ + i, nx_ + i) += 2.0 * obj_factor * cost.control_sum_weights[i];
     for (int r = 0; r < nxu; ++r)
@@ -374,10 +362,10 @@ bool ShootingNlp::eval_h(Index, const Number* w, bool, Number obj_factor, Index,
   for (int a = 0; a < np_; ++a)
     for (int c = 0; c <= a; ++c) values[e++] = pp(a, c);
   Eigen::MatrixXd HJ = Eigen::MatrixXd::Zero(nx_, nx_);
-  if (nobs_ > 0) HJ.topLeftCorner<3, 3>() = obstacle_hessian(J_);
+  if (nobs_ > 0) obstacles_.add_hessian(w + x_index(J_), lambda + J_ * nx_ + J_ * nobs_, 1.0, HJ);
   if (cost.terminal_weights.size() == nx_) HJ.diagonal() += 2.0 * obj_factor * cost.terminal_weights;
   if (ntp_ > 0) terminal_.add_hessian(w + x_index(J_), lambda + tp_row(), 1.0, HJ);
-  const int full = ntp_ > 0 ? nx_ : 3;
+  const int full = ntp_ > 0 || obstacles_.on_points() ? nx_ : 3;
   for (int r = 0; r < full; ++r)
     for (int c = 0; c <= r; ++c) values[e++] = HJ(r, c);
   for (int r = full; r < nx_; ++r) values[e++] = HJ(r, r);

@@ -7,14 +7,15 @@
 //   (T, event times, ...); s: one l1 slack per (node, obstacle) when obstacles are relaxed.
 // Constraints g (m entries):
 //   [F(x_j, u_j, p) - x_{j+1}]  j = 0..J-1  (continuity, nx each, = 0)
-//   [(p_j - c_k)^T A_k (p_j - c_k) - 1 + s_jk]  j = 0..J, k obstacles (>= 0)
+//   [(p_j - c_k)^T A_k (p_j - c_k) - 1 + s_jk]  j = 0..J, k obstacles (>= 0), p_j the vehicle
+//                                                position (x_j[0..2]) or a model point
 //   [pos_i(x_J) - target_i]                      terminal points (3 each, = 0)
 //   [a_r^T p_free]                               parameter rows (in [lower_r, upper_r])
 // Initial, terminal, path state bounds and control bounds are bounds on w, not constraints.
 // Objective: sum_j l_j + sum_j u_j^T C u_j + terminal + time weight * T + penalty * sum(s).
 // The Hessian's lower triangle is stored by interval blocks over [x_j, u_j, p_free] plus a block
-// for x_J (its lower triangle when there are terminal points, else the obstacle block and the
-// diagonal): no duplicate entries.
+// for x_J (its lower triangle when there are terminal points or point obstacles, else the
+// obstacle block and the diagonal): no duplicate entries.
 #include <chrono>
 #include <vector>
 
@@ -106,7 +107,9 @@ class ShootingNlp final : public Ipopt::TNLP {
   int round_;
   int iteration_offset_;
 
+  Obstacles obstacles_;
   TerminalPoints terminal_;
+  int obs_cols_ = 3;  // Jacobian entries of an obstacle row besides its slack: 3, or nx (points)
   int nx_, nu_, np_, J_, nobs_, nslack_, n_, m_;
   int ntp_ = 0, npc_ = 0;  // terminal point rows, parameter rows
   int tp_row() const { return J_ * nx_ + (J_ + 1) * nobs_; }

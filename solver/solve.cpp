@@ -74,6 +74,15 @@ std::string check_problem(const OcpProblem& ocp, const ModelInfo& model) {
   const int npoints = static_cast<int>(model.point_names.size());
   bool free_model_parameter = false;
   for (const auto& f : ocp.free_parameters) free_model_parameter |= f.model_index >= 0;
+  for (size_t k = 0; k < ocp.obstacles.size(); ++k)
+    if (ocp.obstacles[k].point >= npoints)
+      err << "obstacle " << k << " acts on point " << ocp.obstacles[k].point << ", not a point of the model; ";
+  if (free_model_parameter)
+    for (const auto& o : ocp.obstacles)
+      if (o.point >= 0) {
+        err << "obstacles on model points take no free model parameter (only T and cost parameters); ";
+        break;
+      }
   for (const auto& t : ocp.terminal_points) {
     if (t.point < 0 || t.point >= npoints) err << "terminal point index " << t.point << " is not a point of the model; ";
     if (!t.target.allFinite()) err << "a terminal point target must be finite; ";
@@ -165,13 +174,13 @@ double violation(const OcpProblem& ocp, ShootingIntegrator& integ, const Shootin
     v = std::max(v, (xn - w.segment(nlp.x_index(j + 1), nx)).cwiseAbs().maxCoeff());
   }
   *max_slack = 0.0;
+  const Obstacles obstacles(ocp);
+  Eigen::VectorXd h(obstacles.size());
   for (int j = 0; j <= J; ++j) {
-    const Eigen::Vector3d pos = w.segment<3>(nlp.x_index(j));
-    for (size_t k = 0; k < ocp.obstacles.size(); ++k) {
-      const auto& o = ocp.obstacles[k];
-      const double h = (pos - o.center).dot(o.A * (pos - o.center)) - 1.0;
-      v = std::max(v, -h);
-      *max_slack = std::max(*max_slack, w[nlp.s_index(j, static_cast<int>(k))]);
+    if (obstacles.size() > 0) obstacles.evaluate(w.data() + nlp.x_index(j), h.data());
+    for (int k = 0; k < obstacles.size(); ++k) {
+      v = std::max(v, -h[k]);
+      *max_slack = std::max(*max_slack, w[nlp.s_index(j, k)]);
     }
     for (int i = 0; i < nx; ++i) {
       const double x = w[nlp.x_index(j) + i];

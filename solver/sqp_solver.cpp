@@ -21,7 +21,7 @@ void make_positive_definite(Eigen::Ref<Eigen::MatrixXd> H, double floor) {
 }  // namespace
 
 SqpSolver::SqpSolver(const OcpProblem& ocp, ShootingIntegrator& integ)
-    : ocp_(ocp), integ_(integ), terminal_(ocp) {
+    : ocp_(ocp), integ_(integ), obstacles_(ocp), terminal_(ocp) {
   nx_ = integ.nx();
   nu_ = integ.nu();
   np_ = integ.np();
@@ -34,6 +34,7 @@ SqpSolver::SqpSolver(const OcpProblem& ocp, ShootingIntegrator& integ)
   jac_.assign(J_, Eigen::MatrixXd::Zero(nx_ + 1, nx_ + nu_ + np_));
   grad_.resize(n_);
   obs_h_.resize((J_ + 1) * nobs_);
+  obs_G_.assign(J_ + 1, Eigen::MatrixXd::Zero(nobs_, nx_));
   ntp_ = terminal_.rows();
   tp_c_ = Eigen::VectorXd::Zero(ntp_);
   tp_C_ = Eigen::MatrixXd::Zero(ntp_, nx_);
@@ -109,12 +110,10 @@ bool SqpSolver::evaluate(const Eigen::VectorXd& w, bool derivatives, double* f, 
     }
   }
   obs_l1_ = 0.0;
-  for (int j = 0; j <= J_; ++j) {
-    const Eigen::Vector3d pos = w.segment<3>(x_index(j));
+  for (int j = 0; j <= J_ && nobs_ > 0; ++j) {
+    obstacles_.evaluate(w.data() + x_index(j), obs_h_.data() + j * nobs_, derivatives ? &obs_G_[j] : nullptr);
     for (int k = 0; k < nobs_; ++k) {
-      const auto& o = ocp_.obstacles[k];
-      const double h = (pos - o.center).dot(o.A * (pos - o.center)) - 1.0;
-      obs_h_[j * nobs_ + k] = h;
+      const double h = obs_h_[j * nobs_ + k];
       obs_l1_ += std::max(0.0, -h);
       viol = std::max(viol, -h);
     }
@@ -166,12 +165,10 @@ void SqpSolver::build_qp(const Eigen::VectorXd& w, HessianApproximation mode) {
       if (j == 0) qp_.q[j].tail(np_) = grad_.segment(p_index(), np_);
       else qp_.q[j].tail(np_).setZero();
     }
-    // Obstacles, linearised: h + dh/dpos dpos >= 0.
+    // Obstacles, linearised: h + dh/dx dx >= 0.
     for (int k = 0; k < nobs_; ++k) {
-      const auto& o = ocp_.obstacles[k];
-      const Eigen::Vector3d d = x.head<3>() - o.center;
       qp_.G[j].row(k).setZero();
-      qp_.G[j].row(k).head<3>() = ((o.A + o.A.transpose()) * d).transpose();
+      qp_.G[j].row(k).head(nx_) = obs_G_[j].row(k);
       qp_.gl[j][k] = -obs_h_[j * nobs_ + k];
     }
     if (j == 0)  // parameter rows: sign * a^T (p + dp) >= sign * bound
@@ -262,8 +259,7 @@ void SqpSolver::build_qp(const Eigen::VectorXd& w, HessianApproximation mode) {
         Hb.block(nx_, nxt_, np_, nu_) = hess_.block(nxu, nx_, np_, nu_);
       }
       Hb = Hb.selfadjointView<Eigen::Upper>();
-      for (int k = 0; k < nobs_; ++k)
-        Hb.topLeftCorner<3, 3>() -= lam_obs_[j * nobs_ + k] * (ocp_.obstacles[k].A + ocp_.obstacles[k].A.transpose());
+      if (nobs_ > 0) obstacles_.add_hessian(w.data() + x_index(j), lam_obs_.data() + j * nobs_, -1.0, Hb);
       if (c.control_sum_weights.size() == nu_)
         Hb.block(nxt_, nxt_, nu_, nu_).diagonal() += 2.0 * c.control_sum_weights;
       make_positive_definite(Hb, 1e-8 * std::max(1e-6, Hb.diagonal().cwiseAbs().maxCoeff()));
@@ -272,8 +268,7 @@ void SqpSolver::build_qp(const Eigen::VectorXd& w, HessianApproximation mode) {
       qp_.R[j] = Hb.block(nxt_, nxt_, nu_, nu_);
     }
     Eigen::MatrixXd HN = Eigen::MatrixXd::Zero(nx_, nx_);
-    for (int k = 0; k < nobs_; ++k)
-      HN.topLeftCorner<3, 3>() -= lam_obs_[J_ * nobs_ + k] * (ocp_.obstacles[k].A + ocp_.obstacles[k].A.transpose());
+    if (nobs_ > 0) obstacles_.add_hessian(w.data() + x_index(J_), lam_obs_.data() + J_ * nobs_, -1.0, HN);
     if (c.terminal_weights.size() == nx_) HN.diagonal() += 2.0 * c.terminal_weights;
     if (ntp_ > 0) terminal_.add_hessian(w.data() + x_index(J_), nu_tp_.data(), 1.0, HN);
     if (nobs_ > 0 || ntp_ > 0) make_positive_definite(HN, 0.0);

@@ -46,6 +46,7 @@ class SqpSolver {
 
   const OcpProblem& ocp_;
   ShootingIntegrator& integ_;
+  Obstacles obstacles_;
   TerminalPoints terminal_;
   int nx_, nu_, np_, J_, nobs_, nxt_;
   int ntp_ = 0;                             // terminal point rows
@@ -61,6 +62,7 @@ class SqpSolver {
   std::vector<Eigen::MatrixXd> jac_;      // J x (nx + 1, nz)
   Eigen::VectorXd grad_;                  // n (objective gradient)
   Eigen::VectorXd obs_h_;                 // (J + 1) * nobs
+  std::vector<Eigen::MatrixXd> obs_G_;    // J + 1: obstacle gradients dh/dx (nobs x nx)
   Eigen::VectorXd tp_c_;                  // terminal point residuals
   Eigen::MatrixXd tp_C_;                  // and their Jacobian in x_J
   double cont_l1_ = 0.0, obs_l1_ = 0.0, tp_l1_ = 0.0, pc_l1_ = 0.0;

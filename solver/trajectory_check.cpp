@@ -73,10 +73,22 @@ CheckReport check_solution(const OcpProblem& ocp, const Solution& s, double rtol
         r.max_boundary_violation = std::max(
             {r.max_boundary_violation, ocp.terminal_lower[i] - x, x - ocp.terminal_upper[i]});
     }
-    const Eigen::Vector3d pos = s.x.row(j).head<3>().transpose();
-    for (const auto& o : ocp.obstacles)
+    std::vector<double> pts(3 * model->point_names.size());
+    const Eigen::VectorXd xj = s.x.row(j).transpose();  // rows of s.x are not contiguous
+    if (!pts.empty()) model->point_positions(xj.data(), s.model_parameters.data(), pts.data());
+    for (const auto& o : ocp.obstacles) {
+      // The vehicle position, or the named point (positions from the model's double code).
+      Eigen::Vector3d pos = xj.head<3>();
+      if (o.point >= 0) {
+        if (3 * o.point + 2 >= static_cast<int>(pts.size())) {
+          r.message = "an obstacle acts on a point the model does not have";
+          return r;
+        }
+        pos = Eigen::Vector3d(pts[3 * o.point], pts[3 * o.point + 1], pts[3 * o.point + 2]);
+      }
       r.min_obstacle_margin =
           std::min(r.min_obstacle_margin, (pos - o.center).dot(o.A * (pos - o.center)) - 1.0);
+    }
   }
   for (int j = 0; j < J; ++j)
     for (int i = 0; i < nu; ++i)

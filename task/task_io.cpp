@@ -902,9 +902,10 @@ class TaskParser {
       const std::string f = item("obstacles", k);
       const json& e = (*v)[k];
       require_object(e, f);
-      check_keys(e, f, {"name", "center", "radius", "semi_axes", "A"});
+      check_keys(e, f, {"name", "center", "radius", "semi_axes", "A", "point"});
       if (const json* n = find(e, "name")) string(*n, child(f, "name"));
       Ellipsoid el;
+      if (e.contains("point")) el.point = point_index(e, f);
       const json* c = find(e, "center");
       if (!c) fail(child(f, "center"), "missing");
       el.center = vec3(*c, child(f, "center"));

@@ -141,6 +141,7 @@ nlohmann::json trajectory_to_json(const Task& task, const Solution& s) {
     json e;
     e["center"] = {o.center[0], o.center[1], o.center[2]};
     e["A"] = rows(o.A);
+    if (o.point >= 0 && o.point < static_cast<int>(m.point_names.size())) e["point"] = m.point_names[o.point];
     obstacles.push_back(e);
   }
   out["obstacles"] = obstacles;
