@@ -188,8 +188,10 @@ TEST(RiccatiIpm, GeneralTerminalEqualitiesMatchTheDenseKktSolution) {
     A(r, xi(N) + i) = 1.0;
     b[r] = qp.xl[N][i];
   }
-  A.block(r, xi(N), 2, nx) = qp.CN;
-  b.segment(r, 2) = qp.dN;
+  for (int e = 0; e < 2; ++e) {  // element-wise: GCC 12 misreads a vectorised 2-row copy here
+    for (int c = 0; c < nx; ++c) A(r + e, xi(N) + c) = qp.CN(e, c);
+    b[r + e] = qp.dN[e];
+  }
   Eigen::MatrixXd K = Eigen::MatrixXd::Zero(nz + me, nz + me);
   K.topLeftCorner(nz, nz) = H;
   K.topRightCorner(nz, me) = A.transpose();
