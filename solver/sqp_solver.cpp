@@ -367,6 +367,10 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
     if (!ipm_->solve(qp_, qps_, qp_opt) && qps_.x.empty()) {
       stop = SolveStatus::kSolverFailure;
       note = "the QP solver failed";
+      if (obs_l1_ > 0.0)  // a node inside an obstacle, e.g. at its centre where h has no gradient
+        note += " (a node lies inside an obstacle and its linearisation cannot be met; start "
+                "from a guess outside the obstacles, or use the ipopt method with "
+                "obstacle_relaxation)";
       break;
     }
     for (int j = 0; j <= J_; ++j) dw.segment(x_index(j), nx_) = qps_.x[j].head(nx_);

@@ -216,3 +216,90 @@ TEST(ParameterConstraint, KeepsTwoTimeWindowsApartWithIpoptAndSqp) {
               si.free_parameters[0], si.free_parameters[1], si.iterations, si.solve_time_s,
               ss.iterations, ss.solve_time_s);
 }
+
+// An obstacle on the load: the pendulum's load, hanging 4 m below the quadrotor, must pass a ball
+// that lies on its straight path (the quadrotor itself flies well above it; the guess's load goes
+// through the ball, off its centre). Without the obstacle
+// the load goes through the ball; with it, both NLP methods keep it outside at every node, and
+// the independent check (which evaluates the point with the model's own kinematics) agrees.
+TEST(PointObstacle, PendulumLoadAvoidsABallOnItsPath) {
+  nlohmann::json j = pendulum_task();
+  j["horizon"]["T"] = 6.0;
+  j["terminal_state"] = {{"base", "hover"}, {"position", {6.0, 0.0, 0.0}}};
+  const nlohmann::json ball = {{"center", {3.0, 0.3, -4.2}}, {"radius", 1.0}, {"point", "load"}};
+  // Reference: no obstacle; the load passes through the ball's centre region.
+  {
+    Task t;
+    const Solution s = solve_with(j, "sqp", "gauss-newton", &t);
+    ASSERT_TRUE(is_success(s.status)) << s.message;
+    OcpProblem with_ball = t.problem;
+    Ellipsoid e;
+    e.center = Eigen::Vector3d(3.0, 0.3, -4.2);
+    e.A = Eigen::Matrix3d::Identity();
+    e.point = 0;
+    with_ball.obstacles.push_back(e);
+    const CheckReport r = check_solution(with_ball, s);
+    ASSERT_TRUE(r.ok) << r.message;
+    EXPECT_LT(r.min_obstacle_margin, -0.5) << "the unconstrained load should cross the ball";
+  }
+  j["obstacles"] = nlohmann::json::array({ball});
+  Task ti, ts;
+  const Solution si = solve_with(j, "ipopt", "limited-memory", &ti);
+  const Solution ss = solve_with(j, "sqp", "gauss-newton", &ts);
+  ASSERT_EQ(ti.problem.obstacles.size(), 1u);
+  EXPECT_EQ(ti.problem.obstacles[0].point, 0);
+  for (const auto* p : {&si, &ss}) {
+    const Task& t = p == &si ? ti : ts;
+    expect_checked(t, *p, p == &si ? "ipopt limited-memory" : "sqp gauss-newton");
+    const CheckReport r = check_solution(t.problem, *p);
+    EXPECT_GT(r.min_obstacle_margin, -1e-7);
+    EXPECT_LT(p->constraint_violation, 1e-6);
+  }
+  EXPECT_NEAR(ss.objective, si.objective, 1e-5 * std::abs(si.objective));
+  std::printf("[ obstacle ] load ball: ipopt %d it %.3f s obj %.9e, sqp %d it %.3f s obj %.9e\n",
+              si.iterations, si.solve_time_s, si.objective, ss.iterations, ss.solve_time_s, ss.objective);
+}
+
+// The obstacle rows' derivatives on a model point: gradient and multiplier-weighted Hessian
+// against finite differences of the values and gradients (the manipulator's end effector).
+TEST(PointObstacle, DerivativesMatchFiniteDifferences) {
+  OcpProblem p;
+  p.model = "aerial_manipulator";
+  const ModelInfo* m = find_model(p.model);
+  ASSERT_NE(m, nullptr);
+  p.model_parameters = m->default_parameters();
+  Ellipsoid a, b;
+  a.center = Eigen::Vector3d(0.5, -0.2, -0.8);
+  a.A = Eigen::Vector3d(1.0, 4.0, 0.5).asDiagonal();
+  a.point = 0;
+  b.center = Eigen::Vector3d(1.0, 1.0, 1.0);  // on the vehicle position
+  p.obstacles = {a, b};
+  const Obstacles obs(p);
+  ASSERT_TRUE(obs.on_points());
+  const int nx = m->nx;
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<double> U(-1.0, 1.0);
+  Eigen::VectorXd x(nx);
+  for (int i = 0; i < nx; ++i) x[i] = U(rng);
+  Eigen::Vector2d h;
+  Eigen::MatrixXd G(2, nx);
+  obs.evaluate(x.data(), h.data(), &G);
+  const Eigen::Vector2d mult(0.7, -1.3);
+  Eigen::MatrixXd H = Eigen::MatrixXd::Zero(nx, nx);
+  obs.add_hessian(x.data(), mult.data(), 2.0, H);
+  const double eps = 1e-6;
+  for (int k = 0; k < nx; ++k) {
+    Eigen::VectorXd xp = x, xm = x;
+    xp[k] += eps;
+    xm[k] -= eps;
+    Eigen::Vector2d hp, hm;
+    Eigen::MatrixXd Gp(2, nx), Gm(2, nx);
+    obs.evaluate(xp.data(), hp.data(), &Gp);
+    obs.evaluate(xm.data(), hm.data(), &Gm);
+    EXPECT_LT((G.col(k) - (hp - hm) / (2 * eps)).cwiseAbs().maxCoeff(), 1e-6) << "gradient, x_" << k;
+    const Eigen::VectorXd col = 2.0 * (Gp - Gm).transpose() * mult / (2 * eps);
+    EXPECT_LT((H.col(k) - col).cwiseAbs().maxCoeff(), 1e-5) << "Hessian column " << k;
+  }
+  EXPECT_GT(G.row(0).tail(12).cwiseAbs().maxCoeff(), 1e-3);  // the arm's joints move the point
+  EXPECT_EQ(G.row(1).tail(nx - 3).cwiseAbs().maxCoeff(), 0.0);  // the vehicle row: x, y, z only
+}
