@@ -1,5 +1,6 @@
 // The trajectory file: writing (trajectory_to_json, write_json_file) and reading its nodes back.
 #include <algorithm>
+#include <limits>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -136,15 +137,6 @@ nlohmann::json trajectory_to_json(const Task& task, const Solution& s) {
   solver["integrator"] = p.integrator.type == IntegratorType::kCvodes ? "cvodes" : "rk4";
   out["solver"] = solver;
 
-  json obstacles = json::array();
-  for (const auto& o : p.obstacles) {
-    json e;
-    e["center"] = {o.center[0], o.center[1], o.center[2]};
-    e["A"] = rows(o.A);
-    if (o.point >= 0 && o.point < static_cast<int>(m.point_names.size())) e["point"] = m.point_names[o.point];
-    obstacles.push_back(e);
-  }
-  out["obstacles"] = obstacles;
 
   const int J = static_cast<int>(s.u.rows());
   const bool usable = J >= 1 && s.x.rows() == J + 1 && s.x.cols() == nx && s.u.cols() == nu &&
@@ -205,6 +197,32 @@ nlohmann::json trajectory_to_json(const Task& task, const Solution& s) {
   }
   out["nodes"] = nodes;
   out["samples"] = samples;
+  // Obstacles with their smallest margin (p - c)^T A (p - c) - 1 over the nodes, where the NLP
+  // enforces them, and over the dense samples, where a trajectory may cut a corner between nodes.
+  json obstacles = json::array();
+  for (const auto& o : p.obstacles) {
+    json e;
+    e["center"] = {o.center[0], o.center[1], o.center[2]};
+    e["A"] = rows(o.A);
+    const bool on_point = o.point >= 0 && o.point < np;
+    if (on_point) e["point"] = m.point_names[o.point];
+    auto min_margin = [&](const json& xs, const std::vector<json>& pts_of) {
+      double worst = std::numeric_limits<double>::infinity();
+      for (size_t i = 0; i < xs.size(); ++i) {
+        const json& q = on_point ? pts_of[o.point][i] : xs[i];
+        const Eigen::Vector3d d =
+            Eigen::Vector3d(q[0].get<double>(), q[1].get<double>(), q[2].get<double>()) - o.center;
+        worst = std::min(worst, d.dot(o.A * d) - 1.0);
+      }
+      return worst;
+    };
+    if (o.point < 0 || on_point) {
+      if (!nodes["x"].empty()) e["min_margin_nodes"] = min_margin(nodes["x"], point_nodes);
+      if (!samples["x"].empty()) e["min_margin_samples"] = min_margin(samples["x"], point_samples);
+    }
+    obstacles.push_back(e);
+  }
+  out["obstacles"] = obstacles;
   for (int k = 0; k < np; ++k) {
     json e;
     e["nodes"] = point_nodes[k];

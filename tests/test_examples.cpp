@@ -48,6 +48,19 @@ void solve_and_check(const std::string& rel,
   ASSERT_EQ(out["nodes"]["x"].size(), static_cast<size_t>(task.problem.intervals + 1));
   ASSERT_GT(out["samples"]["t"].size(), out["nodes"]["t"].size());
   EXPECT_NEAR(out["parameters"]["T"].get<double>(), s.horizon, 1e-12);
+  // Each obstacle carries its margins: at the nodes the check's own figure.
+  ASSERT_EQ(out["obstacles"].size(), task.problem.obstacles.size());
+  double nodes_margin = kInf;
+  for (const auto& o : out["obstacles"]) {
+    ASSERT_TRUE(o.contains("min_margin_nodes") && o.contains("min_margin_samples")) << rel;
+    nodes_margin = std::min(nodes_margin, o["min_margin_nodes"].get<double>());
+    EXPECT_LE(o["min_margin_samples"].get<double>(), o["min_margin_nodes"].get<double>() + 1e-12);
+    std::printf("[ obstacle ] %-40s margin at the nodes %.3g, on the dense samples %.3g\n", rel.c_str(),
+                o["min_margin_nodes"].get<double>(), o["min_margin_samples"].get<double>());
+  }
+  if (!task.problem.obstacles.empty()) {
+    EXPECT_NEAR(nodes_margin, r.min_obstacle_margin, 1e-9) << rel;
+  }
 }
 
 // Test names from example paths: "paper/pendulum_swing_up.json" -> "pendulum_swing_up".
