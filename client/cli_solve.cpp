@@ -94,8 +94,9 @@ void print_summary(const Task& task, const Solution& s, const nlohmann::json& tr
       if (e.contains("min_margin_nodes")) nodes_margin = std::min(nodes_margin, e["min_margin_nodes"].get<double>());
       if (e.contains("min_margin_samples")) samples_margin = std::min(samples_margin, e["min_margin_samples"].get<double>());
     }
-    o << "obstacles   " << traj["obstacles"].size() << ", smallest margin " << fmt("%.3g", nodes_margin)
-      << " at the nodes, " << fmt("%.3g", samples_margin) << " on the samples\n";
+    if (std::isfinite(nodes_margin))
+      o << "obstacles   " << traj["obstacles"].size() << ", smallest margin " << fmt("%.3g", nodes_margin)
+        << " at the nodes, " << fmt("%.3g", samples_margin) << " on the samples\n";
   }
   const int h = p.free_horizon_index();
   const double T = traj["parameters"]["T"].get<double>();

@@ -154,7 +154,11 @@ bool RiccatiIpm::factorize(const OcpQp& qp, double reg) {
     }
     D_.noalias() = E_ * Xb_[N_];
     Dlu_.compute(D_);
-    if (!std::isfinite(D_.sum()) || std::abs(Dlu_.determinant()) == 0.0) return false;
+    // Dependent terminal rows (e.g. a linearised terminal point that the fixed components
+    // already determine) make D singular: fail rather than divide by rounding noise.
+    if (!std::isfinite(D_.sum()) || std::abs(Dlu_.determinant()) == 0.0 ||
+        Dlu_.rcond() < 1e-14)
+      return false;
   }
   return true;
 }
@@ -290,6 +294,7 @@ bool RiccatiIpm::solve(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOpti
     for (int g = 0; g < qp.G[j].rows(); ++g) rows_.push_back({j, 2, g, 1.0});
   }
   const int m = static_cast<int>(rows_.size());
+  if (N_ == 0 && qp.CN.rows() > 0) return false;  // terminal rows need a stage to act on
   const int ncn = N_ > 0 ? static_cast<int>(qp.CN.rows()) : 0;
   const int nE = static_cast<int>(fixedN_.size()) + ncn;
   E_.setZero(nE, nx_);

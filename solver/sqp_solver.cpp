@@ -364,6 +364,9 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
   std::string note;
   for (; it < opt.max_iter; ++it) {
     build_qp(w, mode);
+    // A hard failure (factorisation) leaves the solution untouched: clear it first, so that a
+    // previous iteration's step is never taken again. (Not converged but finite: still used.)
+    qps_.x.clear();
     if (!ipm_->solve(qp_, qps_, qp_opt) && qps_.x.empty()) {
       stop = SolveStatus::kSolverFailure;
       note = "the QP solver failed";
@@ -438,12 +441,20 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
       evaluate(w, true, &f, &viol);
       break;
     }
-    if (std::getenv("QTRAJ_SQP_TRACE"))
+    static const bool trace = std::getenv("QTRAJ_SQP_TRACE") != nullptr;
+    if (trace)
       std::fprintf(stderr, "it %d alpha %.3g mu %.3g f %.6e viol %.3e -> %.6e %.3e qp %d\n", it, alpha, mu, f, viol, ft, vt, qps_.iterations);
     w = wt;
     f = ft;
     viol = vt;
-    if (!last_iteration) evaluate(w, true, &f, &viol);
+    if (!last_iteration && !evaluate(w, true, &f, &viol)) {
+      // The values integrated but the derivatives did not (e.g. CVODES sensitivities): no QP
+      // can be built at the accepted point.
+      stop = SolveStatus::kSolverFailure;
+      note = "the derivatives failed at an accepted point";
+      ++it;
+      break;
+    }
     if (mode == HessianApproximation::kBfgs && !last_iteration) {
       Eigen::VectorXd sj(nx_ + nu_ + np_), yj(nx_ + nu_ + np_);
       for (int j = 0; j < J_; ++j) {

@@ -1076,8 +1076,11 @@ class TaskParser {
       }
     }
     auto& g = ocp().guess;
-    // States that are not interpolated keep their initial value (e.g. the arm's configuration).
-    const Eigen::VectorXd base = start_.size() == nx() ? start_ : Eigen::VectorXd::Zero(nx());
+    // States that are not interpolated keep their initial value where the initial state fixes
+    // them (e.g. the arm's configuration), else the hover value.
+    Eigen::VectorXd base = hover_.size() == nx() ? hover_ : Eigen::VectorXd::Zero(nx());
+    for (int i = 0; i < nx() && start_.size() == nx(); ++i)
+      if (ocp().initial_lower[i] == ocp().initial_upper[i]) base[i] = start_[i];
     g.x = base.transpose().replicate(J() + 1, 1);
     g.u = Eigen::MatrixXd::Zero(J(), nu());
     for (int j = 0; j <= J(); ++j) {
