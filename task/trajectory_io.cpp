@@ -116,6 +116,9 @@ nlohmann::json trajectory_to_json(const Task& task, const Solution& s) {
     const bool inside = !rel.empty() && *rel.begin() != "..";
     mp["urdf"] = inside ? rel.generic_string() : urdf.generic_string();
     mp["arm_mount"] = m.arm_mount;
+    // The carrier's inertia also as the paper's J_q = diag(Jxx, Jyy, Jzz), kg m^2.
+    if (mp.contains("Jxx") && mp.contains("Jyy") && mp.contains("Jzz"))
+      mp["J_q"] = {mp["Jxx"], mp["Jyy"], mp["Jzz"]};
   }
   out["model_parameters"] = mp;
   out["state_names"] = m.state_names;

@@ -67,6 +67,10 @@ void solve_and_measure(const Case& c) {
   ASSERT_EQ(out["end_effector"]["nodes"].size(), static_cast<size_t>(p.intervals + 1));
   EXPECT_EQ(out["model_parameters"]["urdf"], "models/urdf/ur5.urdf");
   EXPECT_EQ(out["model_parameters"]["arm_mount"].size(), 6u);
+  ASSERT_EQ(out["model_parameters"]["J_q"].size(), 3u);
+  EXPECT_EQ(out["model_parameters"]["J_q"][2].get<double>(), out["model_parameters"]["Jzz"].get<double>());
+  for (const char* k : {"m_q", "d", "Cf", "Cm", "J_mot", "K_red", "gravity"})
+    EXPECT_TRUE(out["model_parameters"].contains(k)) << k;
 
   if (c.reach) {
     ASSERT_EQ(p.terminal_points.size(), 1u);
