@@ -7,12 +7,46 @@
 //   1  solved with another status (infeasible, iteration or time limit, solver failure, ...)
 //   2  the task or the command line is invalid
 //   3  I/O or internal error (e.g. the output file cannot be written)
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <ostream>
+
 #include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
 
 namespace qtraj::cli {
 
 enum ExitCode : int { kExitOk = 0, kExitNotSolved = 1, kExitInvalid = 2, kExitError = 3 };
 
 void add_solve_command(CLI::App& app, int& exit_code);
+
+// Summary lines from a trajectory file's constraint reports (docs/task-format.md, trajectory
+// file): each terminal point's distance to its target, the obstacles' smallest margins.
+inline void print_constraint_summary(std::ostream& o, const nlohmann::json& traj) {
+  char b[256];
+  if (traj.contains("terminal_points"))
+    for (const auto& t : traj["terminal_points"]) {
+      if (!t.contains("error_node")) continue;
+      std::snprintf(b, sizeof b, "end target  %s %.3e m from (%g, %g, %g) at the node",
+                    t["point"].get<std::string>().c_str(), t["error_node"].get<double>(),
+                    t["target"][0].get<double>(), t["target"][1].get<double>(),
+                    t["target"][2].get<double>());
+      o << b << "\n";
+    }
+  if (traj.contains("obstacles") && !traj["obstacles"].empty()) {
+    double nodes = std::numeric_limits<double>::infinity(), samples = nodes;
+    for (const auto& e : traj["obstacles"]) {
+      if (e.contains("min_margin_nodes")) nodes = std::min(nodes, e["min_margin_nodes"].get<double>());
+      if (e.contains("min_margin_samples")) samples = std::min(samples, e["min_margin_samples"].get<double>());
+    }
+    if (std::isfinite(nodes)) {
+      std::snprintf(b, sizeof b, "obstacles   %zu, smallest margin %.3g at the nodes, %.3g on the samples\n",
+                    traj["obstacles"].size(), nodes, samples);
+      o << b;
+    }
+  }
+}
 
 }  // namespace qtraj::cli

@@ -98,7 +98,14 @@ int run_plan(const PlanCliOptions& o) {
     std::cout << "task        " << o.task_path << "\nserver      " << r.server_id << "  (request "
               << r.id.str() << ", " << r.attempts << " attempt" << (r.attempts == 1 ? "" : "s") << ")\n"
               << b;
-    if (!r.trajectory_json.empty()) std::cout << "output      " << o.output_path << "\n";
+    if (!r.trajectory_json.empty()) {
+      try {
+        print_constraint_summary(std::cout, nlohmann::json::parse(r.trajectory_json));
+      } catch (const std::exception&) {
+        // Written above already; a summary line is not worth failing the command.
+      }
+      std::cout << "output      " << o.output_path << "\n";
+    }
     else std::cout << "output      none (no iterate)\n";
   }
   if (!is_success(r.status)) {

@@ -77,27 +77,8 @@ void print_summary(const Task& task, const Solution& s, const nlohmann::json& tr
         << fmt("%.4f", q[1].get<double>()) << ", " << fmt("%.4f", q[2].get<double>()) << ")";
     }
     o << "\n";
-    for (const auto& t : p.terminal_points) {
-      if (t.point < 0 || t.point >= static_cast<int>(m.point_names.size())) continue;
-      const auto& nodes = traj[m.point_names[t.point]]["nodes"];
-      if (nodes.empty()) continue;
-      const auto& q = nodes.back();
-      const Eigen::Vector3d pos(q[0].get<double>(), q[1].get<double>(), q[2].get<double>());
-      o << "end target  " << m.point_names[t.point] << " " << fmt("%.3e", (pos - t.target).norm())
-        << " m from (" << fmt("%g", t.target[0]) << ", " << fmt("%g", t.target[1]) << ", "
-        << fmt("%g", t.target[2]) << ")\n";
-    }
   }
-  if (traj.contains("obstacles") && !traj["obstacles"].empty()) {
-    double nodes_margin = kInf, samples_margin = kInf;
-    for (const auto& e : traj["obstacles"]) {
-      if (e.contains("min_margin_nodes")) nodes_margin = std::min(nodes_margin, e["min_margin_nodes"].get<double>());
-      if (e.contains("min_margin_samples")) samples_margin = std::min(samples_margin, e["min_margin_samples"].get<double>());
-    }
-    if (std::isfinite(nodes_margin))
-      o << "obstacles   " << traj["obstacles"].size() << ", smallest margin " << fmt("%.3g", nodes_margin)
-        << " at the nodes, " << fmt("%.3g", samples_margin) << " on the samples\n";
-  }
+  print_constraint_summary(o, traj);
   const int h = p.free_horizon_index();
   const double T = traj["parameters"]["T"].get<double>();
   o << "T           " << fmt("%.6g", T) << " s";

@@ -226,6 +226,22 @@ nlohmann::json trajectory_to_json(const Task& task, const Solution& s) {
     obstacles.push_back(e);
   }
   out["obstacles"] = obstacles;
+  // Terminal points with their distance to the target at the last node (the re-integrated
+  // distance is the independent check's CheckReport::max_terminal_point_error).
+  json terminal_points = json::array();
+  for (const auto& t : p.terminal_points) {
+    if (t.point < 0 || t.point >= np) continue;
+    json e;
+    e["point"] = m.point_names[t.point];
+    e["target"] = {t.target[0], t.target[1], t.target[2]};
+    auto distance = [&](const json& pts) {
+      const json& q = pts.back();
+      return (Eigen::Vector3d(q[0].get<double>(), q[1].get<double>(), q[2].get<double>()) - t.target).norm();
+    };
+    if (!point_nodes[t.point].empty()) e["error_node"] = distance(point_nodes[t.point]);
+    terminal_points.push_back(e);
+  }
+  out["terminal_points"] = terminal_points;
   for (int k = 0; k < np; ++k) {
     json e;
     e["nodes"] = point_nodes[k];

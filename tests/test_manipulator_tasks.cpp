@@ -82,6 +82,9 @@ void solve_and_measure(const Case& c) {
                 c.file, e, d, r.max_terminal_point_error);
     EXPECT_GT(d, 4.9);
     EXPECT_LT(e, 1e-5);
+    ASSERT_EQ(out["terminal_points"].size(), 1u);
+    EXPECT_EQ(out["terminal_points"][0]["point"], "end_effector");
+    EXPECT_NEAR(out["terminal_points"][0]["error_node"].get<double>(), e, 1e-12);
     EXPECT_LT(r.max_terminal_point_error, 1e-4);  // the RK4 discretisation error, as continuity
   }
   for (size_t i = 0; i < p.cost.time_windows.size(); ++i) {
