@@ -19,6 +19,7 @@
 #include "models/quadrotor_pendulum.hpp"
 #include "solver/cvodes_integrator.hpp"
 #include "solver/rk4_integrator.hpp"
+#include "tests/model_parameters.hpp"
 
 namespace qtraj {
 namespace {
@@ -27,19 +28,8 @@ using models::AerialManipulator;
 using models::Quadrotor;
 using models::QuadrotorPendulum;
 
-template <class Model>
-Eigen::VectorXd default_parameters(const Model& model) {
-  Eigen::VectorXd p(model.parameters().size());
-  for (size_t i = 0; i < model.parameters().size(); ++i) p[i] = model.parameters()[i].default_value;
-  return p;
-}
-
-template <class Model>
-int parameter_index(const Model& model, const std::string& name) {
-  for (size_t i = 0; i < model.parameters().size(); ++i)
-    if (model.parameters()[i].name == name) return static_cast<int>(i);
-  return -100;
-}
+using test::default_parameters;
+using test::parameter_index;
 
 // h L(x, u, p, t_j) and its gradient over z = [x, u, p_free] by forward AD (T = p_free's horizon
 // entry when free, so h and t_j depend on it).

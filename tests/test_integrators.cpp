@@ -13,6 +13,7 @@
 #include "solver/reference_integrator.hpp"
 #if __has_include("solver/rk4_integrator.hpp")
 #include "solver/rk4_integrator.hpp"
+#include "tests/model_parameters.hpp"
 #define QTRAJ_TEST_RK4 1
 #endif
 
@@ -35,19 +36,8 @@ ModelInfo describe(const Model& model) {
   return info;
 }
 
-template <class Model>
-Eigen::VectorXd default_parameters(const Model& model) {
-  Eigen::VectorXd p(model.parameters().size());
-  for (size_t i = 0; i < model.parameters().size(); ++i) p[i] = model.parameters()[i].default_value;
-  return p;
-}
-
-template <class Model>
-int parameter_index(const Model& model, const std::string& name) {
-  for (size_t i = 0; i < model.parameters().size(); ++i)
-    if (model.parameters()[i].name == name) return static_cast<int>(i);
-  return -2;
-}
+using test::default_parameters;
+using test::parameter_index;
 
 template <class Model>
 IntervalSetup make_setup(const Model& model, int intervals, double horizon, double tol) {
