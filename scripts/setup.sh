@@ -19,5 +19,11 @@ fi
 build="${QTRAJ_BUILD_DIR:-$here/build}"
 werror=OFF
 [ "${CI:-}" = "true" ] && werror=ON
-cmake -S "$here" -B "$build" -DCMAKE_BUILD_TYPE=Release -DQTRAJ_WERROR="$werror" >/dev/null
+launcher=()
+# ccache when present (developers' machines): worktrees of one repository share objects.
+if command -v ccache >/dev/null 2>&1; then
+  launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache)
+  export CCACHE_BASEDIR="${CCACHE_BASEDIR:-$(dirname "$here")}"
+fi
+cmake -S "$here" -B "$build" -DCMAKE_BUILD_TYPE=Release -DQTRAJ_WERROR="$werror" "${launcher[@]}" >/dev/null
 cmake --build "$build" -j"$(nproc)"
