@@ -55,8 +55,7 @@ Clock::time_point after(double s) {
 }
 
 SolveStatus status_of(int32_t s) {
-  return s >= 0 && s <= static_cast<int>(SolveStatus::kInternalError) ? static_cast<SolveStatus>(s)
-                                                                       : SolveStatus::kInternalError;
+  return status_from_int(s);
 }
 
 uint64_t random_client_id() {

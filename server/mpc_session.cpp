@@ -60,6 +60,11 @@ MpcSession::MpcSession(const std::string& task_text, const std::string& base_dir
   t_prev_ = time_s;
   OcpProblem cold = p;
   if (time_budget_s > 0) cold.solver.max_wall_time = time_budget_s;
+  // The cold OPEN plan gets the full path-safety refinement. An UPDATE must answer within the
+  // control period: its converged answers are still checked densely when there are obstacles
+  // (UNSAFE_PATH instead of OK when the window's path enters one), but not refined.
+  p.path_safety.max_rounds = 0;
+  p.path_safety.enabled = p.path_safety.enabled && !p.obstacles.empty();
   *first = finish(solve(cold, callbacks));
 }
 

@@ -1,7 +1,10 @@
 #include "solver/node_constraints.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <stdexcept>
+
+#include <Eigen/Eigenvalues>
 #include <vector>
 
 namespace qtraj {
@@ -15,7 +18,19 @@ Obstacles::Obstacles(const OcpProblem& ocp) : ocp_(ocp) {
     throw std::invalid_argument("model '" + ocp.model + "' has no points for an obstacle to act on");
 }
 
-void Obstacles::evaluate(const double* x, double* h, Eigen::MatrixXd* grad) const {
+double Ellipsoid::min_semi_axis() const {
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(0.5 * (A + A.transpose()), Eigen::EigenvaluesOnly);
+  const double lmax = eig.eigenvalues().maxCoeff();
+  return lmax > 0.0 ? 1.0 / std::sqrt(lmax) : 0.0;
+}
+
+Eigen::Vector3d Obstacles::center(int j, int k) const {
+  const auto& o = ocp_.obstacles[k];
+  if (!o.moving()) return o.center;
+  return o.center_at(ocp_.horizon * j / ocp_.intervals);
+}
+
+void Obstacles::evaluate(int j, const double* x, double* h, Eigen::MatrixXd* grad) const {
   const int n = size();
   if (grad) grad->setZero();  // sized by the caller: size() x nx
   Eigen::Matrix<double, 3, Eigen::Dynamic> jac(3, nx_);
@@ -28,8 +43,8 @@ void Obstacles::evaluate(const double* x, double* h, Eigen::MatrixXd* grad) cons
       model_->point_derivatives(o.point, x, ocp_.model_parameters.data(), pos.data(),
                                 grad ? jac.data() : nullptr, nullptr, nullptr);
     }
-    const Eigen::Vector3d d = pos - o.center;
-    h[k] = d.dot(o.A * d) - 1.0;
+    const Eigen::Vector3d d = pos - center(j, k);
+    h[k] = d.dot(o.A * d) - 1.0 - ocp_.obstacle_margin(j, k);
     if (!grad) continue;
     const Eigen::Vector3d g = (o.A + o.A.transpose()) * d;
     if (o.point < 0) grad->row(k).head<3>() = g.transpose();
@@ -37,7 +52,7 @@ void Obstacles::evaluate(const double* x, double* h, Eigen::MatrixXd* grad) cons
   }
 }
 
-void Obstacles::add_hessian(const double* x, const double* mult, double scale,
+void Obstacles::add_hessian(int j, const double* x, const double* mult, double scale,
                             Eigen::Ref<Eigen::MatrixXd> H) const {
   Eigen::Matrix<double, 3, Eigen::Dynamic> jac(3, nx_);
   Eigen::MatrixXd hp(nx_, nx_);
@@ -54,7 +69,7 @@ void Obstacles::add_hessian(const double* x, const double* mult, double scale,
     Eigen::Vector3d pos;
     model_->point_derivatives(o.point, x, ocp_.model_parameters.data(), pos.data(), jac.data(),
                               nullptr, nullptr);
-    const Eigen::Vector3d g = m * (S * (pos - o.center));
+    const Eigen::Vector3d g = m * (S * (pos - center(j, k)));
     model_->point_derivatives(o.point, x, ocp_.model_parameters.data(), pos.data(), nullptr,
                               g.data(), hp.data());
     H.topLeftCorner(nx_, nx_) += m * (jac.transpose() * S * jac) + hp;

@@ -1,8 +1,9 @@
 #pragma once
 // Constraints that live at single nodes, beside the bounds, shared by the Ipopt adapter, the SQP
 // and the checks:
-//   obstacles           h_k(x_j) = (p - c_k)^T A_k (p - c_k) - 1 >= 0, p the vehicle position
-//                       or a model point (every node)
+//   obstacles           h_k(x_j) = (p - c_k(t_j))^T A_k (p - c_k(t_j)) - 1 >= margin_jk, p the
+//                       vehicle position or a model point (every node; the margins are raised
+//                       where the path dips between nodes, see PathSafetyOptions)
 //   terminal points     pos_i(x_J) - target_i = 0          (3 rows each, nonlinear in x_J)
 //   parameter rows      lower <= a^T p_free <= upper        (linear)
 // See TerminalPointConstraint and ParameterConstraint in solver/ocp_problem.hpp.
@@ -23,13 +24,17 @@ class Obstacles {
   int size() const { return static_cast<int>(ocp_.obstacles.size()); }
   // Some obstacle acts on a model point: its gradient spans all of x, not just x[0..2].
   bool on_points() const { return on_points_; }
-  // h (size()) at state x, and grad = dh/dx when grad is not null (sized by the caller,
-  // size() x nx).
-  void evaluate(const double* x, double* h, Eigen::MatrixXd* grad = nullptr) const;
-  // H += scale * sum_k mult[k] d2 h_k / dx2 (nx x nx; only the top-left 3 x 3 block without
-  // point obstacles).
-  void add_hessian(const double* x, const double* mult, double scale,
+  // h (size()) at node j's state x, h_k = (p - c_k(t_j))^T A_k (p - c_k(t_j)) - 1 - margin_jk
+  // (OcpProblem::obstacle_margins), and grad = dh/dx when grad is not null (sized by the caller,
+  // size() x nx). Moving centres are taken at t_j = j T / J (T fixed: check_problem refuses
+  // moving obstacles with a free horizon).
+  void evaluate(int j, const double* x, double* h, Eigen::MatrixXd* grad = nullptr) const;
+  // H += scale * sum_k mult[k] d2 h_k / dx2 at node j (nx x nx; only the top-left 3 x 3 block
+  // without point obstacles).
+  void add_hessian(int j, const double* x, const double* mult, double scale,
                    Eigen::Ref<Eigen::MatrixXd> H) const;
+  // The centre of obstacle k at node j.
+  Eigen::Vector3d center(int j, int k) const;
 
  private:
   const OcpProblem& ocp_;

@@ -6,6 +6,8 @@
 // Controls are piecewise constant: u_j acts on [t_j, t_j+1).
 // Free parameters p_free: the horizon T and/or model parameters (event times, ...), each with
 // bounds; everything else in `model_parameters` is fixed.
+#include <algorithm>
+#include <cmath>
 #include <limits>
 #include <string>
 #include <vector>
@@ -25,18 +27,72 @@ enum class NlpMethod { kIpopt, kSqp };
 struct IntegratorOptions {
   IntegratorType type = IntegratorType::kRk4;
   int substeps = 4;        // RK4 steps per shooting interval
+  // Per-interval RK4 steps (J entries) when the path-safety refinement has refined some
+  // intervals; empty: `substeps` everywhere.
+  std::vector<int> interval_substeps;
+  int substeps_of(int j) const {
+    return j >= 0 && j < static_cast<int>(interval_substeps.size()) ? interval_substeps[j] : substeps;
+  }
   double rtol = 1e-8;      // CVODES relative tolerance
   double atol = 1e-8;      // CVODES absolute tolerance
   int max_steps = 20000;   // CVODES steps per interval
 };
 
 // Ellipsoid obstacle: the vehicle position p (state entries 0..2), or a named model point (the
-// pendulum's load, the end effector), must satisfy (p - center)^T A (p - center) >= 1 at every
-// node.
+// pendulum's load, the end effector), must satisfy (p - c(t))^T A (p - c(t)) >= 1 along the whole
+// trajectory. The NLP enforces it at the nodes (with the margins of OcpProblem::obstacle_margins);
+// solve() makes it hold between the nodes (PathSafetyOptions).
+// The centre moves when a path or a velocity is given:
+//   path:      c(t) = the polyline through (path_times[k], path_centers[k]), constant before the
+//              first and after the last point;
+//   velocity:  c(t) = center + velocity t;
+//   neither:   c(t) = center.
 struct Ellipsoid {
   Eigen::Vector3d center = Eigen::Vector3d::Zero();
   Eigen::Matrix3d A = Eigen::Matrix3d::Identity();
   int point = -1;  // -1: the vehicle position; else an index into the model's points()
+  Eigen::Vector3d velocity = Eigen::Vector3d::Zero();  // m/s
+  std::vector<double> path_times;                      // s, strictly increasing
+  std::vector<Eigen::Vector3d> path_centers;           // m, one per time
+  std::string label;                                   // e.g. the fleet vehicle it stands for
+
+  bool moving() const { return !path_times.empty() || !velocity.isZero(); }
+  Eigen::Vector3d center_at(double t) const {
+    if (path_times.empty()) return center + velocity * t;
+    const size_t n = path_times.size();
+    if (n == 1 || t <= path_times.front()) return path_centers.front();
+    if (t >= path_times.back()) return path_centers.back();
+    size_t k = 0;
+    while (k + 2 < n && t >= path_times[k + 1]) ++k;
+    const double w = (t - path_times[k]) / (path_times[k + 1] - path_times[k]);
+    return path_centers[k] + w * (path_centers[k + 1] - path_centers[k]);
+  }
+  // The smallest semi-axis 1 / sqrt(lambda_max(A)), m: (sqrt(q) - 1) r_min, q = (p-c)^T A (p-c),
+  // is a lower bound on the distance from p to the ellipsoid (exact for a sphere), the margin in
+  // metres that the checks report.
+  double min_semi_axis() const;
+  double metric_margin(const Eigen::Vector3d& p, double t) const {
+    const Eigen::Vector3d d = p - center_at(t);
+    return (std::sqrt(std::max(0.0, d.dot(A * d))) - 1.0) * min_semi_axis();
+  }
+};
+
+// Making obstacles hold between nodes, and the re-integration accurate (solve(), docs/task-format.md
+// "path_safety"). After each NLP solve the trajectory is re-integrated from every node by the
+// reference integrator (not the solver's) and sampled at `rate` Hz; where an obstacle's margin on
+// the samples of interval j falls below `clearance`, the obstacle's margin at nodes j and j+1 is
+// raised by the depth found and the NLP is solved again, warm-started; where the interval's
+// continuity defect exceeds `accuracy`, its RK4 substeps are doubled (CVODES: tolerances / 10).
+// A result that is still inside an obstacle by more than `tolerance` m, or off the dynamics
+// beyond `accuracy`, after max_rounds is answered UNSAFE_PATH, never OK.
+struct PathSafetyOptions {
+  bool enabled = true;
+  double rate = 1000.0;        // Hz, dense check samples
+  int max_rounds = 8;          // refinement re-solves at most
+  double accuracy = 1e-5;      // largest continuity defect |x_ref(t_j+1) - x_j+1|_inf / max(1, |x_j+1|_inf)
+  double clearance = 1e-4;     // m, the dense margin the refinement aims for
+  double tolerance = 1e-6;     // m, a dense margin below -tolerance is UNSAFE_PATH
+  int max_substeps = 64;       // RK4 substeps per interval at most
 };
 
 // The paper's l1 relaxation of obstacle constraints: h + s >= 0, s >= 0, penalty * sum(s) in the
@@ -184,6 +240,14 @@ struct OcpProblem {
   std::vector<ParameterConstraint> parameter_constraints;
 
   std::vector<Ellipsoid> obstacles;
+  // Lower bounds of the obstacle constraints at the nodes, (J+1) x obstacles, in the units of
+  // (p-c)^T A (p-c) - 1: h_jk >= obstacle_margins(j, k). Empty: 0 everywhere. Raised by the
+  // path-safety refinement where the path dips into an obstacle between nodes.
+  Eigen::MatrixXd obstacle_margins;
+  double obstacle_margin(int j, int k) const {
+    return j < obstacle_margins.rows() && k < obstacle_margins.cols() ? obstacle_margins(j, k) : 0.0;
+  }
+  PathSafetyOptions path_safety;
   ObstacleRelaxation relaxation;
   CostTerms cost;
   InitialGuess guess;

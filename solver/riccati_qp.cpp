@@ -30,6 +30,8 @@ void OcpQp::resize(int N_, int nx_, int nu_, const std::vector<int>& ng) {
     G[j] = Eigen::MatrixXd::Zero(n, nx);
     gl[j] = Eigen::VectorXd::Zero(n);
   }
+  gpen.assign(N + 1, Eigen::VectorXd());
+  for (int j = 0; j <= N; ++j) gpen[j] = Eigen::VectorXd::Zero(G[j].rows());
   CN.resize(0, nx);
   dN.resize(0);
 }
@@ -291,7 +293,10 @@ bool RiccatiIpm::solve(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOpti
         if (std::isfinite(qp.ul[j][i])) rows_.push_back({j, 1, i, 1.0});
         if (std::isfinite(qp.uu[j][i])) rows_.push_back({j, 1, i, -1.0});
       }
-    for (int g = 0; g < qp.G[j].rows(); ++g) rows_.push_back({j, 2, g, 1.0});
+    for (int g = 0; g < qp.G[j].rows(); ++g) {
+      const double rho = g < qp.gpen[j].size() && qp.gpen[j][g] > 0.0 ? qp.gpen[j][g] : 0.0;
+      rows_.push_back({j, 2, g, 1.0, rho});
+    }
   }
   const int m = static_cast<int>(rows_.size());
   if (N_ == 0 && qp.CN.rows() > 0) return false;  // terminal rows need a stage to act on
@@ -313,6 +318,11 @@ bool RiccatiIpm::solve(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOpti
   D_.resize(nE, nE);
   t_.resize(m); lam_.resize(m); sig_.resize(m); dt_.resize(m); dlam_.resize(m);
   tz_.resize(m); rp_.resize(m); rc_.resize(m); v_.resize(m); a0_.resize(m);
+  s_.setZero(m); ls_.setZero(m); ds_.setZero(m); rcs_.setZero(m);
+  int m_soft = 0;
+  for (const Row& w : rows_) m_soft += w.rho > 0.0;
+  auto soft = [&](int i) { return rows_[i].rho > 0.0; };
+  Eigen::VectorXd ds_aff(m), dls_aff(m);
   Eigen::VectorXd d(m), dt_aff(m), dlam_aff(m);
   for (int i = 0; i < m; ++i) d[i] = row_rhs(qp, rows_[i]);
 
@@ -343,8 +353,18 @@ bool RiccatiIpm::solve(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOpti
     for (int i = 0; i < m; ++i) {
       const double s = row_value(qp, rows_[i], x_, u_) - d[i];
       t_[i] = std::max(std::abs(s), 1.0);
+      if (soft(i)) {
+        // Elastic: the slack starts at what the row misses, plus one.
+        s_[i] = std::max(1.0, 1.0 - s);
+        t_[i] = std::max(std::abs(s + s_[i]), 1.0);
+      }
     }
     lam_.setOnes();
+    for (int i = 0; i < m; ++i)
+      if (soft(i)) {
+        lam_[i] = 0.5 * std::min(1.0, rows_[i].rho);
+        ls_[i] = rows_[i].rho - lam_[i];
+      }
   }
   nu_iter_ = nuE_;
   pi_ = pis_;
@@ -356,9 +376,9 @@ bool RiccatiIpm::solve(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOpti
   for (; it < opt.max_iter; ++it) {
     for (int i = 0; i < m; ++i) {
       a0_[i] = row_value(qp, rows_[i], x_, u_);
-      rp_[i] = a0_[i] - d[i] - t_[i];
+      rp_[i] = a0_[i] - d[i] + s_[i] - t_[i];
     }
-    const double mu = m > 0 ? t_.dot(lam_) / m : 0.0;
+    const double mu = m > 0 ? (t_.dot(lam_) + s_.dot(ls_)) / (m + m_soft) : 0.0;
     if (mu0 < 0) mu0 = std::max(mu, 1e-300);
     const double rp_norm = m > 0 ? rp_.cwiseAbs().maxCoeff() : 0.0;
     if (it > 0 && mu <= opt.tol * mu0 && rp_norm <= opt.tol && res_scale <= opt.tol) {
@@ -369,23 +389,40 @@ bool RiccatiIpm::solve(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOpti
       sol.converged = true;
       break;
     }
-    for (int i = 0; i < m; ++i) sig_[i] = lam_[i] / t_[i];
+    // Hard rows: sigma = lam / t. Elastic rows (slack s, its multiplier ls = rho - lam kept
+    // exactly, so dls = -dlam): eliminating ds and dt gives sigma = 1 / (t / lam + s / ls).
+    for (int i = 0; i < m; ++i)
+      sig_[i] = soft(i) ? 1.0 / (t_[i] / lam_[i] + s_[i] / ls_[i]) : lam_[i] / t_[i];
     if (!factorize(qp, opt.regularization)) return false;
-    // v = lam - (rc + lam rp) / t + sigma a0, with rc = lam t - target (see the design note).
-    auto step = [&](const Eigen::VectorXd& rc) {
-      for (int i = 0; i < m; ++i) v_[i] = lam_[i] - (rc[i] + lam_[i] * rp_[i]) / t_[i] + sig_[i] * a0_[i];
+    // v = lam - (rc + lam rp) / t + sigma a0, with rc = lam t - target (see the design note);
+    // elastic rows: v = lam + sigma (rcs / ls - rc / lam - rp) + sigma a0, rcs = s ls - target.
+    auto step = [&](const Eigen::VectorXd& rc, const Eigen::VectorXd& rcs) {
+      for (int i = 0; i < m; ++i)
+        v_[i] = soft(i) ? lam_[i] + sig_[i] * (rcs[i] / ls_[i] - rc[i] / lam_[i] - rp_[i]) + sig_[i] * a0_[i]
+                        : lam_[i] - (rc[i] + lam_[i] * rp_[i]) / t_[i] + sig_[i] * a0_[i];
       set_gradients(v_);
       solve_kkt(qp);
       for (int i = 0; i < m; ++i) {
-        dt_[i] = row_value(qp, rows_[i], xs_, us_) - a0_[i] + rp_[i];
-        dlam_[i] = -(rc[i] + lam_[i] * dt_[i]) / t_[i];
+        const double adz = row_value(qp, rows_[i], xs_, us_) - a0_[i];
+        if (soft(i)) {
+          dlam_[i] = sig_[i] * (rcs[i] / ls_[i] - rc[i] / lam_[i] - rp_[i] - adz);
+          dt_[i] = -(rc[i] + t_[i] * dlam_[i]) / lam_[i];
+          ds_[i] = (-rcs[i] + s_[i] * dlam_[i]) / ls_[i];
+        } else {
+          dt_[i] = adz + rp_[i];
+          dlam_[i] = -(rc[i] + lam_[i] * dt_[i]) / t_[i];
+        }
       }
     };
-    auto max_step = [&](const Eigen::VectorXd& dt, const Eigen::VectorXd& dl) {
+    auto max_step = [&](const Eigen::VectorXd& dt, const Eigen::VectorXd& dl, const Eigen::VectorXd& ds) {
       double a = 1.0;
       for (int i = 0; i < m; ++i) {
         if (dt[i] < 0) a = std::min(a, -t_[i] / dt[i]);
         if (dl[i] < 0) a = std::min(a, -lam_[i] / dl[i]);
+        if (soft(i)) {
+          if (ds[i] < 0) a = std::min(a, -s_[i] / ds[i]);
+          if (dl[i] > 0) a = std::min(a, ls_[i] / dl[i]);  // dls = -dlam
+        }
       }
       return a;
     };
@@ -400,24 +437,40 @@ bool RiccatiIpm::solve(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOpti
       continue;
     }
     // Predictor (affine scaling).
-    for (int i = 0; i < m; ++i) rc_[i] = lam_[i] * t_[i];
-    step(rc_);
+    for (int i = 0; i < m; ++i) {
+      rc_[i] = lam_[i] * t_[i];
+      rcs_[i] = s_[i] * ls_[i];
+    }
+    step(rc_, rcs_);
     dt_aff = dt_;
     dlam_aff = dlam_;
-    const double a_aff = max_step(dt_aff, dlam_aff);
-    const double mu_aff = (t_ + a_aff * dt_aff).dot(lam_ + a_aff * dlam_aff) / m;
+    ds_aff = ds_;
+    dls_aff = -dlam_;
+    for (int i = 0; i < m; ++i)
+      if (!soft(i)) dls_aff[i] = 0.0;
+    const double a_aff = max_step(dt_aff, dlam_aff, ds_aff);
+    const double mu_aff = ((t_ + a_aff * dt_aff).dot(lam_ + a_aff * dlam_aff) +
+                           (s_ + a_aff * ds_aff).dot(ls_ + a_aff * dls_aff)) / (m + m_soft);
     // Mehrotra's centring, but never aiming below a tenth of the target complementarity: large
     // barrier weights lambda / t past that only cost accuracy in the multipliers.
     const double sigma = std::max(std::pow(std::max(0.0, mu_aff / std::max(mu, 1e-300)), 3),
                                   std::min(1.0, 0.1 * opt.tol * mu0 / std::max(mu, 1e-300)));
     // Corrector.
-    for (int i = 0; i < m; ++i) rc_[i] = lam_[i] * t_[i] + dt_aff[i] * dlam_aff[i] - sigma * mu;
-    step(rc_);
-    const double alpha = std::min(1.0, 0.995 * max_step(dt_, dlam_));
+    for (int i = 0; i < m; ++i) {
+      rc_[i] = lam_[i] * t_[i] + dt_aff[i] * dlam_aff[i] - sigma * mu;
+      rcs_[i] = soft(i) ? s_[i] * ls_[i] + ds_aff[i] * dls_aff[i] - sigma * mu : 0.0;
+    }
+    step(rc_, rcs_);
+    const double alpha = std::min(1.0, 0.995 * max_step(dt_, dlam_, ds_));
     for (int j = 0; j <= N_; ++j) x_[j] += alpha * (xs_[j] - x_[j]);
     for (int j = 0; j < N_; ++j) u_[j] += alpha * (us_[j] - u_[j]);
     t_ += alpha * dt_;
     lam_ += alpha * dlam_;
+    for (int i = 0; i < m; ++i)
+      if (soft(i)) {
+        s_[i] += alpha * ds_[i];
+        ls_[i] = rows_[i].rho - lam_[i];
+      }
     nu_iter_ += alpha * (nuE_ - nu_iter_);
     for (int j = 0; j < N_; ++j) pi_[j] += alpha * (pis_[j] - pi_[j]);
     res_scale *= (1.0 - alpha);
@@ -431,12 +484,19 @@ bool RiccatiIpm::solve(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOpti
   sol.lam_ul.assign(N_, Eigen::VectorXd::Zero(nu_));
   sol.lam_uu = sol.lam_ul;
   sol.lam_g.resize(N_ + 1);
-  for (int j = 0; j <= N_; ++j) sol.lam_g[j] = Eigen::VectorXd::Zero(qp.G[j].rows());
+  sol.g_slack.resize(N_ + 1);
+  for (int j = 0; j <= N_; ++j) {
+    sol.lam_g[j] = Eigen::VectorXd::Zero(qp.G[j].rows());
+    sol.g_slack[j] = Eigen::VectorXd::Zero(qp.G[j].rows());
+  }
   for (int i = 0; i < m; ++i) {
     const Row& w = rows_[i];
     if (w.kind == 0) (w.sign > 0 ? sol.lam_xl : sol.lam_xu)[w.stage][w.index] = lam_[i];
     else if (w.kind == 1) (w.sign > 0 ? sol.lam_ul : sol.lam_uu)[w.stage][w.index] = lam_[i];
-    else sol.lam_g[w.stage][w.index] = lam_[i];
+    else {
+      sol.lam_g[w.stage][w.index] = lam_[i];
+      sol.g_slack[w.stage][w.index] = s_[i];
+    }
   }
   sol.pi = pi_;
   sol.nu_cn = nu_iter_.tail(ncn);

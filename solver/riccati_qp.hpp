@@ -7,6 +7,9 @@
 //   s.t. x_{j+1} = A_j x_j + B_j u_j + b_j                      j = 0..N-1
 //        xl_j <= x_j <= xu_j,  ul_j <= u_j <= uu_j             (+-inf: no bound)
 //        G_j x_j >= gl_j                                       general rows on the state
+//          (elastic rows, gpen_j > 0: G_j x_j + s_j >= gl_j, s_j >= 0, + gpen_j^T s_j in the cost:
+//          the l1 relaxation of an inconsistent linearisation, solved inside the same IPM with the
+//          slack eliminated row by row)
 //        CN x_N = dN                                           general terminal equalities
 // Components with xl == xu are equalities: eliminated at stage 0, enforced at stage N through
 // multipliers (a Schur complement over Riccati solutions, together with the rows of CN);
@@ -24,6 +27,7 @@ struct OcpQp {
   std::vector<Eigen::MatrixXd> Q, G;        // N + 1
   std::vector<Eigen::VectorXd> b, r, ul, uu;  // N
   std::vector<Eigen::VectorXd> q, xl, xu, gl; // N + 1
+  std::vector<Eigen::VectorXd> gpen;          // N + 1: l1 penalty per general row, 0: hard row
   Eigen::MatrixXd CN;                        // ne x nx (ne = 0: none); rows independent of the
   Eigen::VectorXd dN;                        // fixed components of x_N
   void resize(int N, int nx, int nu, const std::vector<int>& ng);  // ng: rows of G per stage
@@ -34,6 +38,8 @@ struct OcpQpSolution {
   std::vector<Eigen::VectorXd> pi;    // N: multipliers of x_{j+1} = A x_j + B u_j + b_j
   // Multipliers (>= 0) of lower/upper bounds and general rows, per stage.
   std::vector<Eigen::VectorXd> lam_xl, lam_xu, lam_ul, lam_uu, lam_g;
+  // Slacks of the general rows (0 for hard rows), per stage.
+  std::vector<Eigen::VectorXd> g_slack;
   // Multipliers of CN x_N = dN (the Lagrangian has + nu_cn^T (CN x_N - dN)).
   Eigen::VectorXd nu_cn;
   int iterations = 0;
@@ -56,6 +62,7 @@ class RiccatiIpm {
   struct Row {   // a^T [x_j; u_j] >= d
     int stage, kind, index;  // kind 0: state box, 1: control box, 2: general row
     double sign;             // +1 lower bound, -1 upper bound (boxes)
+    double rho = 0.0;        // > 0: elastic row with this l1 penalty
   };
   double row_value(const OcpQp& qp, const Row& w, const std::vector<Eigen::VectorXd>& x,
                    const std::vector<Eigen::VectorXd>& u) const;
@@ -79,6 +86,8 @@ class RiccatiIpm {
   Eigen::MatrixXd E_;    // terminal equality rows: unit rows of fixedN_, then CN
   Eigen::VectorXd eN_;   // their right-hand sides
   Eigen::VectorXd t_, lam_, sig_, dt_, dlam_, tz_, rp_, rc_, v_, a0_;
+  // Elastic rows: slack s >= 0 and its multiplier ls = rho - lam >= 0 (zero on hard rows).
+  Eigen::VectorXd s_, ls_, ds_, rcs_;
   std::vector<Eigen::VectorXd> x_, u_, xs_, us_, qt_, rt_, p_, k_, pi_, pis_;
   std::vector<Eigen::VectorXd> cq_, cr_, dx_, du_, dpi_;  // refinement
   Eigen::VectorXd w_, re_, dnu_;

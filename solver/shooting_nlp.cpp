@@ -68,7 +68,7 @@ Eigen::VectorXd ShootingNlp::guess_vector() const {
   // Slacks start where the guess violates the obstacle constraints (the paper's relaxation).
   Eigen::VectorXd h(nobs_);
   for (int j = 0; j <= J_ && nobs_ > 0; ++j) {
-    obstacles_.evaluate(w.data() + x_index(j), h.data());
+    obstacles_.evaluate(j, w.data() + x_index(j), h.data());
     for (int k = 0; k < nobs_; ++k) w[s_index(j, k)] = relax_ ? std::max(0.0, -h[k]) + 1e-3 : 0.0;
   }
   return w;
@@ -220,7 +220,7 @@ bool ShootingNlp::eval_g(Index, const Number* w, bool, Index, Number* g) {
     for (int i = 0; i < nx_; ++i) g[j * nx_ + i] = f_next_(i, j) - w[x_index(j + 1) + i];
   int r = J_ * nx_;
   for (int j = 0; j <= J_ && nobs_ > 0; ++j, r += nobs_) {
-    obstacles_.evaluate(w + x_index(j), g + r);
+    obstacles_.evaluate(j, w + x_index(j), g + r);
     for (int k = 0; k < nobs_; ++k) g[r + k] += w[s_index(j, k)];
   }
   if (ntp_ > 0) terminal_.evaluate(w + x_index(J_), g + tp_row());
@@ -287,7 +287,7 @@ bool ShootingNlp::eval_jac_g(Index, const Number* w, bool, Index, Index nele, In
     Eigen::VectorXd h(nobs_);
     Eigen::MatrixXd G(nobs_, nx_);
     for (int j = 0; j <= J_; ++j) {
-      obstacles_.evaluate(w + x_index(j), h.data(), &G);
+      obstacles_.evaluate(j, w + x_index(j), h.data(), &G);
       for (int k = 0; k < nobs_; ++k) {
         for (int a = 0; a < obs_cols_; ++a) values[e++] = G(k, a);
         values[e++] = 1.0;
@@ -350,7 +350,7 @@ bool ShootingNlp::eval_h(Index, const Number* w, bool, Number obj_factor, Index,
       eval_failed_ = true;
       return false;
     }
-    if (nobs_ > 0) obstacles_.add_hessian(w + x_index(j), lambda + J_ * nx_ + j * nobs_, 1.0, hess_);
+    if (nobs_ > 0) obstacles_.add_hessian(j, w + x_index(j), lambda + J_ * nx_ + j * nobs_, 1.0, hess_);
     if (cost.control_sum_weights.size() == nu_)
       for (int i = 0; i < nu_; ++i) hess_(nx_ + i, nx_ + i) += 2.0 * obj_factor * cost.control_sum_weights[i];
     for (int r = 0; r < nxu; ++r)
@@ -362,7 +362,7 @@ bool ShootingNlp::eval_h(Index, const Number* w, bool, Number obj_factor, Index,
   for (int a = 0; a < np_; ++a)
     for (int c = 0; c <= a; ++c) values[e++] = pp(a, c);
   Eigen::MatrixXd HJ = Eigen::MatrixXd::Zero(nx_, nx_);
-  if (nobs_ > 0) obstacles_.add_hessian(w + x_index(J_), lambda + J_ * nx_ + J_ * nobs_, 1.0, HJ);
+  if (nobs_ > 0) obstacles_.add_hessian(J_, w + x_index(J_), lambda + J_ * nx_ + J_ * nobs_, 1.0, HJ);
   if (cost.terminal_weights.size() == nx_) HJ.diagonal() += 2.0 * obj_factor * cost.terminal_weights;
   if (ntp_ > 0) terminal_.add_hessian(w + x_index(J_), lambda + tp_row(), 1.0, HJ);
   const int full = ntp_ > 0 || obstacles_.on_points() ? nx_ : 3;

@@ -10,6 +10,7 @@
 #include "solver/node_constraints.hpp"
 #include "solver/shooting_nlp.hpp"
 #include "solver/sqp_solver.hpp"
+#include "solver/trajectory_check.hpp"
 
 namespace qtraj {
 namespace {
@@ -83,6 +84,31 @@ std::string check_problem(const OcpProblem& ocp, const ModelInfo& model) {
         err << "obstacles on model points take no free model parameter (only T and cost parameters); ";
         break;
       }
+  for (size_t k = 0; k < ocp.obstacles.size(); ++k) {
+    const auto& o = ocp.obstacles[k];
+    if (o.moving() && ocp.free_horizon_index() >= 0)
+      err << "obstacle " << k << " moves: moving obstacles need a fixed horizon (T not free); ";
+    if (o.path_times.size() != o.path_centers.size())
+      err << "obstacle " << k << ": one path centre per path time; ";
+    for (size_t i = 1; i < o.path_times.size(); ++i)
+      if (!(o.path_times[i] > o.path_times[i - 1])) {
+        err << "obstacle " << k << ": path times must increase; ";
+        break;
+      }
+    if (!o.center.allFinite() || !o.A.allFinite() || !o.velocity.allFinite() || !(o.min_semi_axis() > 0.0))
+      err << "obstacle " << k << ": centre, velocity and a positive definite A must be finite; ";
+  }
+  if (ocp.obstacle_margins.size() != 0 &&
+      (ocp.obstacle_margins.rows() != J + 1 || ocp.obstacle_margins.cols() != static_cast<int>(ocp.obstacles.size()) ||
+       !ocp.obstacle_margins.allFinite()))
+    err << "obstacle_margins must be (J+1) x obstacles and finite; ";
+  const auto& ps = ocp.path_safety;
+  if (!(ps.rate > 0.0 && ps.rate <= 1e5) || !(ps.accuracy > 0.0) || !(ps.tolerance >= 0.0) ||
+      !(ps.clearance >= 0.0) || ps.max_rounds < 0 || ps.max_substeps < 1)
+    err << "path_safety: rate in (0, 1e5] Hz, accuracy > 0, tolerance and clearance >= 0, rounds >= 0; ";
+  if (static_cast<int>(ocp.integrator.interval_substeps.size()) != 0 &&
+      static_cast<int>(ocp.integrator.interval_substeps.size()) != J)
+    err << "integrator.interval_substeps must have J entries; ";
   for (const auto& t : ocp.terminal_points) {
     if (t.point < 0 || t.point >= npoints) err << "terminal point index " << t.point << " is not a point of the model; ";
     if (!t.target.allFinite()) err << "a terminal point target must be finite; ";
@@ -177,7 +203,7 @@ double violation(const OcpProblem& ocp, ShootingIntegrator& integ, const Shootin
   const Obstacles obstacles(ocp);
   Eigen::VectorXd h(obstacles.size());
   for (int j = 0; j <= J; ++j) {
-    if (obstacles.size() > 0) obstacles.evaluate(w.data() + nlp.x_index(j), h.data());
+    if (obstacles.size() > 0) obstacles.evaluate(j, w.data() + nlp.x_index(j), h.data());
     for (int k = 0; k < obstacles.size(); ++k) {
       v = std::max(v, -h[k]);
       *max_slack = std::max(*max_slack, w[nlp.s_index(j, k)]);
@@ -208,8 +234,7 @@ double violation(const OcpProblem& ocp, ShootingIntegrator& integ, const Shootin
 
 }  // namespace
 
-Solution solve(const OcpProblem& problem, const SolveCallbacks& callbacks) {
-  const auto start = Clock::now();
+static Solution solve_nlp(const OcpProblem& problem, const SolveCallbacks& callbacks, Clock::time_point start) {
   Solution sol;
   const ModelInfo* model = find_model(problem.model);
   if (model == nullptr) {
@@ -321,6 +346,123 @@ Solution solve(const OcpProblem& problem, const SolveCallbacks& callbacks) {
     sol.status = SolveStatus::kInternalError;
     sol.message = e.what();
   }
+  sol.solve_time_s = std::chrono::duration<double>(Clock::now() - start).count();
+  return sol;
+}
+
+// The path-safety refinement (PathSafetyOptions): raise the node margins of the obstacles whose
+// dense margin on an interval falls short of the clearance, refine the integration of the
+// intervals whose re-integration defect exceeds the accuracy. Returns whether anything changed.
+static bool refine(OcpProblem& work, const PathReport& rep) {
+  const PathSafetyOptions& ps = work.path_safety;
+  const int J = work.intervals, K = static_cast<int>(work.obstacles.size());
+  bool changed = false;
+  if (K > 0 && rep.interval_min_h.rows() == J && rep.node_h.rows() == J + 1) {
+    if (work.obstacle_margins.rows() != J + 1 || work.obstacle_margins.cols() != K)
+      work.obstacle_margins = Eigen::MatrixXd::Zero(J + 1, K);
+    for (int k = 0; k < K; ++k) {
+      const double r_min = work.obstacles[k].min_semi_axis();
+      if (!(r_min > 0.0)) continue;
+      // q - 1 at the clearance and at the tolerance: q = (1 + margin / r_min)^2.
+      const double target = std::pow(1.0 + ps.clearance / r_min, 2) - 1.0;
+      const double unsafe = std::pow(std::max(0.0, 1.0 - ps.tolerance / r_min), 2) - 1.0;
+      for (int j = 0; j < J; ++j) {
+        if (!(rep.interval_min_h(j, k) < unsafe)) continue;
+        const double deficit = target - rep.interval_min_h(j, k);
+        // Lift both nodes of the interval beyond where they are now by a little more than the
+        // depth found; the bound never rises by more than 5 depths in one round.
+        for (int n : {j, j + 1}) {
+          double& m = work.obstacle_margins(n, k);
+          const double here = std::min(rep.node_h(n, k), m + 4.0 * deficit);
+          m = std::max(m, here) + 1.25 * deficit;
+        }
+        changed = true;
+      }
+    }
+  }
+  if (static_cast<int>(rep.interval_defect.size()) == J) {
+    auto& integ = work.integrator;
+    if (integ.type == IntegratorType::kRk4) {
+      if (static_cast<int>(integ.interval_substeps.size()) != J) integ.interval_substeps.assign(J, integ.substeps);
+      for (int j = 0; j < J; ++j)
+        if (rep.interval_defect[j] > ps.accuracy && integ.interval_substeps[j] < ps.max_substeps) {
+          integ.interval_substeps[j] = std::min(ps.max_substeps, 2 * integ.interval_substeps[j]);
+          changed = true;
+        }
+    } else if (rep.max_continuity_defect > ps.accuracy && integ.rtol > 1e-13) {
+      integ.rtol /= 10.0;
+      integ.atol /= 10.0;
+      changed = true;
+    }
+  }
+  return changed;
+}
+
+static std::string describe_unsafe(const OcpProblem& p, const PathReport& rep) {
+  std::ostringstream m;
+  m.precision(3);
+  if (!rep.ok) return "the independent check failed: " + rep.message;
+  const char* sep = "";
+  for (size_t k = 0; k < rep.obstacles.size(); ++k)
+    if (rep.obstacles[k].min_margin_dense_m < -p.path_safety.tolerance) {
+      m << sep << "obstacle " << k << (p.obstacles[k].label.empty() ? "" : " (" + p.obstacles[k].label + ")")
+        << " entered by " << -rep.obstacles[k].min_margin_dense_m << " m at t = "
+        << rep.obstacles[k].worst_time_s << " s";
+      sep = "; ";
+    }
+  if (rep.max_continuity_defect > p.path_safety.accuracy)
+    m << sep << "re-integration defect " << rep.max_continuity_defect << " above the accuracy "
+      << p.path_safety.accuracy;
+  return m.str();
+}
+
+Solution solve(const OcpProblem& problem, const SolveCallbacks& callbacks) {
+  const auto start = Clock::now();
+  Solution sol = solve_nlp(problem, callbacks, start);
+  const PathSafetyOptions& ps = problem.path_safety;
+  if (!ps.enabled || !is_success(sol.status)) return sol;
+  OcpProblem work = problem;
+  int iterations = sol.iterations;
+  PathReport rep = scan_path(work, sol, ps.rate);
+  int round = 0;
+  std::string note;
+  while (rep.ok && !rep.safe && round < ps.max_rounds) {
+    if (!refine(work, rep)) break;
+    // Warm start from the current solution; the relaxation rounds are not needed any more.
+    work.guess.x = sol.x;
+    work.guess.u = sol.u;
+    work.guess.free_parameters = sol.free_parameters;
+    work.guess.lambda = sol.lambda;
+    work.guess.z_lower = sol.z_lower;
+    work.guess.z_upper = sol.z_upper;
+    work.solver.warm_start = sol.lambda.size() > 0;
+    work.relaxation.enabled = false;
+    Solution next = solve_nlp(work, callbacks, start);
+    iterations += next.iterations;
+    ++round;
+    if (!is_success(next.status)) {
+      // Keep the last converged iterate; its check decides below, unless the user stopped.
+      note = std::string("refinement round ") + std::to_string(round) + " stopped: " +
+             to_string(next.status) + " (" + next.message + ")";
+      if (next.status == SolveStatus::kCanceled || next.status == SolveStatus::kTimeLimit) sol.status = next.status;
+      break;
+    }
+    sol = std::move(next);
+    rep = scan_path(work, sol, ps.rate);
+  }
+  sol.iterations = iterations;
+  rep.refinement_rounds = round;
+  if (round > 0) {
+    sol.interval_substeps = work.integrator.interval_substeps;
+    sol.obstacle_margins = work.obstacle_margins;
+    sol.message += "; path safety: " + std::to_string(round) + " refinement round(s)";
+  }
+  if (!note.empty()) sol.message += "; " + note;
+  if (is_success(sol.status) && !(rep.ok && rep.safe)) {
+    sol.status = SolveStatus::kUnsafePath;
+    sol.message = describe_unsafe(work, rep) + "; " + sol.message;
+  }
+  sol.path = std::move(rep);
   sol.solve_time_s = std::chrono::duration<double>(Clock::now() - start).count();
   return sol;
 }

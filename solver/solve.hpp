@@ -1,5 +1,10 @@
 #pragma once
-// solve(): OcpProblem -> Solution, through the multiple-shooting NLP and Ipopt.
+// solve(): OcpProblem -> Solution, through the multiple-shooting NLP (Ipopt or the SQP), then the
+// path-safety refinement (PathSafetyOptions): the result is re-integrated by the reference
+// integrator, obstacle margins at the nodes are raised where the path dips between them and the
+// RK4 steps refined where the re-integration defect exceeds the task's accuracy, and the NLP is
+// solved again warm-started, until the independent check passes. A converged solution that still
+// fails it is returned as UNSAFE_PATH.
 #include <atomic>
 #include <functional>
 #include <string>
@@ -7,6 +12,7 @@
 #include <Eigen/Core>
 
 #include "solver/ocp_problem.hpp"
+#include "solver/path_report.hpp"
 #include "solver/status.hpp"
 
 namespace qtraj {
@@ -42,6 +48,13 @@ struct Solution {
   double horizon = 0.0;               // T
   // Multipliers of the last NLP solve (for warm starts).
   Eigen::VectorXd lambda, z_lower, z_upper;
+  // The independent check of the path between the nodes (dense margins, continuity defect),
+  // made by solve() when path safety is enabled and the NLP converged; path.ok false otherwise.
+  PathReport path;
+  // The RK4 substeps per interval and the node margins the refinement ended with (empty when
+  // it changed nothing).
+  std::vector<int> interval_substeps;
+  Eigen::MatrixXd obstacle_margins;
 };
 
 Solution solve(const OcpProblem& problem, const SolveCallbacks& callbacks = {});

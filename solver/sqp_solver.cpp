@@ -111,7 +111,7 @@ bool SqpSolver::evaluate(const Eigen::VectorXd& w, bool derivatives, double* f, 
   }
   obs_l1_ = 0.0;
   for (int j = 0; j <= J_ && nobs_ > 0; ++j) {
-    obstacles_.evaluate(w.data() + x_index(j), obs_h_.data() + j * nobs_, derivatives ? &obs_G_[j] : nullptr);
+    obstacles_.evaluate(j, w.data() + x_index(j), obs_h_.data() + j * nobs_, derivatives ? &obs_G_[j] : nullptr);
     for (int k = 0; k < nobs_; ++k) {
       const double h = obs_h_[j * nobs_ + k];
       obs_l1_ += std::max(0.0, -h);
@@ -259,7 +259,7 @@ void SqpSolver::build_qp(const Eigen::VectorXd& w, HessianApproximation mode) {
         Hb.block(nx_, nxt_, np_, nu_) = hess_.block(nxu, nx_, np_, nu_);
       }
       Hb = Hb.selfadjointView<Eigen::Upper>();
-      if (nobs_ > 0) obstacles_.add_hessian(w.data() + x_index(j), lam_obs_.data() + j * nobs_, -1.0, Hb);
+      if (nobs_ > 0) obstacles_.add_hessian(j, w.data() + x_index(j), lam_obs_.data() + j * nobs_, -1.0, Hb);
       if (c.control_sum_weights.size() == nu_)
         Hb.block(nxt_, nxt_, nu_, nu_).diagonal() += 2.0 * c.control_sum_weights;
       make_positive_definite(Hb, 1e-8 * std::max(1e-6, Hb.diagonal().cwiseAbs().maxCoeff()));
@@ -268,7 +268,7 @@ void SqpSolver::build_qp(const Eigen::VectorXd& w, HessianApproximation mode) {
       qp_.R[j] = Hb.block(nxt_, nxt_, nu_, nu_);
     }
     Eigen::MatrixXd HN = Eigen::MatrixXd::Zero(nx_, nx_);
-    if (nobs_ > 0) obstacles_.add_hessian(w.data() + x_index(J_), lam_obs_.data() + J_ * nobs_, -1.0, HN);
+    if (nobs_ > 0) obstacles_.add_hessian(J_, w.data() + x_index(J_), lam_obs_.data() + J_ * nobs_, -1.0, HN);
     if (c.terminal_weights.size() == nx_) HN.diagonal() += 2.0 * c.terminal_weights;
     if (ntp_ > 0) terminal_.add_hessian(w.data() + x_index(J_), nu_tp_.data(), 1.0, HN);
     if (nobs_ > 0 || ntp_ > 0) make_positive_definite(HN, 0.0);
@@ -367,7 +367,23 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
     // A hard failure (factorisation) leaves the solution untouched: clear it first, so that a
     // previous iteration's step is never taken again. (Not converged but finite: still used.)
     qps_.x.clear();
-    if (!ipm_->solve(qp_, qps_, qp_opt) && qps_.x.empty()) {
+    bool qp_converged = ipm_->solve(qp_, qps_, qp_opt);
+    if (!qp_converged && nobs_ > 0) {
+      // Elastic mode: the linearised obstacle rows cannot all be met (a guess through an
+      // obstacle, a node deep inside one): relax them with l1 slacks inside the QP, penalised
+      // well above the merit function's weight, so the step reduces their violation as far as
+      // the linearisation allows instead of stopping.
+      const double rho = 10.0 * mu + 1e3 * std::max(1.0, std::abs(f));
+      for (int j = 0; j <= J_; ++j) qp_.gpen[j].head(nobs_).setConstant(rho);
+      OcpQpSolution elastic;
+      if (ipm_->solve(qp_, elastic, qp_opt)) {
+        qps_ = std::move(elastic);
+        qp_converged = true;
+        ++elastic_qps_;
+      }
+      for (int j = 0; j <= J_; ++j) qp_.gpen[j].setZero();
+    }
+    if (!qp_converged && qps_.x.empty()) {
       stop = SolveStatus::kSolverFailure;
       note = "the QP solver failed";
       if (obs_l1_ > 0.0)  // a node inside an obstacle, e.g. at its centre where h has no gradient
@@ -516,7 +532,8 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
   for (int j = 0; j < J_; ++j) sol.lambda.segment(j * nx_, nx_) = pi_[j];
   sol.message = std::string("SQP (") +
                 (exact ? "exact Hessian" : mode == HessianApproximation::kBfgs ? "block BFGS" : "Gauss-Newton") +
-                ", Riccati interior-point QP)" + (note.empty() ? "" : ": " + note);
+                ", Riccati interior-point QP)" + (note.empty() ? "" : ": " + note) +
+                (elastic_qps_ > 0 ? "; elastic mode in " + std::to_string(elastic_qps_) + " QP(s)" : "");
   return sol;
 }
 

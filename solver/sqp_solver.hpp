@@ -62,6 +62,7 @@ class SqpSolver {
   std::vector<Eigen::MatrixXd> jac_;      // J x (nx + 1, nz)
   Eigen::VectorXd grad_;                  // n (objective gradient)
   Eigen::VectorXd obs_h_;                 // (J + 1) * nobs
+  int elastic_qps_ = 0;                   // QPs solved in elastic mode (obstacle rows relaxed)
   std::vector<Eigen::MatrixXd> obs_G_;    // J + 1: obstacle gradients dh/dx (nobs x nx)
   Eigen::VectorXd tp_c_;                  // terminal point residuals
   Eigen::MatrixXd tp_C_;                  // and their Jacobian in x_J

@@ -15,6 +15,10 @@ enum class SolveStatus : int {
   kBusy = 7,             // the server's queue is full (service only)
   kSolverFailure = 8,    // the NLP solver stopped for another numerical reason
   kInternalError = 9,    // a bug or an unexpected exception
+  // The NLP converged, but the independent check finds the path inside an obstacle between the
+  // nodes, or off the dynamics beyond the task's accuracy (path_safety): the trajectory is
+  // returned for inspection and must not be flown.
+  kUnsafePath = 10,
 };
 
 inline const char* to_string(SolveStatus s) {
@@ -29,8 +33,15 @@ inline const char* to_string(SolveStatus s) {
     case SolveStatus::kBusy: return "BUSY";
     case SolveStatus::kSolverFailure: return "SOLVER_FAILURE";
     case SolveStatus::kInternalError: return "INTERNAL_ERROR";
+    case SolveStatus::kUnsafePath: return "UNSAFE_PATH";
   }
   return "INTERNAL_ERROR";
+}
+
+// The status of an integer (worker protocol, DDS reply); out of range: INTERNAL_ERROR.
+inline SolveStatus status_from_int(int s) {
+  return s >= 0 && s <= static_cast<int>(SolveStatus::kUnsafePath) ? static_cast<SolveStatus>(s)
+                                                                   : SolveStatus::kInternalError;
 }
 
 inline bool is_success(SolveStatus s) { return s == SolveStatus::kOk || s == SolveStatus::kAcceptable; }

@@ -1,12 +1,113 @@
 #include "solver/trajectory_check.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <vector>
 
 #include "solver/model_registry.hpp"
 #include "solver/reference_integrator.hpp"
 
 namespace qtraj {
+
+PathReport scan_path(const OcpProblem& ocp, const Solution& s, double rate) {
+  PathReport r;
+  r.rate = rate;
+  r.accuracy = ocp.path_safety.accuracy;
+  std::shared_ptr<const ModelInfo> model;
+  try {
+    model = model_for(ocp);
+  } catch (const std::exception& e) {
+    r.message = e.what();
+    return r;
+  }
+  if (model == nullptr) {
+    r.message = "unknown model " + ocp.model;
+    return r;
+  }
+  const int J = ocp.intervals, nx = model->nx, nu = model->nu;
+  const int K = static_cast<int>(ocp.obstacles.size());
+  if (s.x.rows() != J + 1 || s.x.cols() != nx || s.u.rows() != J || s.u.cols() != nu ||
+      s.model_parameters.size() != static_cast<int>(model->parameters.size()) || !(s.horizon > 0.0) ||
+      !(rate > 0.0)) {
+    r.message = "the solution has the wrong dimensions";
+    return r;
+  }
+  const int npts = static_cast<int>(model->point_names.size());
+  for (const auto& o : ocp.obstacles)
+    if (o.point >= npts) {
+      r.message = "an obstacle acts on a point the model does not have";
+      return r;
+    }
+  r.obstacles.assign(K, ObstaclePathFigures{});
+  r.interval_defect.assign(J, 0.0);
+  r.interval_min_h = Eigen::MatrixXd::Constant(J, K, kInf);
+  r.node_h = Eigen::MatrixXd::Zero(J + 1, K);
+  std::vector<double> r_min(K);
+  for (int k = 0; k < K; ++k) r_min[k] = ocp.obstacles[k].min_semi_axis();
+  std::vector<double> pts(3 * npts);
+  // q - 1 and the metric margin of obstacle k for state x at time t.
+  auto margins = [&](const Eigen::VectorXd& x, double t, int k, double* h) {
+    const auto& o = ocp.obstacles[k];
+    Eigen::Vector3d pos = x.head<3>();
+    if (o.point >= 0) pos = Eigen::Vector3d(pts[3 * o.point], pts[3 * o.point + 1], pts[3 * o.point + 2]);
+    const Eigen::Vector3d d = pos - o.center_at(t);
+    const double q = d.dot(o.A * d);
+    *h = q - 1.0;
+    return (std::sqrt(std::max(0.0, q)) - 1.0) * r_min[k];
+  };
+  const double T = s.horizon;
+  for (int j = 0; j <= J && K > 0; ++j) {
+    const Eigen::VectorXd xj = s.x.row(j).transpose();
+    if (npts > 0) model->point_positions(xj.data(), s.model_parameters.data(), pts.data());
+    for (int k = 0; k < K; ++k) {
+      double h = 0.0;
+      const double m = margins(xj, T * j / J, k, &h);
+      r.node_h(j, k) = h;
+      r.obstacles[k].min_margin_nodes_m = std::min(r.obstacles[k].min_margin_nodes_m, m);
+    }
+  }
+  ReferenceSimulator sim(*model, s.model_parameters);
+  std::vector<double> times;
+  Eigen::MatrixXd xs;
+  Eigen::VectorXd x_end(nx);
+  for (int j = 0; j < J; ++j) {
+    const double t0 = T * j / J, t1 = T * (j + 1) / J;
+    times.clear();
+    if (K > 0) {
+      const int n = std::max(1, static_cast<int>(std::ceil((t1 - t0) * rate - 1e-9)));
+      for (int i = 0; i <= n; ++i) times.push_back(i == n ? t1 : t0 + (t1 - t0) * i / n);
+    }
+    if (!sim.simulate(s.x.row(j).transpose(), s.u.row(j).transpose(), t0, t1, times,
+                      K > 0 ? &xs : nullptr, &x_end)) {
+      r.message = "reference integration failed on interval " + std::to_string(j) + ": " + sim.message();
+      return r;
+    }
+    const Eigen::VectorXd next = s.x.row(j + 1).transpose();
+    const double e = (x_end - next).cwiseAbs().maxCoeff() / std::max(1.0, next.cwiseAbs().maxCoeff());
+    r.interval_defect[j] = e;
+    r.max_continuity_defect = std::max(r.max_continuity_defect, e);
+    for (int i = 0; i < static_cast<int>(times.size()); ++i) {
+      const Eigen::VectorXd xi = xs.row(i).transpose();
+      if (npts > 0) model->point_positions(xi.data(), s.model_parameters.data(), pts.data());
+      for (int k = 0; k < K; ++k) {
+        double h = 0.0;
+        const double m = margins(xi, times[i], k, &h);
+        r.interval_min_h(j, k) = std::min(r.interval_min_h(j, k), h);
+        if (m < r.obstacles[k].min_margin_dense_m) {
+          r.obstacles[k].min_margin_dense_m = m;
+          r.obstacles[k].worst_time_s = times[i];
+        }
+      }
+    }
+  }
+  for (const auto& o : r.obstacles) {
+    r.min_margin_nodes_m = std::min(r.min_margin_nodes_m, o.min_margin_nodes_m);
+    r.min_margin_dense_m = std::min(r.min_margin_dense_m, o.min_margin_dense_m);
+  }
+  r.ok = true;
+  r.safe = r.min_margin_dense_m >= -ocp.path_safety.tolerance && r.max_continuity_defect <= ocp.path_safety.accuracy;
+  return r;
+}
 
 CheckReport check_solution(const OcpProblem& ocp, const Solution& s, double rtol, double atol) {
   CheckReport r;
@@ -86,8 +187,8 @@ CheckReport check_solution(const OcpProblem& ocp, const Solution& s, double rtol
         }
         pos = Eigen::Vector3d(pts[3 * o.point], pts[3 * o.point + 1], pts[3 * o.point + 2]);
       }
-      r.min_obstacle_margin =
-          std::min(r.min_obstacle_margin, (pos - o.center).dot(o.A * (pos - o.center)) - 1.0);
+      const Eigen::Vector3d c = o.center_at(T * j / J);
+      r.min_obstacle_margin = std::min(r.min_obstacle_margin, (pos - c).dot(o.A * (pos - c)) - 1.0);
     }
   }
   for (int j = 0; j < J; ++j)

@@ -4,8 +4,12 @@
 // tolerance) and must land on the next node; bounds, obstacles and boundary conditions are
 // checked at the nodes; terminal points also at the end state of the re-integrated last interval.
 #include <string>
+#include <vector>
+
+#include <Eigen/Core>
 
 #include "solver/ocp_problem.hpp"
+#include "solver/path_report.hpp"
 #include "solver/solve.hpp"
 
 namespace qtraj {
@@ -25,6 +29,8 @@ struct CheckReport {
   double max_terminal_point_error = 0.0;
   double min_obstacle_margin = kInf;    // min over nodes and obstacles of (p-c)^T A (p-c) - 1
 };
+
+PathReport scan_path(const OcpProblem& problem, const Solution& solution, double rate = 1000.0);
 
 CheckReport check_solution(const OcpProblem& problem, const Solution& solution,
                            double rtol = 1e-11, double atol = 1e-11);

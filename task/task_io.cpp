@@ -175,7 +175,7 @@ class TaskParser {
     check_keys(j_, "", {"name", "description", "model", "model_options", "model_parameters", "horizon",
                         "free_parameters", "integrator", "initial_state", "terminal_state",
                         "bounds", "cost", "obstacles", "obstacle_relaxation", "initial_guess",
-                        "solver", "output", "mpc", "parameter_constraints"});
+                        "solver", "output", "mpc", "parameter_constraints", "path_safety"});
     task_.json = j_;
     parse_name();
     parse_model();
@@ -192,6 +192,7 @@ class TaskParser {
     check_cost_parameters();
     parse_obstacles();
     parse_relaxation();
+    parse_path_safety();
     parse_solver();
     parse_output();
     parse_initial_guess();
@@ -902,13 +903,37 @@ class TaskParser {
       const std::string f = item("obstacles", k);
       const json& e = (*v)[k];
       require_object(e, f);
-      check_keys(e, f, {"name", "center", "radius", "semi_axes", "A", "point"});
-      if (const json* n = find(e, "name")) string(*n, child(f, "name"));
+      check_keys(e, f, {"name", "center", "radius", "semi_axes", "A", "point", "velocity", "path"});
       Ellipsoid el;
+      if (const json* n = find(e, "name")) el.label = string(*n, child(f, "name"));
       if (e.contains("point")) el.point = point_index(e, f);
       const json* c = find(e, "center");
-      if (!c) fail(child(f, "center"), "missing");
-      el.center = vec3(*c, child(f, "center"));
+      const json* path = find(e, "path");
+      if (path && (c || e.contains("velocity")))
+        fail(f, "give either center (with an optional velocity) or path");
+      if (!c && !path) fail(child(f, "center"), "missing");
+      if (c) el.center = vec3(*c, child(f, "center"));
+      if (const json* vel = find(e, "velocity")) el.velocity = vec3(*vel, child(f, "velocity"));
+      if (path) {
+        const std::string fp = child(f, "path");
+        require_object(*path, fp);
+        check_keys(*path, fp, {"t", "center"});
+        const json* pt = find(*path, "t");
+        const json* pc = find(*path, "center");
+        if (!pt || !pt->is_array() || pt->empty() || pt->size() > 100000)
+          fail(child(fp, "t"), "expected an array of 1 to 100000 times, s");
+        if (!pc || !pc->is_array() || pc->size() != pt->size())
+          fail(child(fp, "center"), "expected one [x, y, z] per time");
+        for (size_t i = 0; i < pt->size(); ++i) {
+          el.path_times.push_back(number((*pt)[i], item(child(fp, "t"), i)));
+          if (i > 0 && !(el.path_times[i] > el.path_times[i - 1]))
+            fail(item(child(fp, "t"), i), "times must increase");
+          el.path_centers.push_back(vec3((*pc)[i], item(child(fp, "center"), i)));
+        }
+        el.center = el.path_centers.front();
+      }
+      if (el.moving() && ocp().free_horizon_index() >= 0)
+        fail(f, "a moving obstacle needs a fixed horizon (T is free)");
       const int shapes = e.contains("radius") + e.contains("semi_axes") + e.contains("A");
       if (shapes != 1) fail(f, "give exactly one of radius, semi_axes or A");
       if (const json* r = find(e, "radius")) {
@@ -937,6 +962,33 @@ class TaskParser {
       }
       ocp().obstacles.push_back(el);
     }
+  }
+
+  void parse_path_safety() {
+    const json* v = find(j_, "path_safety");
+    if (!v) return;
+    const std::string f = "path_safety";
+    require_object(*v, f);
+    check_keys(*v, f, {"enabled", "rate", "max_rounds", "accuracy", "clearance", "tolerance", "max_substeps"});
+    auto& ps = ocp().path_safety;
+    if (const json* e = find(*v, "enabled")) ps.enabled = boolean(*e, child(f, "enabled"));
+    if (const json* r = find(*v, "rate")) {
+      ps.rate = positive(*r, child(f, "rate"));
+      if (ps.rate > 1e5) fail(child(f, "rate"), "must be <= 100000 Hz");
+      if (t_max_ * ps.rate > kMaxSamples) fail(child(f, "rate"), "horizon x rate must be <= " + num(kMaxSamples));
+    }
+    if (const json* r = find(*v, "max_rounds")) ps.max_rounds = static_cast<int>(integer(*r, child(f, "max_rounds"), 0, 50));
+    if (const json* r = find(*v, "accuracy")) ps.accuracy = positive(*r, child(f, "accuracy"));
+    if (const json* r = find(*v, "clearance")) {
+      ps.clearance = number(*r, child(f, "clearance"));
+      if (!(ps.clearance >= 0.0 && ps.clearance <= 1.0)) fail(child(f, "clearance"), "must be in [0, 1] m");
+    }
+    if (const json* r = find(*v, "tolerance")) {
+      ps.tolerance = number(*r, child(f, "tolerance"));
+      if (!(ps.tolerance >= 0.0 && ps.tolerance <= 1.0)) fail(child(f, "tolerance"), "must be in [0, 1] m");
+    }
+    if (const json* r = find(*v, "max_substeps"))
+      ps.max_substeps = static_cast<int>(integer(*r, child(f, "max_substeps"), 1, 1024));
   }
 
   void parse_relaxation() {

@@ -8,6 +8,7 @@
 #include <system_error>
 
 #include "solver/reference_integrator.hpp"
+#include "solver/trajectory_check.hpp"
 #include "task/trajectory_io.hpp"
 
 namespace qtraj {
@@ -138,6 +139,8 @@ nlohmann::json trajectory_to_json(const Task& task, const Solution& s) {
   solver["constraint_violation"] = s.constraint_violation;
   solver["max_obstacle_slack"] = s.max_obstacle_slack;
   solver["integrator"] = p.integrator.type == IntegratorType::kCvodes ? "cvodes" : "rk4";
+  if (!s.interval_substeps.empty()) solver["interval_substeps"] = s.interval_substeps;
+  if (s.obstacle_margins.size() > 0) solver["obstacle_node_margins"] = rows(s.obstacle_margins);
   out["solver"] = solver;
 
 
@@ -209,23 +212,70 @@ nlohmann::json trajectory_to_json(const Task& task, const Solution& s) {
     e["A"] = rows(o.A);
     const bool on_point = o.point >= 0 && o.point < np;
     if (on_point) e["point"] = m.point_names[o.point];
-    auto min_margin = [&](const json& xs, const std::vector<json>& pts_of) {
+    if (!o.label.empty()) e["name"] = o.label;
+    if (!o.path_times.empty()) {
+      json pc = json::array();
+      for (const auto& c : o.path_centers) pc.push_back({c[0], c[1], c[2]});
+      e["path"] = {{"t", o.path_times}, {"center", pc}};
+    } else if (!o.velocity.isZero()) {
+      e["velocity"] = {o.velocity[0], o.velocity[1], o.velocity[2]};
+    }
+    auto min_margin = [&](const json& ts, const json& xs, const std::vector<json>& pts_of) {
       double worst = std::numeric_limits<double>::infinity();
-      for (size_t i = 0; i < xs.size(); ++i) {
+      for (size_t i = 0; i < xs.size() && i < ts.size(); ++i) {
         const json& q = on_point ? pts_of[o.point][i] : xs[i];
-        const Eigen::Vector3d d =
-            Eigen::Vector3d(q[0].get<double>(), q[1].get<double>(), q[2].get<double>()) - o.center;
+        const Eigen::Vector3d d = Eigen::Vector3d(q[0].get<double>(), q[1].get<double>(), q[2].get<double>()) -
+                                  o.center_at(ts[i].get<double>());
         worst = std::min(worst, d.dot(o.A * d) - 1.0);
       }
       return worst;
     };
     if (o.point < 0 || on_point) {
-      if (!nodes["x"].empty()) e["min_margin_nodes"] = min_margin(nodes["x"], point_nodes);
-      if (!samples["x"].empty()) e["min_margin_samples"] = min_margin(samples["x"], point_samples);
+      if (!nodes["x"].empty()) e["min_margin_nodes"] = min_margin(nodes["t"], nodes["x"], point_nodes);
+      if (!samples["x"].empty()) e["min_margin_samples"] = min_margin(samples["t"], samples["x"], point_samples);
     }
     obstacles.push_back(e);
   }
   out["obstacles"] = obstacles;
+  // The independent check of the path: continuity defect of the re-integration and each
+  // obstacle's smallest margin in metres at the nodes and on samples at >= 1 kHz (solve() made it;
+  // made here when the solution came from elsewhere).
+  if (usable) {
+    PathReport made;
+    const PathReport* rep = &s.path;
+    if (!s.path.ok) {
+      Solution copy;
+      copy.x = s.x;
+      copy.u = s.u;
+      copy.model_parameters = params;
+      copy.horizon = T;
+      made = scan_path(p, copy, p.path_safety.rate);
+      made.safe = made.ok && made.safe;
+      rep = &made;
+    }
+    json check;
+    check["rate_hz"] = rep->rate;
+    check["integrator"] = "ARKODE ERK Verner 8(5)6, rtol 1e-11";
+    if (rep->ok) {
+      check["max_continuity_defect"] = rep->max_continuity_defect;
+      check["accuracy"] = p.path_safety.accuracy;
+      if (!rep->obstacles.empty()) {
+        check["min_obstacle_margin_nodes_m"] = rep->min_margin_nodes_m;
+        check["min_obstacle_margin_dense_m"] = rep->min_margin_dense_m;
+      }
+      json per = json::array();
+      for (const auto& o : rep->obstacles)
+        per.push_back({{"min_margin_nodes_m", o.min_margin_nodes_m},
+                       {"min_margin_dense_m", o.min_margin_dense_m},
+                       {"worst_time_s", o.worst_time_s}});
+      check["obstacles"] = per;
+    } else {
+      check["error"] = rep->message;
+    }
+    check["safe"] = rep->ok && rep->safe;
+    check["refinement_rounds"] = rep->refinement_rounds;
+    out["check"] = check;
+  }
   // Terminal points with their distance to the target at the last node (the re-integrated
   // distance is the independent check's CheckReport::max_terminal_point_error).
   json terminal_points = json::array();

@@ -283,10 +283,10 @@ TEST(PointObstacle, DerivativesMatchFiniteDifferences) {
   for (int i = 0; i < nx; ++i) x[i] = U(rng);
   Eigen::Vector2d h;
   Eigen::MatrixXd G(2, nx);
-  obs.evaluate(x.data(), h.data(), &G);
+  obs.evaluate(3, x.data(), h.data(), &G);
   const Eigen::Vector2d mult(0.7, -1.3);
   Eigen::MatrixXd H = Eigen::MatrixXd::Zero(nx, nx);
-  obs.add_hessian(x.data(), mult.data(), 2.0, H);
+  obs.add_hessian(3, x.data(), mult.data(), 2.0, H);
   const double eps = 1e-6;
   for (int k = 0; k < nx; ++k) {
     Eigen::VectorXd xp = x, xm = x;
@@ -294,8 +294,8 @@ TEST(PointObstacle, DerivativesMatchFiniteDifferences) {
     xm[k] -= eps;
     Eigen::Vector2d hp, hm;
     Eigen::MatrixXd Gp(2, nx), Gm(2, nx);
-    obs.evaluate(xp.data(), hp.data(), &Gp);
-    obs.evaluate(xm.data(), hm.data(), &Gm);
+    obs.evaluate(3, xp.data(), hp.data(), &Gp);
+    obs.evaluate(3, xm.data(), hm.data(), &Gm);
     EXPECT_LT((G.col(k) - (hp - hm) / (2 * eps)).cwiseAbs().maxCoeff(), 1e-6) << "gradient, x_" << k;
     const Eigen::VectorXd col = 2.0 * (Gp - Gm).transpose() * mult / (2 * eps);
     EXPECT_LT((H.col(k) - col).cwiseAbs().maxCoeff(), 1e-5) << "Hessian column " << k;

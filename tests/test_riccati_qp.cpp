@@ -207,3 +207,58 @@ TEST(RiccatiIpm, GeneralTerminalEqualitiesMatchTheDenseKktSolution) {
   // H z + g + A^T y = 0: y of the CN rows is nu_cn (Lagrangian + nu^T (CN x_N - dN)).
   EXPECT_LT((s.nu_cn - sol.tail(2)).cwiseAbs().maxCoeff(), 1e-6 * (1.0 + sol.tail(2).cwiseAbs().maxCoeff()));
 }
+
+// Elastic rows (OcpQp::gpen > 0): G x + s >= gl, s >= 0, + gpen s in the cost. One stage,
+// x_0 fixed at 0, x_1 = u_0, cost 1/2 u^2 + 1/2 x_1^2: the answers are known in closed form.
+namespace {
+OcpQp scalar_qp(const std::vector<double>& rows_g, const std::vector<double>& rows_gl,
+                const std::vector<double>& rows_pen) {
+  OcpQp qp;
+  qp.resize(1, 1, 1, {0, static_cast<int>(rows_g.size())});
+  qp.A[0](0, 0) = 1.0;
+  qp.B[0](0, 0) = 1.0;
+  qp.R[0](0, 0) = 1.0;
+  qp.Q[1](0, 0) = 1.0;
+  qp.xl[0][0] = qp.xu[0][0] = 0.0;
+  for (size_t k = 0; k < rows_g.size(); ++k) {
+    qp.G[1](static_cast<int>(k), 0) = rows_g[k];
+    qp.gl[1][static_cast<int>(k)] = rows_gl[k];
+    qp.gpen[1][static_cast<int>(k)] = rows_pen[k];
+  }
+  return qp;
+}
+}  // namespace
+
+TEST(RiccatiIpm, ElasticRowBelowItsPenaltyIsMet) {
+  // min 1/2 u^2 + 1/2 x^2 + 10 s, x >= 1 - s: the penalty exceeds the multiplier (2): s = 0, x = 1.
+  RiccatiIpm ipm(1, 1, 1);
+  OcpQpSolution sol;
+  ASSERT_TRUE(ipm.solve(scalar_qp({1.0}, {1.0}, {10.0}), sol));
+  EXPECT_NEAR(sol.x[1][0], 1.0, 1e-8);
+  EXPECT_NEAR(sol.g_slack[1][0], 0.0, 1e-8);
+  EXPECT_NEAR(sol.lam_g[1][0], 2.0, 1e-6);
+}
+
+TEST(RiccatiIpm, ElasticRowAbovePenaltyIsRelaxed) {
+  // Penalty 0.5 below the multiplier a hard row would need: 2 x = 0.5, x = 0.25, s = 0.75.
+  RiccatiIpm ipm(1, 1, 1);
+  OcpQpSolution sol;
+  ASSERT_TRUE(ipm.solve(scalar_qp({1.0}, {1.0}, {0.5}), sol));
+  EXPECT_NEAR(sol.x[1][0], 0.25, 1e-8);
+  EXPECT_NEAR(sol.g_slack[1][0], 0.75, 1e-8);
+  EXPECT_NEAR(sol.lam_g[1][0], 0.5, 1e-6);
+}
+
+TEST(RiccatiIpm, ElasticRowMakesAnInconsistentQpSolvable) {
+  // x >= 1 (elastic, penalty 10) and -x >= 0 (hard): inconsistent as hard rows. Elastic:
+  // x = 0, s = 1; the hard row's multiplier balances the elastic one: 10 = lam_hard.
+  RiccatiIpm ipm(1, 1, 1);
+  OcpQpSolution hard, sol;
+  EXPECT_FALSE(ipm.solve(scalar_qp({1.0, -1.0}, {1.0, 0.0}, {0.0, 0.0}), hard));
+  ASSERT_TRUE(ipm.solve(scalar_qp({1.0, -1.0}, {1.0, 0.0}, {10.0, 0.0}), sol));
+  EXPECT_NEAR(sol.x[1][0], 0.0, 1e-8);
+  EXPECT_NEAR(sol.g_slack[1][0], 1.0, 1e-8);
+  EXPECT_NEAR(sol.g_slack[1][1], 0.0, 1e-12);
+  EXPECT_NEAR(sol.lam_g[1][0], 10.0, 1e-5);
+  EXPECT_NEAR(sol.lam_g[1][1], 10.0, 1e-5);
+}

@@ -1,0 +1,44 @@
+#pragma once
+// PathReport: the independent check of the path between the nodes (solver/trajectory_check.hpp,
+// scan_path), carried by every Solution that solve() returns.
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "solver/ocp_problem.hpp"
+
+namespace qtraj {
+
+// What the independent re-integration says of the path between the nodes: every interval is
+// re-integrated from its node with its control by ReferenceSimulator and sampled at least at
+// `rate` Hz (the interval split into equal steps of at most 1 / rate, both ends included, the end
+// being the re-integrated state, not the next node). Margins in metres: (sqrt(q) - 1) r_min with
+// q = (p - c(t))^T A (p - c(t)) and r_min the smallest semi-axis, a lower bound on the distance to
+// the ellipsoid (exact for spheres); negative inside.
+struct ObstaclePathFigures {
+  double min_margin_nodes_m = kInf;   // over the nodes
+  double min_margin_dense_m = kInf;   // over the dense samples
+  double worst_time_s = 0.0;          // where the dense minimum is
+};
+
+struct PathReport {
+  bool ok = false;                    // all integrations succeeded
+  std::string message;
+  double rate = 1000.0;               // Hz
+  // max_j |x_ref(t_j+1) - x_j+1|_inf / max(1, |x_j+1|_inf), and per interval (J)
+  double max_continuity_defect = 0.0;
+  std::vector<double> interval_defect;
+  std::vector<ObstaclePathFigures> obstacles;  // one per OcpProblem::obstacles entry
+  // Per interval and obstacle (J x K): the smallest q - 1 over the interval's samples; per node
+  // and obstacle ((J+1) x K): q - 1 at the node.
+  Eigen::MatrixXd interval_min_h;
+  Eigen::MatrixXd node_h;
+  double min_margin_nodes_m = kInf;   // over all obstacles
+  double min_margin_dense_m = kInf;
+  int refinement_rounds = 0;          // set by solve(): re-solves the refinement made
+  double accuracy = 0.0;              // the accuracy the task asked for (PathSafetyOptions)
+  bool safe = false;                  // ok, dense margins >= -tolerance, defect <= accuracy
+};
+
+}  // namespace qtraj
