@@ -16,6 +16,7 @@
 #include <set>
 
 #include "idl/qtraj_dds.hpp"
+#include "server/fleet.hpp"
 
 namespace qtraj::server {
 
@@ -84,6 +85,8 @@ struct Inflight {
   std::string session_id;
   dds_guid_t participant{};
   bool have_participant = false;
+  FleetTag fleet;                       // plans and MPC OPENs with a fleet section
+  std::vector<std::string> considered;  // the fleet's other vehicles it was planned around
 };
 
 struct Cached {
@@ -116,6 +119,8 @@ struct Service::Impl {
   std::deque<RequestKey> cache_order;
   std::map<dds_instance_handle_t, dds_guid_t> publication_participant;
   std::set<std::string> matched_plan, matched_mpc;
+  FleetRegistry fleet;
+  std::map<std::string, FleetTag> session_fleet;  // MPC session -> its fleet tag (under mu)
 
   Impl(ServiceOptions o, WorkerPool& p) : opt(std::move(o)), pool(p) {
     if (opt.server_id.empty()) {
@@ -391,7 +396,11 @@ struct Service::Impl {
     job.max_iterations = s.max_iterations;
     job.want_feedback = s.want_feedback;
     job.received = Clock::now();
-    admit(std::move(job), f);
+    Inflight fi = f;
+    const std::string fleet_error =
+        fleet.prepare(&job.task_text, fleet_now(), std::nan(""), &fi.fleet, &fi.considered);
+    if (!fleet_error.empty()) return reject(fleet_error);
+    admit(std::move(job), fi);
   }
 
   void on_cancel(const CancelRequest& s) {
@@ -444,7 +453,11 @@ struct Service::Impl {
     job.max_iterations = s.max_iterations;
     job.time_budget_s = plan_budget(s.time_budget_s);
     job.received = Clock::now();
-    admit(std::move(job), f);
+    Inflight fi = f;
+    const std::string fleet_error =
+        fleet.prepare(&job.task_text, fleet_now(), s.time_s, &fi.fleet, &fi.considered);
+    if (!fleet_error.empty()) return reject(fleet_error);
+    admit(std::move(job), fi);
   }
 
   void on_mpc_request(const MpcRequest& s, const dds_sample_info_t& info) {
@@ -525,6 +538,7 @@ struct Service::Impl {
         inflight.erase(it);
       }
     }
+    share_with_fleet(job, f, r);
     send_reply(job.key, job.kind, job.session_id, job.time_s, r, f);
     remember(job.key, job.kind, job.session_id, job.time_s, r);
     if (job.kind == JobKind::kMpcUpdate && !opt.log_mpc_updates && r.status != SolveStatus::kInternalError)
@@ -537,6 +551,49 @@ struct Service::Impl {
             "s worker=" + std::to_string(r.worker);
     if (!is_success(r.status) && !r.message.empty()) line += " (" + r.message + ")";
     log_line(line);
+  }
+
+  // Fleet separation: a converged plan or MPC answer of a fleet vehicle becomes an obstacle for
+  // the fleet's next plans; the reply names the vehicles this one was planned around.
+  void share_with_fleet(const Job& job, const Inflight& f, JobResult& r) {
+    FleetTag tag = f.fleet;
+    if (job.kind == JobKind::kMpcUpdate || job.kind == JobKind::kMpcClose) {
+      std::lock_guard<std::mutex> lk(mu);
+      auto it = session_fleet.find(job.session);
+      if (it == session_fleet.end()) return;
+      tag = it->second;
+      if (job.kind == JobKind::kMpcClose) {
+        session_fleet.erase(it);
+        fleet.forget(tag);
+        return;
+      }
+      tag.start_time = job.time_s;
+    }
+    if (!tag.valid) return;
+    if (job.kind == JobKind::kMpcOpen) {
+      std::lock_guard<std::mutex> lk(mu);
+      if (session_fleet.size() < 100000) session_fleet[job.session] = tag;
+    }
+    if (job.kind == JobKind::kPlan || job.kind == JobKind::kMpcOpen) {
+      std::string names;
+      for (const auto& v : f.considered) names += (names.empty() ? "" : ", ") + v;
+      r.message += "; fleet " + tag.fleet + ": planned around " +
+                   (names.empty() ? std::string("no other live vehicle") : names);
+    }
+    if (!is_success(r.status)) return;
+    std::vector<double> t, p;
+    double horizon = 0.0;
+    if (job.kind == JobKind::kPlan) {
+      if (!FleetRegistry::positions_of_trajectory(r.trajectory_json, &t, &p, &horizon)) return;
+    } else {
+      if (r.nx < 3 || r.intervals < 1 || r.states.size() != static_cast<size_t>((r.intervals + 1) * r.nx)) return;
+      horizon = r.interval_s * r.intervals;
+      for (int k = 0; k <= r.intervals; ++k) {
+        t.push_back(k * r.interval_s);
+        for (int a = 0; a < 3; ++a) p.push_back(r.states[static_cast<size_t>(k * r.nx + a)]);
+      }
+    }
+    fleet.record(tag, horizon, t, p, fleet_now());
   }
 
   void on_progress(const Job& job, const Progress& p) {

@@ -175,7 +175,7 @@ class TaskParser {
     check_keys(j_, "", {"name", "description", "model", "model_options", "model_parameters", "horizon",
                         "free_parameters", "integrator", "initial_state", "terminal_state",
                         "bounds", "cost", "obstacles", "obstacle_relaxation", "initial_guess",
-                        "solver", "output", "mpc", "parameter_constraints", "path_safety"});
+                        "solver", "output", "mpc", "parameter_constraints", "path_safety", "fleet"});
     task_.json = j_;
     parse_name();
     parse_model();
@@ -193,6 +193,7 @@ class TaskParser {
     parse_obstacles();
     parse_relaxation();
     parse_path_safety();
+    parse_fleet();
     parse_solver();
     parse_output();
     parse_initial_guess();
@@ -961,6 +962,30 @@ class TaskParser {
           fail(fa, "must be positive definite (smallest eigenvalue " + num(eig.eigenvalues().minCoeff()) + ")");
       }
       ocp().obstacles.push_back(el);
+    }
+  }
+
+  // The fleet section is the server's (server/fleet.hpp): checked here, used there.
+  void parse_fleet() {
+    const json* v = find(j_, "fleet");
+    if (!v) return;
+    const std::string f = "fleet";
+    require_object(*v, f);
+    check_keys(*v, f, {"name", "vehicle", "radius", "start_time", "considered"});
+    for (const char* k : {"name", "vehicle"}) {
+      const json* n = find(*v, k);
+      if (!n) fail(child(f, k), "missing");
+      const std::string s = string(*n, child(f, k));
+      if (s.empty() || s.size() > 64) fail(child(f, k), "expected 1 to 64 characters");
+    }
+    const json* r = find(*v, "radius");
+    if (!r) fail(child(f, "radius"), "missing");
+    const double radius = number(*r, child(f, "radius"));
+    if (!(radius >= 0.0 && radius <= 100.0)) fail(child(f, "radius"), "must be in [0, 100] m");
+    if (const json* t = find(*v, "start_time")) number(*t, child(f, "start_time"));
+    if (const json* c = find(*v, "considered")) {
+      if (!c->is_array()) fail(child(f, "considered"), "expected an array of vehicle names");
+      for (size_t i = 0; i < c->size(); ++i) string((*c)[i], item(child(f, "considered"), i));
     }
   }
 

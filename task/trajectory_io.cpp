@@ -237,6 +237,9 @@ nlohmann::json trajectory_to_json(const Task& task, const Solution& s) {
     obstacles.push_back(e);
   }
   out["obstacles"] = obstacles;
+  // Fleet separation: the task's fleet section as the server completed it (the vehicles this
+  // plan was kept apart from, in fleet.considered).
+  if (task.json.is_object() && task.json.contains("fleet")) out["fleet"] = task.json["fleet"];
   // The independent check of the path: continuity defect of the re-integration and each
   // obstacle's smallest margin in metres at the nodes and on samples at >= 1 kHz (solve() made it;
   // made here when the solution came from elsewhere).

@@ -9,3 +9,14 @@ gtest_discover_tests(test_dds_service DISCOVERY_TIMEOUT 60
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
   PROPERTIES LABELS dds TIMEOUT 120 ENVIRONMENT
   "CYCLONEDDS_URI=file://${QTRAJ_SOURCE_DIR}/deploy/cyclonedds-loopback.xml")
+
+# Fleet separation through one server.
+add_executable(test_dds_fleet test_dds_fleet.cpp)
+target_link_libraries(test_dds_fleet PRIVATE qtraj_client qtraj_task qtraj_solver GTest::gtest GTest::gtest_main)
+target_compile_definitions(test_dds_fleet PRIVATE QTRAJ_SOURCE_DIR="${QTRAJ_SOURCE_DIR}"
+  QTRAJ_SERVER_PATH="$<TARGET_FILE:qtraj-server>" QTRAJ_WORKER_PATH="$<TARGET_FILE:qtraj-worker>")
+add_dependencies(test_dds_fleet qtraj-server qtraj-worker)
+gtest_discover_tests(test_dds_fleet DISCOVERY_TIMEOUT 60
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
+  PROPERTIES LABELS dds TIMEOUT 180 ENVIRONMENT
+  "CYCLONEDDS_URI=file://${QTRAJ_SOURCE_DIR}/deploy/cyclonedds-loopback.xml")
