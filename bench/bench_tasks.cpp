@@ -1,6 +1,7 @@
 // bench_tasks: solves example tasks several times and prints, per task, the median solve time,
 // iterations and objective beside the published figures (the paper's Table I, and the CasADi +
-// Ipopt measurements of the reference formulation on this machine kind).
+// Ipopt measurements of the reference formulation on this machine kind), and what the path-safety
+// refinement costs against node-only constraints (the same solve with path_safety disabled).
 //
 //   bench_tasks [--reps N] [--only SUBSTRING] [--method ipopt|...]
 //
@@ -109,8 +110,15 @@ int main(int argc, char** argv) {
       s = solve(task.problem);
       times.push_back(s.solve_time_s);
     }
+    // The same task with node-only obstacle constraints and no dense check: what the
+    // path-safety refinement costs.
+    std::vector<double> node_only;
+    OcpProblem bare = task.problem;
+    bare.path_safety.enabled = false;
+    for (int r = 0; r < reps; ++r) node_only.push_back(solve(bare).solve_time_s);
     const CheckReport check = check_solution(task.problem, s);
     const double t = bench::median(times);
+    const double t_bare = bench::median(node_only);
     const auto& so = task.problem.solver;
     const char* hess = so.hessian == HessianApproximation::kExact         ? "exact"
                        : so.hessian == HessianApproximation::kGaussNewton ? "gn"
@@ -125,6 +133,10 @@ int main(int argc, char** argv) {
                 e.published.c_str(), e.published_s,
                 e.published_iter < 0 ? "-" : std::to_string(e.published_iter).c_str(),
                 e.published_s > 0 ? e.published_s / t : 0.0, is_success(s.status) ? "" : to_string(s.status));
+    std::printf("%-17s %-26s path safety: node-only %.4f s, overhead %+.0f %%, %d round(s), dense margin %s m, defect %.1e\n",
+                "", "", t_bare, 100.0 * (t / t_bare - 1.0), s.path.refinement_rounds,
+                s.path.obstacles.empty() ? "-" : std::to_string(s.path.min_margin_dense_m).c_str(),
+                s.path.max_continuity_defect);
     if (task.problem.free_horizon_index() >= 0)
       std::printf("%-17s %-26s T* = %.6f s\n", "", "", s.horizon);
     std::fflush(stdout);

@@ -313,7 +313,7 @@ struct Service::Impl {
 
   Inflight route_of(dds_entity_t reader, const dds_sample_info_t& info, JobKind kind,
                     const std::string& session_id) {
-    Inflight f{kind, session_id, {}, false};
+    Inflight f{kind, session_id, {}, false, {}, {}};
     f.have_participant = participant_of(reader, info.publication_handle, &f.participant);
     return f;
   }
@@ -529,7 +529,7 @@ struct Service::Impl {
   // ---- results from the pool (slot threads) ----
 
   void on_done(const Job& job, JobResult&& r) {
-    Inflight f{job.kind, job.session_id, {}, false};
+    Inflight f{job.kind, job.session_id, {}, false, {}, {}};
     {
       std::lock_guard<std::mutex> lk(mu);
       auto it = inflight.find(job.key);
