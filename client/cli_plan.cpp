@@ -98,6 +98,16 @@ int run_plan(const PlanCliOptions& o) {
     std::cout << "task        " << o.task_path << "\nserver      " << r.server_id << "  (request "
               << r.id.str() << ", " << r.attempts << " attempt" << (r.attempts == 1 ? "" : "s") << ")\n"
               << b;
+    if (r.dense_check_rate_hz > 0) {  // the reply's own verification (PlanReply_ check fields)
+      std::snprintf(b, sizeof b, "check       continuity defect %.3e", r.max_continuity_defect);
+      std::cout << b;
+      if (!r.obstacle_margin_nodes_m.empty()) {
+        std::snprintf(b, sizeof b, ", smallest obstacle margin %.3g m at the nodes, %.3g m at %.0f Hz",
+                      r.min_obstacle_margin_nodes_m, r.min_obstacle_margin_dense_m, r.dense_check_rate_hz);
+        std::cout << b;
+      }
+      std::cout << "\n";
+    }
     if (!r.trajectory_json.empty()) {
       try {
         print_constraint_summary(std::cout, nlohmann::json::parse(r.trajectory_json));
@@ -110,6 +120,9 @@ int run_plan(const PlanCliOptions& o) {
   }
   if (!is_success(r.status)) {
     std::cerr << "qtraj plan: " << to_string(r.status) << (r.message.empty() ? "" : ": " + r.message) << "\n";
+    if (r.status == SolveStatus::kUnsafePath)
+      std::cerr << "qtraj plan: the trajectory failed the independent check and must not be flown"
+                << (r.trajectory_json.empty() ? "" : " (written for inspection: " + o.output_path + ")") << "\n";
     return r.status == SolveStatus::kBusy || r.status == SolveStatus::kInternalError ? kExitError : kExitNotSolved;
   }
   return kExitOk;
@@ -122,7 +135,8 @@ void add_plan_command(CLI::App& app, int& exit_code) {
   CLI::App* cmd = app.add_subcommand(
       "plan",
       "Solve a task file on a qtraj-server over DDS and write its trajectory file (as `solve`).\n"
-      "Exit codes: 0 OK/ACCEPTABLE, 1 other solver status, 2 invalid task, 3 no server, timeout, BUSY or error.");
+      "Exit codes: 0 OK/ACCEPTABLE, 1 other solver status (UNSAFE_PATH included), 2 invalid task,\n"
+      "3 no server, timeout, BUSY or error.");
   cmd->add_option("task", o->task_path, "task file (JSON, see docs/task-format.md)")->required();
   cmd->add_option("-o,--output", o->output_path, "trajectory file to write (JSON)")->required();
   cmd->add_option("--domain", o->domain, "DDS domain id (default: Cyclone's; CYCLONEDDS_URI applies)")

@@ -35,28 +35,22 @@ namespace {
 using namespace qtraj::dds;
 using Clock = std::chrono::steady_clock;
 
-template <class T>
-struct HeapSample {  // see server/service.cpp: big bounded strings, only the used part touched
-  HeapSample() : p(static_cast<T*>(std::malloc(sizeof(T)))) {
-    if (!p) throw std::bad_alloc();
-  }
-  ~HeapSample() { std::free(p); }
-  HeapSample(const HeapSample&) = delete;
-  HeapSample& operator=(const HeapSample&) = delete;
-  T* operator->() { return p; }
-  T* get() { return p; }
-  T* p;
-};
-
 double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 Clock::time_point after(double s) {
   return Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(s));
 }
 
-SolveStatus status_of(int32_t s) {
-  return s >= 0 && s <= static_cast<int>(SolveStatus::kInternalError) ? static_cast<SolveStatus>(s)
-                                                                       : SolveStatus::kInternalError;
+SolveStatus status_of(int32_t s) { return status_from_int(s); }
+
+// The task as an unbounded IDL string; the server enforces its limit (kMaxTaskBytes) and answers
+// INVALID_REQUEST beyond it. Only a task DDS could not carry at all is refused here.
+char* task_view(const std::string& task) {
+  if (task.size() > kMaxTransportTaskBytes)
+    throw std::invalid_argument("the task (" + std::to_string(task.size()) + " bytes) exceeds what DDS carries (" +
+                                std::to_string(kMaxTransportTaskBytes) + " bytes; the server's limit is " +
+                                std::to_string(kMaxTaskBytes) + ")");
+  return view_string(task);
 }
 
 uint64_t random_client_id() {
@@ -120,7 +114,9 @@ struct Client::Impl {
   std::map<int64_t, std::shared_ptr<PendingPlan>> plans;
   std::map<int64_t, std::shared_ptr<PendingMpc>> mpcs;
   std::map<std::string, std::string> session_server;
-  std::atomic<uint64_t> dropped{0};
+  std::map<uint64_t, std::string> key_server;                   // ServerStatus_.server_key -> id
+  std::map<dds_instance_handle_t, dds_guid_t> writer_participant;  // reply writers seen
+  std::atomic<uint64_t> dropped{0}, foreign{0};
 
   explicit Impl(ClientOptions o) : opt(std::move(o)) {
     participant = make_participant(opt.domain);
@@ -149,6 +145,7 @@ struct Client::Impl {
     stopping.store(true);
     dds_set_guardcondition(guard.get(), true);
     if (rx.joinable()) rx.join();
+    dds_wait_for_acks(cancel_w.get(), DDS_MSECS(500));  // a cancel of a given-up plan reaches its server
     std::lock_guard<std::mutex> lk(mu);
     for (auto& [s, p] : plans)
       p->promise.set_exception(std::make_exception_ptr(std::runtime_error("the client was destroyed")));
@@ -197,6 +194,7 @@ struct Client::Impl {
       uint64_t best_tie = 0;
       for (auto& [id, s] : servers) {
         if (!live(s) || std::find(exclude.begin(), exclude.end(), id) != exclude.end()) continue;
+        if (s.info.protocol_version != kProtocolVersion || !s.have_participant) continue;
         const int w = std::max(1, s.info.workers);
         // The heartbeat lags; this client's own unanswered requests make a burst spread at once.
         double score = double(std::max(s.info.workers_busy + s.info.queue_length, outstanding(id))) / w;
@@ -255,18 +253,24 @@ struct Client::Impl {
   // ---- sending ----
 
   void send_plan(PendingPlan& p) {
-    HeapSample<qtraj_msg_dds__PlanRequest_> s;
-    s->request_id.client_id = p.id.client_id;
-    s->request_id.sequence_number = p.id.sequence;
-    copy_bounded(s->server_id, p.server);
-    if (!copy_bounded(s->task_json, p.task))
-      throw std::invalid_argument("the task (" + std::to_string(p.task.size()) +
-                                  " bytes) exceeds the request's bound of 4 MiB");
-    copy_bounded(s->base_dir, p.opt.base_dir);
-    s->time_budget_s = p.opt.time_budget_s;
-    s->max_iterations = p.opt.max_iterations;
-    s->want_feedback = static_cast<bool>(p.opt.on_progress);
-    write_checked(plan_w.get(), s.get(), "dds_write(plan_request)");
+    qtraj_msg_dds__PlanRequest_ s{};
+    s.request_id.client_id = p.id.client_id;
+    s.request_id.sequence_number = p.id.sequence;
+    copy_bounded(s.server_id, p.server);
+    s.task_json = task_view(p.task);
+    copy_bounded(s.base_dir, p.opt.base_dir);
+    s.time_budget_s = p.opt.time_budget_s;
+    s.max_iterations = p.opt.max_iterations;
+    s.want_feedback = static_cast<bool>(p.opt.on_progress);
+    write_checked(plan_w.get(), &s, "dds_write(plan_request)");
+  }
+
+  void send_cancel(const RequestId& id, const std::string& server) {
+    qtraj_msg_dds__CancelRequest_ s{};
+    s.request_id.client_id = id.client_id;
+    s.request_id.sequence_number = id.sequence;
+    copy_bounded(s.server_id, server);
+    write_checked(cancel_w.get(), &s, "dds_write(plan_cancel)");
   }
 
   // Picks a server for attempt k of a plan, waits for matching and sends. Returns an error text
@@ -309,14 +313,35 @@ struct Client::Impl {
   // ---- receiving ----
 
   void on_status(const qtraj_msg_dds__ServerStatus_& s, const dds_sample_info_t& info) {
-    const std::string id = from_bounded(s.server_id);
+    dds_guid_t writer{};
+    const bool have_writer = participant_of_writer(status_r.get(), info.publication_handle, &writer);
     std::lock_guard<std::mutex> lk(mu);
-    Server& srv = servers[id];
-    if (!info.valid_data) {  // disposed (clean stop) or no writers (died: lease expired)
-      if (info.instance_state != DDS_IST_ALIVE) srv.alive = false;
+    if (!info.valid_data || info.instance_state != DDS_IST_ALIVE) {
+      // Disposed (clean stop) or no writers (died: lease expired). A key-only sample has only
+      // server_key set: the server id comes from earlier heartbeats.
+      auto k = key_server.find(s.server_key);
+      if (k == key_server.end()) return;
+      auto it = servers.find(k->second);
+      if (it == servers.end()) return;
+      Server& srv = it->second;
+      // A dispose counts only from the server's own participant (not from any writer of the key).
+      const bool own = info.instance_state == DDS_IST_NOT_ALIVE_NO_WRITERS ||
+                       (have_writer && srv.have_participant && same_guid(writer, srv.participant));
+      if (info.instance_state != DDS_IST_ALIVE && own) srv.alive = false;
       servers_cv.notify_all();
       return;
     }
+    const std::string id = from_bounded(s.server_id);
+    if (s.server_key != server_key_of(id)) return;  // not a well-formed heartbeat
+    Server& srv = servers[id];
+    if (have_writer && srv.have_participant && !same_guid(writer, srv.participant)) {
+      // Another participant writes this server id: ignored while the one we know is alive; a
+      // restarted server (same id, new participant) takes over once the old one is dead.
+      if (!dead(id)) return;
+      srv.have_participant = false;
+      srv.routes = 0;
+    }
+    key_server[s.server_key] = id;
     ServerInfo& i = srv.info;
     i.server_id = id;
     i.hostname = from_bounded(s.hostname);
@@ -337,19 +362,55 @@ struct Client::Impl {
     i.max_time_budget_s = s.max_time_budget_s;
     srv.alive = true;
     srv.last_seen = Clock::now();
-    if (!srv.have_participant)
-      srv.have_participant = publisher_participant(status_r.get(), info.publication_handle, &srv.participant);
+    if (!srv.have_participant && have_writer) {
+      srv.participant = writer;
+      srv.have_participant = true;
+    }
     servers_cv.notify_all();
+  }
+
+  // The participant of the writer of a sample (cached per writer). Lock not held.
+  bool participant_of_writer(dds_entity_t reader, dds_instance_handle_t pub, dds_guid_t* out) {
+    {
+      std::lock_guard<std::mutex> lk(mu);
+      auto it = writer_participant.find(pub);
+      if (it != writer_participant.end()) {
+        *out = it->second;
+        return true;
+      }
+    }
+    if (!publisher_participant(reader, pub, out)) return false;
+    std::lock_guard<std::mutex> lk(mu);
+    if (writer_participant.size() > 1024) writer_participant.clear();
+    writer_participant[pub] = *out;
+    return true;
+  }
+
+  // True when a reply (or feedback) comes from the participant of `server`, the server the
+  // request was sent to; otherwise it is counted as foreign and must be dropped. Lock held.
+  bool from_server(const std::string& server, bool have_writer, const dds_guid_t& writer) const {
+    auto it = servers.find(server);
+    return have_writer && it != servers.end() && it->second.have_participant &&
+           same_guid(it->second.participant, writer);
   }
 
   // The pending request a reply answers, removed from `pending`; null (and counted as dropped)
   // for a duplicate or unknown reply.
+  // A reply is taken only from the participant of the server its request was last sent to (a
+  // late reply of an abandoned attempt, or one written by anybody else, is dropped).
   template <class Map>
-  typename Map::mapped_type take_pending(Map& pending, int64_t sequence_number) {
+  typename Map::mapped_type take_pending(Map& pending, int64_t sequence_number, dds_entity_t reader,
+                                         const dds_sample_info_t& info) {
+    dds_guid_t writer{};
+    const bool have_writer = participant_of_writer(reader, info.publication_handle, &writer);
     std::lock_guard<std::mutex> lk(mu);
     auto it = pending.find(sequence_number);
     if (it == pending.end()) {
       dropped.fetch_add(1);
+      return nullptr;
+    }
+    if (!from_server(it->second->server, have_writer, writer)) {
+      foreign.fetch_add(1);
       return nullptr;
     }
     auto p = it->second;
@@ -357,9 +418,9 @@ struct Client::Impl {
     return p;
   }
 
-  void on_plan_reply(const qtraj_msg_dds__PlanReply_& s) {
+  void on_plan_reply(const qtraj_msg_dds__PlanReply_& s, const dds_sample_info_t& info) {
     if (s.request_id.client_id != cid) return;  // another client's reply
-    const std::shared_ptr<PendingPlan> p = take_pending(plans, s.request_id.sequence_number);
+    const std::shared_ptr<PendingPlan> p = take_pending(plans, s.request_id.sequence_number, plan_r.get(), info);
     if (!p) return;
     PlanResult r;
     r.id = p->id;
@@ -374,7 +435,13 @@ struct Client::Impl {
     r.queue_time_s = s.queue_time_s;
     r.round_trip_s = seconds_since(p->sent);
     r.attempts = static_cast<int>(p->tried.size());
-    r.trajectory_json = from_bounded(s.trajectory_json);
+    r.trajectory_json = from_unbounded(s.trajectory_json);
+    r.max_continuity_defect = s.max_continuity_defect;
+    r.min_obstacle_margin_nodes_m = s.min_obstacle_margin_nodes_m;
+    r.min_obstacle_margin_dense_m = s.min_obstacle_margin_dense_m;
+    r.obstacle_margin_nodes_m = from_sequence(s.obstacle_margin_nodes_m);
+    r.obstacle_margin_dense_m = from_sequence(s.obstacle_margin_dense_m);
+    r.dense_check_rate_hz = s.dense_check_rate_hz;
     if (p->on_done) {
       try {
         p->on_done(r);
@@ -384,13 +451,19 @@ struct Client::Impl {
     p->promise.set_value(std::move(r));
   }
 
-  void on_feedback(const qtraj_msg_dds__PlanFeedback_& s) {
+  void on_feedback(const qtraj_msg_dds__PlanFeedback_& s, const dds_sample_info_t& info) {
     if (s.request_id.client_id != cid) return;
+    dds_guid_t writer{};
+    const bool have_writer = participant_of_writer(feedback_r.get(), info.publication_handle, &writer);
     std::shared_ptr<PendingPlan> p;
     {
       std::lock_guard<std::mutex> lk(mu);
       auto it = plans.find(s.request_id.sequence_number);
       if (it == plans.end()) return;
+      if (!from_server(it->second->server, have_writer, writer)) {
+        foreign.fetch_add(1);
+        return;
+      }
       p = it->second;
     }
     if (!p->opt.on_progress) return;
@@ -409,9 +482,9 @@ struct Client::Impl {
     }
   }
 
-  void on_mpc_reply(const qtraj_msg_dds__MpcReply_& s) {
+  void on_mpc_reply(const qtraj_msg_dds__MpcReply_& s, const dds_sample_info_t& info) {
     if (s.request_id.client_id != cid) return;
-    const std::shared_ptr<PendingMpc> p = take_pending(mpcs, s.request_id.sequence_number);
+    const std::shared_ptr<PendingMpc> p = take_pending(mpcs, s.request_id.sequence_number, mpc_r.get(), info);
     if (!p) return;
     MpcPlan m;
     m.id = p->id;
@@ -485,6 +558,12 @@ struct Client::Impl {
       }
     }
     for (auto& [p, why] : expired) {
+      // Withdraw the request from the server given up on, so that it does not stay queued or
+      // keep a worker busy (a dead server's cancel is simply lost).
+      try {
+        send_cancel(p->id, p->server);
+      } catch (const std::exception&) {
+      }
       if (static_cast<int>(p->tried.size()) <= p->opt.retries) {
         std::string err;
         try {
@@ -514,15 +593,15 @@ struct Client::Impl {
           [this](const qtraj_msg_dds__ServerStatus_& s, const dds_sample_info_t& i) { on_status(s, i); });
       take_all<qtraj_msg_dds__PlanFeedback_>(feedback_r.get(), 16,
           [this](const qtraj_msg_dds__PlanFeedback_& s, const dds_sample_info_t& i) {
-            if (i.valid_data) on_feedback(s);
+            if (i.valid_data) on_feedback(s, i);
           });
       take_all<qtraj_msg_dds__MpcReply_>(mpc_r.get(), 16,
           [this](const qtraj_msg_dds__MpcReply_& s, const dds_sample_info_t& i) {
-            if (i.valid_data) on_mpc_reply(s);
+            if (i.valid_data) on_mpc_reply(s, i);
           });
       take_all<qtraj_msg_dds__PlanReply_>(plan_r.get(), 1,
           [this](const qtraj_msg_dds__PlanReply_& s, const dds_sample_info_t& i) {
-            if (i.valid_data) on_plan_reply(s);
+            if (i.valid_data) on_plan_reply(s, i);
           });
       check_deadlines();
     }
@@ -568,7 +647,7 @@ struct Client::Impl {
     if (!ensure_route(server, kMpcRoute)) throw TimeoutError("no DDS match with server " + server);
     if (state.size() > 64) throw std::invalid_argument("state: more than 64 entries");
     return send_mpc(server, session, timeout_s, [&](const RequestId& id) {
-      qtraj_msg_dds__MpcRequest_ s;
+      qtraj_msg_dds__MpcRequest_ s{};
       s.request_id.client_id = id.client_id;
       s.request_id.sequence_number = id.sequence;
       copy_bounded(s.server_id, server);
@@ -631,11 +710,7 @@ std::shared_ptr<PlanCall> Client::plan_async(const std::string& task_json, PlanO
       if (it == impl->plans.end()) return;
       server = it->second->server;
     }
-    qtraj_msg_dds__CancelRequest_ s;
-    s.request_id.client_id = id.client_id;
-    s.request_id.sequence_number = id.sequence;
-    copy_bounded(s.server_id, server);
-    write_checked(impl->cancel_w.get(), &s, "dds_write(plan_cancel)");
+    impl->send_cancel(id, server);
   };
   std::string err;
   try {
@@ -669,11 +744,7 @@ bool Client::cancel(const RequestId& id) {
     if (id.client_id != impl_->cid || it == impl_->plans.end()) return false;
     server = it->second->server;
   }
-  qtraj_msg_dds__CancelRequest_ s;
-  s.request_id.client_id = id.client_id;
-  s.request_id.sequence_number = id.sequence;
-  copy_bounded(s.server_id, server);
-  write_checked(impl_->cancel_w.get(), &s, "dds_write(plan_cancel)");
+  impl_->send_cancel(id, server);
   return true;
 }
 
@@ -689,19 +760,18 @@ MpcPlan Client::mpc_open(const std::string& session_id, const std::string& task_
   if (!impl_->ensure_route(server, kMpcRoute))
     throw TimeoutError("no DDS match with server " + server);
   auto fut = impl_->send_mpc(server, session_id, options.timeout_s, [&](const RequestId& id) {
-    HeapSample<qtraj_msg_dds__MpcOpenRequest_> s;
-    s->request_id.client_id = id.client_id;
-    s->request_id.sequence_number = id.sequence;
-    copy_bounded(s->server_id, server);
-    copy_bounded(s->session_id, session_id);
-    s->time_s = time_s;
-    s->state = view_sequence(state);
-    if (!copy_bounded(s->task_json, task_json))
-      throw std::invalid_argument("the task exceeds the request's bound of 4 MiB");
-    copy_bounded(s->base_dir, options.base_dir);
-    s->max_iterations = options.max_iterations;
-    s->time_budget_s = options.time_budget_s;
-    write_checked(impl_->open_w.get(), s.get(), "dds_write(mpc_open)");
+    qtraj_msg_dds__MpcOpenRequest_ s{};
+    s.request_id.client_id = id.client_id;
+    s.request_id.sequence_number = id.sequence;
+    copy_bounded(s.server_id, server);
+    copy_bounded(s.session_id, session_id);
+    s.time_s = time_s;
+    s.state = view_sequence(state);
+    s.task_json = task_view(task_json);
+    copy_bounded(s.base_dir, options.base_dir);
+    s.max_iterations = options.max_iterations;
+    s.time_budget_s = options.time_budget_s;
+    write_checked(impl_->open_w.get(), &s, "dds_write(mpc_open)");
   });
   MpcPlan m = fut.get();
   if (m.has_plan()) {
@@ -733,5 +803,6 @@ MpcPlan Client::mpc_close(const std::string& session_id, double timeout_s) {
 }
 
 uint64_t Client::duplicates_dropped() const { return impl_->dropped.load(); }
+uint64_t Client::foreign_replies_dropped() const { return impl_->foreign.load(); }
 
 }  // namespace qtraj

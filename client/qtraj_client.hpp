@@ -1,8 +1,9 @@
 #pragma once
 // qtraj::Client: the C++ client of the qtraj DDS service (docs/service.md). It owns its DDS
 // entities, discovers the servers from their status heartbeats, sends each request to the
-// least-loaded live server, routes replies by request id (dropping duplicates and other clients'
-// replies), and retries a timed-out plan with the same request id on another server.
+// least-loaded live server, routes replies by request id (dropping duplicates, other clients'
+// replies, and replies not written by the participant of the server asked), retries a timed-out
+// plan with the same request id on another server and cancels it on the one given up on.
 //
 // Threading: every method may be called from any thread. Callbacks (progress, completion) run on
 // the client's receive thread: keep them short and do not call blocking Client methods in them.
@@ -83,6 +84,13 @@ struct PlanResult {
   double round_trip_s = 0.0;    // from the (last) send to the reply, s
   int attempts = 0;             // servers asked
   std::string trajectory_json;  // the trajectory file's text, empty without an iterate
+  // The independent check of the trajectory (idl/qtraj.idl, PlanReply_): all 0 and empty when
+  // the reply has none (dense_check_rate_hz == 0); with no obstacles the margins are 0 and the
+  // per-obstacle vectors empty.
+  double max_continuity_defect = 0.0;
+  double min_obstacle_margin_nodes_m = 0.0, min_obstacle_margin_dense_m = 0.0;
+  std::vector<double> obstacle_margin_nodes_m, obstacle_margin_dense_m;  // per obstacle, m
+  double dense_check_rate_hz = 0.0;
 };
 
 // A plan in flight (plan_async).
@@ -162,6 +170,10 @@ class Client {
 
   // Replies dropped as duplicates (a late answer to a request already answered or retried).
   uint64_t duplicates_dropped() const;
+  // Replies and feedback with this client's id dropped because they did not come from the DDS
+  // participant of the server the request was sent to (forged, or a late reply of an attempt
+  // given up on).
+  uint64_t foreign_replies_dropped() const;
 
  private:
   struct Impl;

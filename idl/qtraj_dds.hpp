@@ -14,7 +14,28 @@
 
 namespace qtraj::dds {
 
-inline constexpr int kProtocolVersion = 1;
+inline constexpr int kProtocolVersion = 2;
+
+// Limits of the unbounded fields (idl/qtraj.idl, "Sizes"), enforced by the server. Cyclone's
+// Internal/MaxSampleSize in deploy/cyclonedds-*.xml (16 MB) must stay above the largest sample
+// these allow (a plan reply: kMaxTrajectoryBytes plus a few KiB); tests/contract checks it.
+inline constexpr size_t kMaxTaskBytes = size_t{4} << 20;        // task_json
+inline constexpr size_t kMaxTrajectoryBytes = size_t{8} << 20;  // trajectory_json
+inline constexpr size_t kMaxMpcControls = 16384;                // MpcReply_.controls entries
+inline constexpr size_t kMaxMpcStates = 65536;                  // MpcReply_.states entries
+// What the client still sends (so that the server answers INVALID_REQUEST with its limit):
+// beyond this a sample would exceed MaxSampleSize and DDS would drop it without an answer.
+inline constexpr size_t kMaxTransportTaskBytes = size_t{12} << 20;
+
+// ServerStatus_.server_key: FNV-1a 64 of the server id (8 bytes, so the key hash is no MD5).
+inline uint64_t server_key_of(const std::string& server_id) {
+  uint64_t h = 0xcbf29ce484222325ull;
+  for (unsigned char c : server_id) {
+    h ^= c;
+    h *= 0x100000001b3ull;
+  }
+  return h;
+}
 
 namespace topic_names {
 inline constexpr const char* kPlanRequest = "rt/qtraj/plan_request";
@@ -115,6 +136,14 @@ template <size_t N>
 std::string from_bounded(const char (&src)[N]) {
   return std::string(src, strnlen(src, N));
 }
+
+// A borrowed view of a string as an unbounded IDL string (char*) for writing: the sample must
+// not outlive s and must never be freed with dds_sample_free / DDS_FREE_CONTENTS (nothing of it
+// is owned). Samples read from DDS (loans from dds_take) own their strings; dds_return_loan
+// frees them, so copy with from_unbounded before returning the loan.
+inline char* view_string(const std::string& s) { return const_cast<char*>(s.c_str()); }
+inline std::string from_unbounded(const char* s) { return s ? std::string(s) : std::string(); }
+inline size_t unbounded_length(const char* s) { return s ? std::strlen(s) : 0; }
 
 // A borrowed view of a vector as an IDL sequence for writing (nothing is freed).
 inline dds_sequence_double view_sequence(const std::vector<double>& v) {

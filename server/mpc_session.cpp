@@ -8,6 +8,26 @@ namespace {
 
 bool all_finite(const Eigen::MatrixXd& m) { return m.size() > 0 && m.allFinite(); }
 
+// A measured state the controller can use: finite, of plausible magnitude, and not far outside
+// the task's state bounds (a band of max(1, upper - lower) beyond a finite bound is allowed, so
+// a disturbed vehicle slightly outside its envelope is still controlled). Throws TaskError.
+constexpr double kMaxStateMagnitude = 1e6;
+void check_state(const Eigen::VectorXd& x, const OcpProblem& p, const std::vector<std::string>& names) {
+  for (Eigen::Index i = 0; i < x.size(); ++i) {
+    const std::string field = "state[" + std::to_string(i) + "]" +
+                              (i < static_cast<Eigen::Index>(names.size()) ? " (" + names[static_cast<size_t>(i)] + ")" : "");
+    if (!std::isfinite(x[i])) throw TaskError("state", "must be finite (" + field + " is not)");
+    if (std::abs(x[i]) > kMaxStateMagnitude)
+      throw TaskError("state", field + " = " + std::to_string(x[i]) + " is implausible (beyond 1e6)");
+    const double lo = i < p.state_lower.size() ? p.state_lower[i] : -kInf;
+    const double hi = i < p.state_upper.size() ? p.state_upper[i] : kInf;
+    const double band = std::isfinite(lo) && std::isfinite(hi) ? std::max(1.0, hi - lo) : 1.0;
+    if ((std::isfinite(lo) && x[i] < lo - band) || (std::isfinite(hi) && x[i] > hi + band))
+      throw TaskError("state", field + " = " + std::to_string(x[i]) + " is far outside the task's bounds [" +
+                                   std::to_string(lo) + ", " + std::to_string(hi) + "]");
+  }
+}
+
 }  // namespace
 
 MpcSettings take_mpc_section(nlohmann::json* task) {
@@ -52,7 +72,7 @@ MpcSession::MpcSession(const std::string& task_text, const std::string& base_dir
       throw TaskError("state", "has " + std::to_string(state.size()) + " entries, the model " +
                                    task_.model->name + " has " + std::to_string(nx) + " states");
     const Eigen::VectorXd x0 = Eigen::Map<const Eigen::VectorXd>(state.data(), nx);
-    if (!x0.allFinite()) throw TaskError("state", "must be finite");
+    check_state(x0, p, task_.model->state_names);
     p.initial_lower = x0;
     p.initial_upper = x0;
     if (p.guess.x.rows() > 0) p.guess.x.row(0) = x0.transpose();
@@ -125,11 +145,17 @@ MpcStep MpcSession::update(double time_s, const std::vector<double>& state, int 
     throw TaskError("state", "has " + std::to_string(state.size()) + " entries, the model " +
                                  task_.model->name + " has " + std::to_string(nx) + " states");
   const Eigen::VectorXd x0 = Eigen::Map<const Eigen::VectorXd>(state.data(), nx);
-  if (!x0.allFinite()) throw TaskError("state", "must be finite");
-  if (!std::isfinite(time_s) || time_s < t_prev_)
-    throw TaskError("time_s", "must be finite and not before the previous update's time");
-  if (x_prev_.size() == 0) throw TaskError("session_id", "the session has no plan to update");
   OcpProblem& p = task_.problem;
+  check_state(x0, p, task_.model->state_names);
+  // Implausible times are refused before anything changes, so the session stays usable.
+  if (!std::isfinite(time_s) || time_s < t_prev_)
+    throw TaskError("time_s", "must be finite and not before the previous update's time (" +
+                                  std::to_string(t_prev_) + " s)");
+  if (time_s - t_prev_ > p.horizon)
+    throw TaskError("time_s", std::to_string(time_s) + " s is more than one window (" +
+                                  std::to_string(p.horizon) + " s) after the previous update (" +
+                                  std::to_string(t_prev_) + " s); open the session again");
+  if (x_prev_.size() == 0) throw TaskError("session_id", "the session has no plan to update");
   shift_guess(time_s - t_prev_, x0);
   p.initial_lower = x0;
   p.initial_upper = x0;

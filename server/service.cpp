@@ -46,21 +46,6 @@ using MpcRequest = qtraj_msg_dds__MpcRequest_;
 using MpcReply = qtraj_msg_dds__MpcReply_;
 using ServerStatus = qtraj_msg_dds__ServerStatus_;
 
-// Heap sample without zeroing: the reply types hold multi-megabyte bounded strings inline, of
-// which only the used part is ever touched. Every field is set before writing.
-template <class T>
-struct HeapSample {
-  HeapSample() : p(static_cast<T*>(std::malloc(sizeof(T)))) {
-    if (!p) throw std::bad_alloc();
-  }
-  ~HeapSample() { std::free(p); }
-  HeapSample(const HeapSample&) = delete;
-  HeapSample& operator=(const HeapSample&) = delete;
-  T* operator->() { return p; }
-  T* get() { return p; }
-  T* p;
-};
-
 std::string fmt(const char* f, double v) {
   char b[64];
   std::snprintf(b, sizeof b, f, v);
@@ -85,6 +70,12 @@ struct Inflight {
   dds_guid_t participant{};
   bool have_participant = false;
 };
+
+std::string guid_str(const dds_guid_t& g) {
+  char b[40];
+  for (int i = 0; i < 16; ++i) std::snprintf(b + 2 * i, 3, "%02x", g.v[i]);
+  return b;
+}
 
 struct Cached {
   JobKind kind;
@@ -116,6 +107,13 @@ struct Service::Impl {
   std::deque<RequestKey> cache_order;
   std::map<dds_instance_handle_t, dds_guid_t> publication_participant;
   std::set<std::string> matched_plan, matched_mpc;
+  // Ownership (docs/service.md, "Ownership"): a client id belongs to the DDS participant that
+  // first used it; requests (cancels, MPC updates and closes included) carrying it from another
+  // participant are ignored and logged. Kept while the client has requests in flight or open
+  // sessions (pruned beyond kMaxClientOwners otherwise).
+  static constexpr size_t kMaxClientOwners = 65536;
+  std::map<uint64_t, dds_guid_t> client_owner;
+  std::map<std::string, uint64_t> open_sessions;  // session key -> client id
 
   Impl(ServiceOptions o, WorkerPool& p) : opt(std::move(o)), pool(p) {
     if (opt.server_id.empty()) {
@@ -143,7 +141,11 @@ struct Service::Impl {
     check(dds_waitset_attach(waitset.get(), guard.get(), 0), "dds_waitset_attach");
     for (dds_entity_t r : {plan_request_reader.get(), cancel_reader.get(), mpc_open_reader.get(),
                            mpc_request_reader.get()}) {
-      check(dds_set_status_mask(r, DDS_DATA_AVAILABLE_STATUS), "dds_set_status_mask");
+      // Matched writers too: the writer -> participant map is filled at discovery, so a
+      // sample whose writer is deleted right after writing (a client that cancels and exits)
+      // still has a known participant.
+      check(dds_set_status_mask(r, DDS_DATA_AVAILABLE_STATUS | DDS_SUBSCRIPTION_MATCHED_STATUS),
+            "dds_set_status_mask");
       check(dds_waitset_attach(waitset.get(), r, r), "dds_waitset_attach");
     }
   }
@@ -164,6 +166,51 @@ struct Service::Impl {
     if (publication_participant.size() > 4096) publication_participant.clear();
     publication_participant[pub] = *out;
     return true;
+  }
+
+  // On a subscription-matched status of a request reader: remember the new writers' participants.
+  void learn_publications(dds_entity_t reader) {
+    uint32_t st = 0;
+    if (dds_take_status(reader, &st, DDS_SUBSCRIPTION_MATCHED_STATUS) < 0 || st == 0) return;
+    dds_instance_handle_t handles[256];
+    const dds_return_t n = dds_get_matched_publications(reader, handles, 256);
+    for (dds_return_t i = 0; i < n && i < 256; ++i) {
+      {
+        std::lock_guard<std::mutex> lk(mu);
+        if (publication_participant.count(handles[i])) continue;
+      }
+      dds_guid_t g;
+      participant_of(reader, handles[i], &g);
+    }
+  }
+
+  // True when the request's client id belongs to the participant that sent it (binding a new
+  // client id to it); false, logged, when the participant is unknown or another one owns the id.
+  bool owner_ok(const RequestKey& key, const Inflight& f, const char* what) {
+    if (!f.have_participant) {
+      log_line(std::string(what) + " id=" + key.str() +
+               " ignored: the participant that sent it is unknown (writer gone)");
+      return false;
+    }
+    std::lock_guard<std::mutex> lk(mu);
+    auto it = client_owner.find(key.client);
+    if (it == client_owner.end()) {
+      if (client_owner.size() >= kMaxClientOwners) prune_owners();
+      client_owner.emplace(key.client, f.participant);
+      return true;
+    }
+    if (same_guid(it->second, f.participant)) return true;
+    log_line(std::string(what) + " id=" + key.str() + " ignored: not the owner (sent by participant " +
+             guid_str(f.participant) + ", the client id belongs to " + guid_str(it->second) + ")");
+    return false;
+  }
+
+  void prune_owners() {  // lock held
+    std::set<uint64_t> keep;
+    for (auto& [k, f] : inflight) keep.insert(k.client);
+    for (auto& [sk, c] : open_sessions) keep.insert(c);
+    for (auto it = client_owner.begin(); it != client_owner.end();)
+      it = keep.count(it->first) ? std::next(it) : client_owner.erase(it);
   }
 
   // Volatile replies written before the client's reader has matched are lost: wait for it.
@@ -188,27 +235,40 @@ struct Service::Impl {
   // ---- replies ----
 
   void write_plan_reply(const RequestKey& key, const JobResult& r, const Inflight& f) {
-    HeapSample<PlanReply> s;
-    s->request_id.client_id = key.client;
-    s->request_id.sequence_number = key.sequence;
-    copy_bounded(s->server_id, id);
-    s->status = static_cast<int32_t>(r.status);
-    copy_bounded(s->message, r.message);
-    s->iterations = r.iterations;
-    s->objective = r.objective;
-    s->constraint_violation = r.constraint_violation;
-    s->horizon_s = r.horizon;
-    s->solve_time_s = r.solve_time_s;
-    s->queue_time_s = r.queue_time_s;
-    if (!copy_bounded(s->trajectory_json, r.trajectory_json)) {
-      s->status = static_cast<int32_t>(SolveStatus::kInternalError);
-      copy_bounded(s->message, "the trajectory (" + std::to_string(r.trajectory_json.size()) +
-                                   " bytes) exceeds the reply's bound; lower output.sample_rate");
-      s->trajectory_json[0] = '\0';
+    PlanReply s{};
+    s.request_id.client_id = key.client;
+    s.request_id.sequence_number = key.sequence;
+    copy_bounded(s.server_id, id);
+    s.status = static_cast<int32_t>(r.status);
+    copy_bounded(s.message, r.message);
+    s.iterations = r.iterations;
+    s.objective = r.objective;
+    s.constraint_violation = r.constraint_violation;
+    s.horizon_s = r.horizon;
+    s.solve_time_s = r.solve_time_s;
+    s.queue_time_s = r.queue_time_s;
+    static const std::string none;
+    s.trajectory_json = view_string(r.trajectory_json);
+    if (r.trajectory_json.size() > kMaxTrajectoryBytes) {
+      // Answered, not dropped: the figures stay, the trajectory does not fit the contract.
+      s.status = static_cast<int32_t>(SolveStatus::kInvalidRequest);
+      copy_bounded(s.message, "output.sample_rate: the trajectory has " +
+                                  std::to_string(r.trajectory_json.size()) + " bytes, more than the " +
+                                  std::to_string(kMaxTrajectoryBytes) +
+                                  " bytes a reply carries; lower output.sample_rate or the horizon's intervals");
+      s.trajectory_json = view_string(none);
     }
+    // The trajectory's independent check (CheckFigures: NaN-free, 0 and empty without one).
+    const CheckFigures& c = r.check;
+    s.max_continuity_defect = c.max_continuity_defect;
+    s.min_obstacle_margin_nodes_m = c.min_margin_nodes_m;
+    s.min_obstacle_margin_dense_m = c.min_margin_dense_m;
+    s.obstacle_margin_nodes_m = view_sequence(c.margin_nodes_m);
+    s.obstacle_margin_dense_m = view_sequence(c.margin_dense_m);
+    s.dense_check_rate_hz = c.rate_hz;
     await_route(plan_reply_writer.get(), matched_plan, f, 2.0);
     try {
-      write_checked(plan_reply_writer.get(), s.get(), "dds_write(plan_reply)");
+      write_checked(plan_reply_writer.get(), &s, "dds_write(plan_reply)");
     } catch (const DdsError& e) {
       log_line(std::string("reply to ") + key.str() + " lost: " + e.what());
     }
@@ -241,7 +301,7 @@ struct Service::Impl {
     s.control = view_sequence(u0);
     s.controls = view_sequence(r.controls);
     s.states = view_sequence(r.states);
-    if (r.controls.size() > 16384 || r.states.size() > 65536 || u0.size() > 64) {
+    if (r.controls.size() > kMaxMpcControls || r.states.size() > kMaxMpcStates || u0.size() > 64) {
       s.status = static_cast<int32_t>(SolveStatus::kInternalError);
       copy_bounded(s.message, "the plan exceeds the reply's sequence bounds");
       static const std::vector<double> none;
@@ -338,6 +398,10 @@ struct Service::Impl {
       std::lock_guard<std::mutex> lk(mu);
       inflight.erase(key);
     }
+    if (a == WorkerPool::Admit::kNoSession || a == WorkerPool::Admit::kLostSession) {
+      std::lock_guard<std::mutex> lk(mu);
+      open_sessions.erase(session_key(key.client, sid));
+    }
     switch (a) {
       case WorkerPool::Admit::kBusy:
         answer_now(key, kind, sid, t, SolveStatus::kBusy,
@@ -361,6 +425,11 @@ struct Service::Impl {
 
   // ---- requests ----
 
+  static std::string task_too_large(size_t bytes) {
+    return "task_json: " + std::to_string(bytes) + " bytes, more than the server's limit of " +
+           std::to_string(kMaxTaskBytes) + " bytes (4 MiB)";
+  }
+
   void on_plan(const PlanRequest& s, const dds_sample_info_t& info) {
     if (from_bounded(s.server_id) != id) {
       ++ignored;
@@ -369,6 +438,7 @@ struct Service::Impl {
     ++received;
     const RequestKey key{s.request_id.client_id, s.request_id.sequence_number};
     const Inflight f = route_of(plan_request_reader.get(), info, JobKind::kPlan, "");
+    if (!owner_ok(key, f, "plan")) return;
     if (repeat(key, f)) return;
     auto reject = [&](const std::string& m) {
       answer_now(key, JobKind::kPlan, "", 0, SolveStatus::kInvalidRequest, m, f, "rejected");
@@ -378,14 +448,16 @@ struct Service::Impl {
                  "the server is draining (shutting down); use another server", f, "rejected");
       return;
     }
-    if (s.task_json[0] == '\0') return reject("task_json: empty");
+    const size_t task_bytes = unbounded_length(s.task_json);
+    if (task_bytes == 0) return reject("task_json: empty");
+    if (task_bytes > kMaxTaskBytes) return reject(task_too_large(task_bytes));
     if (!std::isfinite(s.time_budget_s) || s.time_budget_s < 0)
       return reject("time_budget_s: must be finite and >= 0, got " + fmt("%g", s.time_budget_s));
     if (s.max_iterations < 0) return reject("max_iterations: must be >= 0");
     Job job;
     job.kind = JobKind::kPlan;
     job.key = key;
-    job.task_text = from_bounded(s.task_json);
+    job.task_text = from_unbounded(s.task_json);
     job.base_dir = base_dir_of(from_bounded(s.base_dir));
     job.time_budget_s = plan_budget(s.time_budget_s);
     job.max_iterations = s.max_iterations;
@@ -394,9 +466,19 @@ struct Service::Impl {
     admit(std::move(job), f);
   }
 
-  void on_cancel(const CancelRequest& s) {
+  void on_cancel(const CancelRequest& s, const dds_sample_info_t& info) {
     if (from_bounded(s.server_id) != id) return;
     const RequestKey key{s.request_id.client_id, s.request_id.sequence_number};
+    const Inflight f = route_of(cancel_reader.get(), info, JobKind::kPlan, "");
+    if (!owner_ok(key, f, "cancel")) return;
+    {
+      std::lock_guard<std::mutex> lk(mu);
+      auto it = inflight.find(key);
+      if (it != inflight.end() && !(it->second.have_participant && same_guid(it->second.participant, f.participant))) {
+        log_line("cancel id=" + key.str() + " ignored: not the owner (not from the participant that sent the plan)");
+        return;
+      }
+    }
     const bool found = pool.cancel(key);
     log_line("cancel id=" + key.str() + (found ? " delivered" : " for no queued or running plan"));
   }
@@ -416,6 +498,7 @@ struct Service::Impl {
     const RequestKey key{s.request_id.client_id, s.request_id.sequence_number};
     const std::string sid = from_bounded(s.session_id);
     const Inflight f = route_of(mpc_open_reader.get(), info, JobKind::kMpcOpen, sid);
+    if (!owner_ok(key, f, "mpc-open")) return;
     if (repeat(key, f)) return;
     auto reject = [&](const std::string& m) {
       answer_now(key, JobKind::kMpcOpen, sid, s.time_s, SolveStatus::kInvalidRequest, m, f, "rejected");
@@ -426,7 +509,9 @@ struct Service::Impl {
       return;
     }
     if (sid.empty()) return reject("session_id: empty");
-    if (s.task_json[0] == '\0') return reject("task_json: empty");
+    const size_t task_bytes = unbounded_length(s.task_json);
+    if (task_bytes == 0) return reject("task_json: empty");
+    if (task_bytes > kMaxTaskBytes) return reject(task_too_large(task_bytes));
     if (!std::isfinite(s.time_s)) return reject("time_s: must be finite");
     if (!finite_all(s.state)) return reject("state: must be finite");
     if (!std::isfinite(s.time_budget_s) || s.time_budget_s < 0)
@@ -437,7 +522,11 @@ struct Service::Impl {
     job.key = key;
     job.session_id = sid;
     job.session = session_key(key.client, sid);
-    job.task_text = from_bounded(s.task_json);
+    {
+      std::lock_guard<std::mutex> lk(mu);
+      open_sessions[job.session] = key.client;
+    }
+    job.task_text = from_unbounded(s.task_json);
     job.base_dir = base_dir_of(from_bounded(s.base_dir));
     job.time_s = s.time_s;
     job.state = from_sequence(s.state);
@@ -458,6 +547,7 @@ struct Service::Impl {
     const bool close = s.kind == qtraj_msg_dds__MpcRequest_Constants_CLOSE;
     const JobKind kind = close ? JobKind::kMpcClose : JobKind::kMpcUpdate;
     const Inflight f = route_of(mpc_request_reader.get(), info, kind, sid);
+    if (!owner_ok(key, f, close ? "mpc-close" : "mpc-update")) return;
     if (repeat(key, f)) return;
     auto reject = [&](const std::string& m) {
       answer_now(key, kind, sid, s.time_s, SolveStatus::kInvalidRequest, m, f, "rejected");
@@ -525,6 +615,11 @@ struct Service::Impl {
         inflight.erase(it);
       }
     }
+    if ((job.kind == JobKind::kMpcOpen && r.states.empty()) ||
+        (job.kind == JobKind::kMpcClose && r.status == SolveStatus::kOk)) {
+      std::lock_guard<std::mutex> lk(mu);  // the worker holds no session for it (any more)
+      open_sessions.erase(job.session);
+    }
     send_reply(job.key, job.kind, job.session_id, job.time_s, r, f);
     remember(job.key, job.kind, job.session_id, job.time_s, r);
     if (job.kind == JobKind::kMpcUpdate && !opt.log_mpc_updates && r.status != SolveStatus::kInternalError)
@@ -559,7 +654,8 @@ struct Service::Impl {
 
   void publish_status(bool accepting) {
     const WorkerPool::Load l = pool.load();
-    ServerStatus s;
+    ServerStatus s{};
+    s.server_key = server_key_of(id);
     copy_bounded(s.server_id, id);
     copy_bounded(s.hostname, hostname());
     s.pid = static_cast<int32_t>(getpid());
@@ -611,7 +707,10 @@ struct Service::Impl {
       take_all<MpcRequest>(mpc_request_reader.get(), 32,
                            [this](const MpcRequest& s, const dds_sample_info_t& i) { on_mpc_request(s, i); });
       take_all<CancelRequest>(cancel_reader.get(), 32,
-                              [this](const CancelRequest& s, const dds_sample_info_t&) { on_cancel(s); });
+                              [this](const CancelRequest& s, const dds_sample_info_t& i) { on_cancel(s, i); });
+      for (dds_entity_t r : {plan_request_reader.get(), cancel_reader.get(), mpc_open_reader.get(),
+                             mpc_request_reader.get()})
+        learn_publications(r);
 
       const int drains = drain_requests.load();
       if (drains > 0 && !draining) {
@@ -647,8 +746,9 @@ struct Service::Impl {
     dds_wait_for_acks(plan_reply_writer.get(), DDS_SECS(2));
     dds_wait_for_acks(mpc_reply_writer.get(), DDS_SECS(2));
     ServerStatus key{};
+    key.server_key = server_key_of(id);
     copy_bounded(key.server_id, id);
-    const dds_return_t rc = dds_writedispose(status_writer.get(), &key);
+    const dds_return_t rc = dds_dispose(status_writer.get(), &key);  // key-only: server_key
     if (rc != DDS_RETCODE_OK) log_line(std::string("status dispose: ") + dds_strretcode(rc));
     dds_wait_for_acks(status_writer.get(), DDS_SECS(1));
     log_line("server " + id + " drained; " + std::to_string(received.load()) +

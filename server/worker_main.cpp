@@ -132,7 +132,11 @@ class Worker {
     const Solution s = solve(task.problem, make_callbacks(&ctx));
     json h = solution_header(job, s);
     h["task"] = task.name;
-    if (s.x.size() > 0) *blob = trajectory_to_json(task, s).dump();
+    if (s.x.size() > 0) {
+      const json traj = trajectory_to_json(task, s);
+      if (traj.contains("check")) h["check"] = traj["check"];  // PlanReply_'s check figures
+      *blob = traj.dump();
+    }
     return h;
   }
 

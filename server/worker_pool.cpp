@@ -475,9 +475,7 @@ JobResult WorkerPool::execute(Slot& s, const Job& job) {
     }
     if (f.type != worker::MsgType::kResult || f.header.value("job", uint64_t{0}) != job.job_id) continue;
     const int st = f.header.value("status", static_cast<int>(SolveStatus::kInternalError));
-    r.status = (st >= 0 && st <= static_cast<int>(SolveStatus::kInternalError))
-                   ? static_cast<SolveStatus>(st)
-                   : SolveStatus::kInternalError;
+    r.status = status_from_int(st);
     r.message = f.header.value("message", std::string());
     r.task = f.header.value("task", std::string());
     r.iterations = f.header.value("iterations", 0);
@@ -491,6 +489,7 @@ JobResult WorkerPool::execute(Slot& s, const Job& job) {
     r.intervals = f.header.value("intervals", 0);
     if (f.header.contains("controls")) r.controls = f.header["controls"].get<std::vector<double>>();
     if (f.header.contains("states")) r.states = f.header["states"].get<std::vector<double>>();
+    if (f.header.contains("check")) r.check = check_figures_from_json(f.header["check"]);
     r.trajectory_json = std::move(f.blob);
     return r;
   }

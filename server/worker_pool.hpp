@@ -21,6 +21,7 @@
 #include <thread>
 #include <vector>
 
+#include "server/check_figures.hpp"
 #include "solver/status.hpp"
 
 namespace qtraj::server {
@@ -68,6 +69,7 @@ struct JobResult {
   double solve_time_s = 0.0;
   double queue_time_s = 0.0;
   std::string trajectory_json;  // plans
+  CheckFigures check;           // plans: the trajectory's "check" section (PlanReply_ fields)
   // MPC plans.
   double interval_s = 0.0;
   int nx = 0, nu = 0, intervals = 0;

@@ -15,7 +15,12 @@ enum class SolveStatus : int {
   kBusy = 7,             // the server's queue is full (service only)
   kSolverFailure = 8,    // the NLP solver stopped for another numerical reason
   kInternalError = 9,    // a bug or an unexpected exception
+  // Converged, but the independent check found the path inside an obstacle between nodes or
+  // off the dynamics beyond the task's accuracy; the trajectory is returned for inspection and
+  // must not be flown.
+  kUnsafePath = 10,
 };
+inline constexpr int kSolveStatusCount = 11;  // values 0 .. kSolveStatusCount - 1
 
 inline const char* to_string(SolveStatus s) {
   switch (s) {
@@ -29,10 +34,17 @@ inline const char* to_string(SolveStatus s) {
     case SolveStatus::kBusy: return "BUSY";
     case SolveStatus::kSolverFailure: return "SOLVER_FAILURE";
     case SolveStatus::kInternalError: return "INTERNAL_ERROR";
+    case SolveStatus::kUnsafePath: return "UNSAFE_PATH";
   }
   return "INTERNAL_ERROR";
 }
 
+// UNSAFE_PATH is not a success: a converged solution that must not be flown.
 inline bool is_success(SolveStatus s) { return s == SolveStatus::kOk || s == SolveStatus::kAcceptable; }
+
+// A status number from a worker frame or a DDS sample; INTERNAL_ERROR for an unknown value.
+inline SolveStatus status_from_int(int v) {
+  return v >= 0 && v < kSolveStatusCount ? static_cast<SolveStatus>(v) : SolveStatus::kInternalError;
+}
 
 }  // namespace qtraj

@@ -1,7 +1,7 @@
 # Integration tests of the DDS service over loopback: real qtraj-server and qtraj-worker
 # processes, the client library, one DDS domain per test (QTRAJ_TEST_DOMAIN_BASE + index).
 add_executable(test_dds_service test_dds_service.cpp)
-target_link_libraries(test_dds_service PRIVATE qtraj_client qtraj_task qtraj_solver GTest::gtest GTest::gtest_main)
+target_link_libraries(test_dds_service PRIVATE qtraj_client qtraj_idl qtraj_task qtraj_solver GTest::gtest GTest::gtest_main)
 target_compile_definitions(test_dds_service PRIVATE QTRAJ_SOURCE_DIR="${QTRAJ_SOURCE_DIR}"
   QTRAJ_SERVER_PATH="$<TARGET_FILE:qtraj-server>" QTRAJ_WORKER_PATH="$<TARGET_FILE:qtraj-worker>")
 add_dependencies(test_dds_service qtraj-server qtraj-worker)
@@ -9,3 +9,19 @@ gtest_discover_tests(test_dds_service DISCOVERY_TIMEOUT 60
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
   PROPERTIES LABELS dds TIMEOUT 120 ENVIRONMENT
   "CYCLONEDDS_URI=file://${QTRAJ_SOURCE_DIR}/deploy/cyclonedds-loopback.xml")
+
+# The contract's mapping pieces without a server (check figures, statuses, key, string helpers).
+add_executable(test_contract_mapping test_contract_mapping.cpp ${QTRAJ_SOURCE_DIR}/server/check_figures.cpp)
+target_link_libraries(test_contract_mapping PRIVATE qtraj_idl nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)
+gtest_discover_tests(test_contract_mapping DISCOVERY_TIMEOUT 60 PROPERTIES LABELS dds)
+
+# The ROS 2 .msg files (idl/ros2/qtraj/msg) describe the same fields as idl/qtraj.idl, and
+# Cyclone's MaxSampleSize stays above the server's payload limits (idl/qtraj_dds.hpp).
+find_package(Python3 COMPONENTS Interpreter)
+if(Python3_Interpreter_FOUND)
+  add_test(NAME contract_ros2_msgs_match_idl
+    COMMAND Python3::Interpreter ${QTRAJ_SOURCE_DIR}/tests/contract/check_contract.py ${QTRAJ_SOURCE_DIR})
+  add_test(NAME contract_check_detects_a_missing_field
+    COMMAND Python3::Interpreter ${QTRAJ_SOURCE_DIR}/tests/contract/check_contract.py --self-test ${QTRAJ_SOURCE_DIR})
+  set_tests_properties(contract_ros2_msgs_match_idl contract_check_detects_a_missing_field PROPERTIES LABELS dds)
+endif()

@@ -11,6 +11,7 @@
 
 #include "client/qtraj_client.hpp"
 #include "dds_test_util.hpp"
+#include "idl/qtraj_dds.hpp"
 #include "solver/solve.hpp"
 #include "task/task.hpp"
 #include "task/trajectory_io.hpp"
@@ -31,6 +32,32 @@ ClientOptions on_domain(int d) {
 }
 
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+// Polls `cond` every 10 ms for up to timeout_s; true once it holds (a guard against hanging,
+// not a timed assertion: the figures asserted are what happened, not how fast).
+template <class Cond>
+bool eventually(Cond cond, double timeout_s = 10.0) {
+  for (const auto t0 = Clock::now(); since(t0) < timeout_s; std::this_thread::sleep_for(std::chrono::milliseconds(10)))
+    if (cond()) return true;
+  return cond();
+}
+
+// A second DDS participant on the domain, written with the raw contract (not qtraj::Client):
+// what a hostile or buggy participant can send.
+struct OtherParticipant {
+  explicit OtherParticipant(int domain) : pp(dds::make_participant(domain)), topics(pp.get()) {}
+  dds::Entity writer(dds_entity_t topic, dds::QosKind kind = dds::QosKind::kRequestReply) {
+    return dds::make_writer(pp.get(), topic, kind);
+  }
+  static bool matched(dds_entity_t writer, uint32_t readers) {
+    return eventually([&] {
+      dds_publication_matched_status_t st{};
+      return dds_get_publication_matched_status(writer, &st) == DDS_RETCODE_OK && st.current_count >= readers;
+    });
+  }
+  dds::Entity pp;
+  dds::Topics topics;
+};
 
 TEST(DdsService, PlanRoundTripMatchesInProcessSolve) {
   const int d = test::domain_for(0);
@@ -61,7 +88,21 @@ TEST(DdsService, PlanRoundTripMatchesInProcessSolve) {
     for (size_t i = 0; i < local["nodes"]["x"][j].size(); ++i)
       EXPECT_NEAR(remote["nodes"]["x"][j][i].get<double>(), local["nodes"]["x"][j][i].get<double>(), 1e-9);
   EXPECT_EQ(remote["solver"]["iterations"], local["solver"]["iterations"]);
+  // The reply's check figures are the trajectory file's "check" section (0 without one).
+  if (remote.contains("check")) {
+    const json& c = remote["check"];
+    EXPECT_EQ(r.dense_check_rate_hz, c["rate_hz"].get<double>());
+    EXPECT_EQ(r.max_continuity_defect, c["max_continuity_defect"].get<double>());
+    EXPECT_EQ(r.obstacle_margin_nodes_m.size(), c.value("obstacles", json::array()).size());
+  } else {
+    EXPECT_EQ(r.dense_check_rate_hz, 0.0);
+    EXPECT_EQ(r.max_continuity_defect, 0.0);
+  }
+  EXPECT_TRUE(r.obstacle_margin_nodes_m.empty());  // quick.json has no obstacles
+  EXPECT_TRUE(r.obstacle_margin_dense_m.empty());
+  EXPECT_EQ(r.min_obstacle_margin_nodes_m, 0.0);
   EXPECT_EQ(client.duplicates_dropped(), 0u);
+  EXPECT_EQ(client.foreign_replies_dropped(), 0u);
   EXPECT_TRUE(test::log_contains(server, "plan id=" + r.id.str() + " task=dds_quick status=OK"));
 }
 
@@ -134,6 +175,45 @@ TEST(DdsService, MpcSessionLifecycle) {
   const MpcPlan bad = client.mpc_update("uav1", 1.2, std::vector<double>(3, 0.0));
   EXPECT_EQ(bad.status, SolveStatus::kInvalidRequest);
   EXPECT_NE(bad.message.find("state"), std::string::npos) << bad.message;
+  // Implausible input is refused without harming the session (v1: time_s 1e300 jammed it).
+  std::vector<double> x(plan.states.begin() + 16, plan.states.begin() + 32);
+  for (double t : {1e300, 1.0 + 100.0, 0.5}) {  // far ahead, beyond one window, backwards
+    const MpcPlan implausible = client.mpc_update("uav1", t, x);
+    EXPECT_EQ(implausible.status, SolveStatus::kInvalidRequest) << t;
+    EXPECT_NE(implausible.message.find("time_s"), std::string::npos) << implausible.message;
+  }
+  std::vector<double> far = x;
+  far[2] = 1e7;  // z 10,000 km
+  const MpcPlan far_state = client.mpc_update("uav1", 1.2, far);
+  EXPECT_EQ(far_state.status, SolveStatus::kInvalidRequest);
+  EXPECT_NE(far_state.message.find("state[2]"), std::string::npos) << far_state.message;
+  // Another participant's CLOSE (and UPDATE) of this session is ignored, not answered.
+  {
+    OtherParticipant other(d);
+    dds::Entity w = other.writer(other.topics.mpc_request.get());
+    ASSERT_TRUE(OtherParticipant::matched(w.get(), 1));
+    for (int32_t kind : {qtraj_msg_dds__MpcRequest_Constants_CLOSE, qtraj_msg_dds__MpcRequest_Constants_UPDATE}) {
+      qtraj_msg_dds__MpcRequest_ forged{};
+      forged.request_id.client_id = client.client_id();
+      forged.request_id.sequence_number = 1000 + kind;
+      dds::copy_bounded(forged.server_id, "mpc");
+      dds::copy_bounded(forged.session_id, "uav1");
+      forged.kind = kind;
+      forged.time_s = 1e300;
+      forged.state = dds::view_sequence(x);
+      dds::write_checked(w.get(), &forged, "forged mpc_request");
+    }
+    const std::string id = RequestId{client.client_id(), 1000 + qtraj_msg_dds__MpcRequest_Constants_CLOSE}.str();
+    EXPECT_TRUE(test::log_contains(server, "mpc-close id=" + id + " ignored: not the owner", 10.0));
+    const std::string up = RequestId{client.client_id(), 1000 + qtraj_msg_dds__MpcRequest_Constants_UPDATE}.str();
+    EXPECT_TRUE(test::log_contains(server, "mpc-update id=" + up + " ignored: not the owner", 10.0));
+  }
+  // The next good update works: the session kept its time and plan.
+  plan = client.mpc_update("uav1", 1.2, x);
+  ASSERT_TRUE(plan.has_plan()) << to_string(plan.status) << ": " << plan.message;
+  EXPECT_NE(plan.status, SolveStatus::kInvalidRequest) << plan.message;
+  EXPECT_NEAR(plan.time_s, 1.2, 1e-12);
+  EXPECT_EQ(client.foreign_replies_dropped(), 0u);  // nothing was answered to the forgeries
   const MpcPlan closed = client.mpc_close("uav1");
   EXPECT_EQ(closed.status, SolveStatus::kOk) << closed.message;
   EXPECT_THROW(client.mpc_update("uav1", 1.4, std::vector<double>(16, 0.0)), std::invalid_argument);
@@ -160,6 +240,130 @@ TEST(DdsService, CancelStopsARunningSolveWithinAnIteration) {
   EXPECT_LT(since(canceled), 3.0);
   EXPECT_FALSE(r.trajectory_json.empty());  // the best iterate comes back
   // A queued plan is canceled at once, without a worker.
+}
+
+// Issue 9 item 3: a cancel from another participant is not honoured, a reply written by another
+// participant is not accepted, while the owner's cancel and the server's reply are.
+TEST(DdsService, OnlyTheOwnerCancelsAndOnlyTheServerAnswers) {
+  const int d = test::domain_for(30);
+  ServerProcess server(d, "owner", {"--workers", "1"});
+  Client client(on_domain(d));
+  ASSERT_EQ(client.wait_for_servers(1, 10.0), 1);
+  OtherParticipant other(d);  // a participant of its own, as a second process would have
+  dds::Entity cancel_w = other.writer(other.topics.plan_cancel.get());
+  dds::Entity reply_w = other.writer(other.topics.plan_reply.get());
+  ASSERT_TRUE(OtherParticipant::matched(cancel_w.get(), 1));  // the server's cancel reader
+  ASSERT_TRUE(OtherParticipant::matched(reply_w.get(), 1));   // the client's reply reader
+  std::atomic<int> iterations{0};
+  PlanOptions po;
+  po.time_budget_s = 30.0;
+  po.on_progress = [&](const PlanProgress& p) { iterations = p.iteration; };
+  auto call = client.plan_async(task_text("slow.json"), po);
+  ASSERT_TRUE(eventually([&] { return iterations.load() >= 2; }, 20.0));
+  const RequestId id = call->id();
+
+  qtraj_msg_dds__CancelRequest_ cancel{};
+  cancel.request_id.client_id = id.client_id;
+  cancel.request_id.sequence_number = id.sequence;
+  dds::copy_bounded(cancel.server_id, "owner");
+  dds::write_checked(cancel_w.get(), &cancel, "forged cancel");
+  const std::string forged_json = R"({"format": "qtraj-trajectory-1", "forged": true})";
+  qtraj_msg_dds__PlanReply_ reply{};
+  reply.request_id.client_id = id.client_id;
+  reply.request_id.sequence_number = id.sequence;
+  dds::copy_bounded(reply.server_id, "owner");
+  reply.status = qtraj_msg_dds__SolveStatus_Constants_OK;
+  dds::copy_bounded(reply.message, "forged");
+  reply.trajectory_json = dds::view_string(forged_json);
+  dds::write_checked(reply_w.get(), &reply, "forged reply");
+
+  EXPECT_TRUE(test::log_contains(server, "cancel id=" + id.str() + " ignored: not the owner", 10.0));
+  EXPECT_TRUE(eventually([&] { return client.foreign_replies_dropped() >= 1; }));
+  // Not canceled and not answered by the forgery: the solve goes on, the call is pending.
+  const int after = iterations.load();
+  EXPECT_TRUE(eventually([&] { return iterations.load() >= after + 2; }, 20.0));
+  EXPECT_EQ(call->future().wait_for(std::chrono::seconds(0)), std::future_status::timeout);
+
+  call->cancel();  // the owner's cancel is honoured
+  const PlanResult r = call->future().get();
+  EXPECT_EQ(r.status, SolveStatus::kCanceled) << r.message;
+  EXPECT_EQ(r.server_id, "owner");
+  EXPECT_NE(r.message, "forged");
+  ASSERT_FALSE(r.trajectory_json.empty());
+  EXPECT_FALSE(json::parse(r.trajectory_json).contains("forged"));
+  EXPECT_EQ(client.foreign_replies_dropped(), 1u);
+  EXPECT_TRUE(test::log_contains(server, "cancel id=" + id.str() + " delivered"));
+}
+
+// A client that gives up on a plan (timeout) withdraws it: the server cancels the solve.
+TEST(DdsService, AClientThatTimesOutCancelsItsPlan) {
+  const int d = test::domain_for(31);
+  ServerProcess server(d, "giveup", {"--workers", "1"});
+  Client client(on_domain(d));
+  ASSERT_EQ(client.wait_for_servers(1, 10.0), 1);
+  PlanOptions po;
+  po.time_budget_s = 30.0;
+  po.timeout_s = 1.0;
+  po.retries = 0;
+  RequestId id;
+  auto call = client.plan_async(task_text("slow.json"), po);
+  id = call->id();
+  EXPECT_THROW(call->future().get(), TimeoutError);
+  EXPECT_TRUE(test::log_contains(server, "cancel id=" + id.str() + " delivered", 10.0));
+  EXPECT_TRUE(test::log_contains(server, "plan id=" + id.str() + " task=dds_slow status=CANCELED", 10.0));
+}
+
+TEST(DdsService, ATaskOverTheLimitIsAnsweredInvalidRequest) {
+  const int d = test::domain_for(32);
+  ServerProcess server(d, "limit", {"--workers", "1"});
+  Client client(on_domain(d));
+  ASSERT_EQ(client.wait_for_servers(1, 10.0), 1);
+  // A valid task padded with whitespace to one byte over 4 MiB: refused by size, before parsing.
+  std::string big = task_text("quick.json");
+  big.append(dds::kMaxTaskBytes + 1 - big.size(), ' ');
+  const PlanResult r = client.plan(big);
+  EXPECT_EQ(r.status, SolveStatus::kInvalidRequest);
+  EXPECT_NE(r.message.find("task_json"), std::string::npos) << r.message;
+  EXPECT_NE(r.message.find(std::to_string(dds::kMaxTaskBytes)), std::string::npos) << r.message;
+  EXPECT_TRUE(r.trajectory_json.empty());
+  // Well over DDS's message size it is carried whole and solved (1 MiB, fragmented).
+  big.resize(dds::kMaxTaskBytes / 4);
+  const PlanResult ok = client.plan(big);
+  EXPECT_EQ(ok.status, SolveStatus::kOk) << ok.message;
+  const std::string big_mpc = task_text("mpc_quadrotor.json") + std::string(dds::kMaxTaskBytes, ' ');
+  const MpcPlan m = client.mpc_open("v", big_mpc, 0.0);
+  EXPECT_EQ(m.status, SolveStatus::kInvalidRequest);
+  EXPECT_NE(m.message.find("task_json"), std::string::npos) << m.message;
+}
+
+// ServerStatus_ is keyed by the 8-byte server_key; its dispose (clean stop) carries that key.
+TEST(DdsService, HeartbeatKeyedByShortKeyAndDisposedOnStop) {
+  const int d = test::domain_for(33);
+  ServerProcess server(d, "keyed", {"--workers", "1"});
+  OtherParticipant other(d);
+  dds::Entity r = dds::make_reader(other.pp.get(), other.topics.server_status.get(), dds::QosKind::kStatus);
+  bool alive = false, disposed = false;
+  auto poll = [&] {
+    void* samples[8] = {nullptr};
+    dds_sample_info_t infos[8];
+    const dds_return_t n = dds_take(r.get(), samples, infos, 8, 8);
+    for (dds_return_t i = 0; i < n; ++i) {
+      const auto& s = *static_cast<const qtraj_msg_dds__ServerStatus_*>(samples[i]);
+      EXPECT_EQ(s.server_key, dds::server_key_of("keyed"));
+      if (infos[i].valid_data && infos[i].instance_state == DDS_IST_ALIVE) {
+        EXPECT_EQ(dds::from_bounded(s.server_id), "keyed");
+        EXPECT_EQ(s.protocol_version, 2);
+        alive = true;
+      }
+      // The dispose (key-only, as another vendor's would be) marks the instance: an invalid
+      // sample, or the last unread heartbeat with the instance state DISPOSED.
+      if (infos[i].instance_state == DDS_IST_NOT_ALIVE_DISPOSED) disposed = true;
+    }
+    if (n > 0) dds_return_loan(r.get(), samples, n);
+  };
+  ASSERT_TRUE(eventually([&] { poll(); return alive; }));
+  EXPECT_EQ(server.terminate(20.0), 0);
+  EXPECT_TRUE(eventually([&] { poll(); return disposed; }));
 }
 
 TEST(DdsService, TimeBudgetReturnsTheBestIterate) {

@@ -1,0 +1,133 @@
+// The DDS contract's mapping pieces that need no running server: the check figures a PlanReply_
+// carries (server/check_figures.hpp), the status values shared by the IDL and solver/status.hpp,
+// the short ServerStatus_ key, and the unbounded-string helpers of idl/qtraj_dds.hpp.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "idl/qtraj_dds.hpp"
+#include "server/check_figures.hpp"
+#include "solver/status.hpp"
+
+namespace qtraj {
+namespace {
+
+using json = nlohmann::json;
+using server::check_figures_from_json;
+
+TEST(ContractMapping, CheckFiguresFromAFullSection) {
+  const json check = json::parse(R"({"rate_hz": 1000, "max_continuity_defect": 2.5e-8, "accuracy": 1e-6,
+    "min_obstacle_margin_nodes_m": 0.12, "min_obstacle_margin_dense_m": -0.03,
+    "obstacles": [{"min_margin_nodes_m": 0.12, "min_margin_dense_m": -0.03, "worst_time_s": 2.1},
+                  {"min_margin_nodes_m": 0.50, "min_margin_dense_m": 0.44, "worst_time_s": 4.0}],
+    "safe": false, "refinement_rounds": 2})");
+  const auto c = check_figures_from_json(check);
+  EXPECT_EQ(c.rate_hz, 1000.0);
+  EXPECT_EQ(c.max_continuity_defect, 2.5e-8);
+  EXPECT_EQ(c.min_margin_nodes_m, 0.12);
+  EXPECT_EQ(c.min_margin_dense_m, -0.03);
+  ASSERT_EQ(c.margin_nodes_m.size(), 2u);
+  ASSERT_EQ(c.margin_dense_m.size(), 2u);
+  EXPECT_EQ(c.margin_nodes_m[1], 0.50);
+  EXPECT_EQ(c.margin_dense_m[0], -0.03);
+  EXPECT_EQ(c.margin_dense_m[1], 0.44);
+}
+
+TEST(ContractMapping, CheckFiguresWithoutObstaclesOrSection) {
+  // No obstacles: the min fields are absent in the file; the reply has 0 and empty sequences.
+  auto c = check_figures_from_json(json::parse(R"({"rate_hz": 1000, "max_continuity_defect": 1e-9,
+                                                   "obstacles": [], "safe": true})"));
+  EXPECT_EQ(c.rate_hz, 1000.0);
+  EXPECT_EQ(c.max_continuity_defect, 1e-9);
+  EXPECT_EQ(c.min_margin_nodes_m, 0.0);
+  EXPECT_EQ(c.min_margin_dense_m, 0.0);
+  EXPECT_TRUE(c.margin_nodes_m.empty());
+  EXPECT_TRUE(c.margin_dense_m.empty());
+  // No section at all (a trajectory from a build without the check, or no iterate).
+  for (const json& j : {json(), json::array(), json("check"), json::object()}) {
+    c = check_figures_from_json(j);
+    EXPECT_EQ(c.rate_hz, 0.0);
+    EXPECT_EQ(c.max_continuity_defect, 0.0);
+    EXPECT_TRUE(c.margin_nodes_m.empty());
+  }
+}
+
+TEST(ContractMapping, CheckFiguresAreNaNFreeAndTolerateBadEntries) {
+  json check = {{"rate_hz", "fast"}, {"max_continuity_defect", nullptr},
+                {"min_obstacle_margin_nodes_m", std::numeric_limits<double>::quiet_NaN()},
+                {"min_obstacle_margin_dense_m", 0.2},
+                {"obstacles", {{{"min_margin_nodes_m", 0.3}}, 7, {{"min_margin_dense_m", true}}}}};
+  const auto c = check_figures_from_json(check);
+  EXPECT_EQ(c.rate_hz, 0.0);
+  EXPECT_EQ(c.max_continuity_defect, 0.0);
+  EXPECT_EQ(c.min_margin_nodes_m, 0.0);  // NaN (null in JSON) -> 0
+  EXPECT_EQ(c.min_margin_dense_m, 0.2);
+  ASSERT_EQ(c.margin_nodes_m.size(), 3u);  // one entry per obstacle, both sequences alike
+  ASSERT_EQ(c.margin_dense_m.size(), 3u);
+  EXPECT_EQ(c.margin_nodes_m[0], 0.3);
+  EXPECT_EQ(c.margin_dense_m[0], 0.0);
+  EXPECT_EQ(c.margin_nodes_m[1], 0.0);
+  EXPECT_EQ(c.margin_dense_m[2], 0.0);
+}
+
+TEST(ContractMapping, UnsafePathIsItsOwnFailingStatus) {
+  EXPECT_EQ(static_cast<int>(SolveStatus::kUnsafePath), qtraj_msg_dds__SolveStatus_Constants_UNSAFE_PATH);
+  EXPECT_EQ(qtraj_msg_dds__SolveStatus_Constants_UNSAFE_PATH, 10);
+  EXPECT_STREQ(to_string(SolveStatus::kUnsafePath), "UNSAFE_PATH");
+  EXPECT_FALSE(is_success(SolveStatus::kUnsafePath));
+  EXPECT_EQ(status_from_int(10), SolveStatus::kUnsafePath);
+  EXPECT_EQ(status_from_int(11), SolveStatus::kInternalError);
+  EXPECT_EQ(status_from_int(-1), SolveStatus::kInternalError);
+  // Every IDL constant is the enum's value (the list is the IDL's, in order).
+  const int idl[] = {qtraj_msg_dds__SolveStatus_Constants_OK, qtraj_msg_dds__SolveStatus_Constants_ACCEPTABLE,
+                     qtraj_msg_dds__SolveStatus_Constants_INVALID_REQUEST,
+                     qtraj_msg_dds__SolveStatus_Constants_INFEASIBLE,
+                     qtraj_msg_dds__SolveStatus_Constants_MAX_ITERATIONS,
+                     qtraj_msg_dds__SolveStatus_Constants_TIME_LIMIT, qtraj_msg_dds__SolveStatus_Constants_CANCELED,
+                     qtraj_msg_dds__SolveStatus_Constants_BUSY, qtraj_msg_dds__SolveStatus_Constants_SOLVER_FAILURE,
+                     qtraj_msg_dds__SolveStatus_Constants_INTERNAL_ERROR,
+                     qtraj_msg_dds__SolveStatus_Constants_UNSAFE_PATH};
+  ASSERT_EQ(sizeof idl / sizeof idl[0], static_cast<size_t>(kSolveStatusCount));
+  for (int v = 0; v < kSolveStatusCount; ++v) EXPECT_EQ(idl[v], v);
+}
+
+TEST(ContractMapping, ServerStatusKeyIsEightBytesSoItsKeyHashIsNoMd5) {
+  const dds_topic_descriptor_t& d = qtraj_msg_dds__ServerStatus__desc;
+  ASSERT_EQ(d.m_nkeys, 1u);
+  EXPECT_STREQ(d.m_keys[0].m_name, "server_key");
+  // idlc sets FIXED_KEY when the serialized key has at most 16 bytes (DDS_FIXED_KEY_MAX_SIZE):
+  // the key hash is then the key itself for XCDR1 and XCDR2, not an MD5.
+  EXPECT_NE(d.m_flagset & DDS_TOPIC_FIXED_KEY, 0u);
+  EXPECT_NE(d.m_flagset & DDS_TOPIC_FIXED_KEY_XCDR2, 0u);
+  EXPECT_EQ(sizeof(qtraj_msg_dds__ServerStatus_::server_key), 8u);
+  // The key follows the id: stable, and different ids give different keys.
+  EXPECT_EQ(dds::server_key_of("east"), dds::server_key_of(std::string("east")));
+  EXPECT_NE(dds::server_key_of("east"), dds::server_key_of("west"));
+  EXPECT_EQ(dds::server_key_of(""), 0xcbf29ce484222325ull);  // FNV-1a 64 offset basis
+  EXPECT_EQ(dds::server_key_of("a"), 0xaf63dc4c8601ec8cull);  // FNV-1a 64 of "a"
+}
+
+TEST(ContractMapping, LargePayloadsAreUnboundedAndSmall) {
+  // Unbounded strings and sequences are pointers in the generated type: a sample is small
+  // whatever the payload (v1's bounded strings made a PlanReply_ 8 MiB).
+  EXPECT_LT(sizeof(qtraj_msg_dds__PlanReply_), 8192u);
+  EXPECT_LT(sizeof(qtraj_msg_dds__PlanRequest_), 8192u);
+  EXPECT_LT(sizeof(qtraj_msg_dds__MpcOpenRequest_), 8192u);
+  EXPECT_LT(sizeof(qtraj_msg_dds__MpcReply_), 8192u);
+  const std::string text = "{\"name\": \"x\"}";
+  qtraj_msg_dds__PlanRequest_ s{};
+  s.task_json = dds::view_string(text);
+  EXPECT_EQ(s.task_json, text.c_str());  // borrowed, never copied or freed
+  EXPECT_EQ(dds::from_unbounded(s.task_json), text);
+  EXPECT_EQ(dds::unbounded_length(s.task_json), text.size());
+  EXPECT_EQ(dds::from_unbounded(nullptr), "");
+  EXPECT_EQ(dds::unbounded_length(nullptr), 0u);
+  EXPECT_LT(dds::kMaxTaskBytes, dds::kMaxTransportTaskBytes);
+}
+
+}  // namespace
+}  // namespace qtraj
