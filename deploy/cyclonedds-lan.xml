@@ -28,7 +28,10 @@
       -->
     </Discovery>
     <Internal>
-      <!-- Bounds every sample; the largest qtraj sample is a plan reply (8 MiB trajectory). -->
+      <!-- Bounds every sample. The payloads are unbounded in the IDL, their limits enforced by
+           the server (idl/qtraj_dds.hpp): tasks 4 MiB (the client sends up to 12 MiB so that the
+           server can answer INVALID_REQUEST), trajectories 8 MiB. Keep this above 12 MiB plus a
+           margin; tests/contract/check_contract.py checks it. -->
       <MaxSampleSize>16MB</MaxSampleSize>
       <!-- Room for bursts of replies without dds_write blocking (checked by the server). -->
       <Watermarks>

@@ -19,6 +19,7 @@
       <LeaseDuration>2s</LeaseDuration>
     </Discovery>
     <Internal>
+      <!-- Above the server's payload limits (idl/qtraj_dds.hpp; checked by tests/contract). -->
       <MaxSampleSize>16MB</MaxSampleSize>
     </Internal>
   </Domain>
