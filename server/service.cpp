@@ -249,13 +249,9 @@ struct Service::Impl {
     s.queue_time_s = r.queue_time_s;
     static const std::string none;
     s.trajectory_json = view_string(r.trajectory_json);
-    if (r.trajectory_json.size() > kMaxTrajectoryBytes) {
-      // Answered, not dropped: the figures stay, the trajectory does not fit the contract.
+    if (r.trajectory_json.size() > kMaxTrajectoryBytes) {  // (on_done applies fit_reply first)
       s.status = static_cast<int32_t>(SolveStatus::kInvalidRequest);
-      copy_bounded(s.message, "output.sample_rate: the trajectory has " +
-                                  std::to_string(r.trajectory_json.size()) + " bytes, more than the " +
-                                  std::to_string(kMaxTrajectoryBytes) +
-                                  " bytes a reply carries; lower output.sample_rate or the horizon's intervals");
+      copy_bounded(s.message, too_large_message(r.trajectory_json.size()));
       s.trajectory_json = view_string(none);
     }
     // The trajectory's independent check (CheckFigures: NaN-free, 0 and empty without one).
@@ -272,6 +268,21 @@ struct Service::Impl {
     } catch (const DdsError& e) {
       log_line(std::string("reply to ") + key.str() + " lost: " + e.what());
     }
+  }
+
+  static std::string too_large_message(size_t bytes) {
+    return "output.sample_rate: the trajectory has " + std::to_string(bytes) + " bytes, more than the " +
+           std::to_string(kMaxTrajectoryBytes) +
+           " bytes a reply carries; lower output.sample_rate or the horizon's intervals";
+  }
+
+  // A result whose trajectory exceeds the contract's limit is answered, not dropped: INVALID_REQUEST
+  // with the figures kept and the trajectory left out (so reply, log and cache agree).
+  static void fit_reply(JobResult& r) {
+    if (r.trajectory_json.size() <= kMaxTrajectoryBytes) return;
+    r.status = SolveStatus::kInvalidRequest;
+    r.message = too_large_message(r.trajectory_json.size());
+    std::string().swap(r.trajectory_json);
   }
 
   void write_mpc_reply(const RequestKey& key, JobKind kind, const std::string& session_id,
@@ -615,6 +626,7 @@ struct Service::Impl {
         inflight.erase(it);
       }
     }
+    if (job.kind == JobKind::kPlan) fit_reply(r);
     if ((job.kind == JobKind::kMpcOpen && r.states.empty()) ||
         (job.kind == JobKind::kMpcClose && r.status == SolveStatus::kOk)) {
       std::lock_guard<std::mutex> lk(mu);  // the worker holds no session for it (any more)

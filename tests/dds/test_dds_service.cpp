@@ -330,6 +330,11 @@ TEST(DdsService, ATaskOverTheLimitIsAnsweredInvalidRequest) {
   big.resize(dds::kMaxTaskBytes / 4);
   const PlanResult ok = client.plan(big);
   EXPECT_EQ(ok.status, SolveStatus::kOk) << ok.message;
+  // A trajectory over the reply's 8 MiB is answered with a clear status, not dropped.
+  const PlanResult huge = client.plan(test::patched_task("quick.json", {{"output", {{"sample_rate", 4000}}}}));
+  EXPECT_EQ(huge.status, SolveStatus::kInvalidRequest) << huge.message;
+  EXPECT_NE(huge.message.find("output.sample_rate"), std::string::npos) << huge.message;
+  EXPECT_TRUE(huge.trajectory_json.empty());
   const std::string big_mpc = task_text("mpc_quadrotor.json") + std::string(dds::kMaxTaskBytes, ' ');
   const MpcPlan m = client.mpc_open("v", big_mpc, 0.0);
   EXPECT_EQ(m.status, SolveStatus::kInvalidRequest);
