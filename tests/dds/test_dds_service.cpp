@@ -303,11 +303,10 @@ TEST(DdsService, AClientThatTimesOutCancelsItsPlan) {
   ASSERT_EQ(client.wait_for_servers(1, 10.0), 1);
   PlanOptions po;
   po.time_budget_s = 30.0;
-  po.timeout_s = 1.0;
+  po.timeout_s = 0.5;  // slow.json takes longer (TimeBudgetReturnsTheBestIterate: > 1 s)
   po.retries = 0;
-  RequestId id;
   auto call = client.plan_async(task_text("slow.json"), po);
-  id = call->id();
+  const RequestId id = call->id();
   EXPECT_THROW(call->future().get(), TimeoutError);
   EXPECT_TRUE(test::log_contains(server, "cancel id=" + id.str() + " delivered", 10.0));
   EXPECT_TRUE(test::log_contains(server, "plan id=" + id.str() + " task=dds_slow status=CANCELED", 10.0));
