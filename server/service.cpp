@@ -409,7 +409,8 @@ struct Service::Impl {
       std::lock_guard<std::mutex> lk(mu);
       inflight.erase(key);
     }
-    if (a == WorkerPool::Admit::kNoSession || a == WorkerPool::Admit::kLostSession) {
+    if (a == WorkerPool::Admit::kNoSession || a == WorkerPool::Admit::kLostSession ||
+        (kind == JobKind::kMpcOpen && a == WorkerPool::Admit::kBusy)) {
       std::lock_guard<std::mutex> lk(mu);
       open_sessions.erase(session_key(key.client, sid));
     }
