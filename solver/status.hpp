@@ -15,11 +15,12 @@ enum class SolveStatus : int {
   kBusy = 7,             // the server's queue is full (service only)
   kSolverFailure = 8,    // the NLP solver stopped for another numerical reason
   kInternalError = 9,    // a bug or an unexpected exception
-  // The NLP converged, but the independent check finds the path inside an obstacle between the
-  // nodes, or off the dynamics beyond the task's accuracy (path_safety): the trajectory is
-  // returned for inspection and must not be flown.
+  // Converged, but the independent check found the path inside an obstacle between nodes or
+  // off the dynamics beyond the task's accuracy; the trajectory is returned for inspection and
+  // must not be flown.
   kUnsafePath = 10,
 };
+inline constexpr int kSolveStatusCount = 11;  // values 0 .. kSolveStatusCount - 1
 
 inline const char* to_string(SolveStatus s) {
   switch (s) {
@@ -38,12 +39,12 @@ inline const char* to_string(SolveStatus s) {
   return "INTERNAL_ERROR";
 }
 
-// The status of an integer (worker protocol, DDS reply); out of range: INTERNAL_ERROR.
-inline SolveStatus status_from_int(int s) {
-  return s >= 0 && s <= static_cast<int>(SolveStatus::kUnsafePath) ? static_cast<SolveStatus>(s)
-                                                                   : SolveStatus::kInternalError;
-}
-
+// UNSAFE_PATH is not a success: a converged solution that must not be flown.
 inline bool is_success(SolveStatus s) { return s == SolveStatus::kOk || s == SolveStatus::kAcceptable; }
+
+// A status number from a worker frame or a DDS sample; INTERNAL_ERROR for an unknown value.
+inline SolveStatus status_from_int(int v) {
+  return v >= 0 && v < kSolveStatusCount ? static_cast<SolveStatus>(v) : SolveStatus::kInternalError;
+}
 
 }  // namespace qtraj
