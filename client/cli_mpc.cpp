@@ -130,8 +130,7 @@ int run_mpc(const MpcCliOptions& o) {
   MpcSettings settings;
   Task task;
   try {
-    nlohmann::json j = nlohmann::json::parse(text, nullptr, false);
-    if (j.is_discarded()) throw TaskError("<json>", "the task is not valid JSON");
+    nlohmann::json j = parse_json_limited(text, "<json>");  // depth and size limits
     settings = take_mpc_section(&j);
     task = parse_task(j, base_dir);
   } catch (const TaskError& e) {

@@ -10,6 +10,7 @@
 
 #include "solver/model_registry.hpp"
 #include "solver/ocp_problem.hpp"
+#include "task/file_policy.hpp"
 #include "task/mpc_settings.hpp"
 
 namespace qtraj {
@@ -35,12 +36,18 @@ struct Task {
   MpcSettings mpc;              // the "mpc" section (defaults when absent)
 };
 
+// The files a task names (initial_guess.path, model_options.urdf) are read under `files`
+// (task/file_policy.hpp): permissive by default (the user's own files, `qtraj solve`), confined
+// in the server's workers. Every JSON text goes through parse_json_limited (depth, size).
+
 // Reads and parses a JSON task file; base_dir is the file's directory. Throws TaskError.
-Task load_task_file(const std::string& path);
+Task load_task_file(const std::string& path, const FilePolicy& files = FilePolicy::permissive());
 // Parses a task; relative paths are resolved against base_dir. Throws TaskError (also when j
 // is not an object).
-Task parse_task(const nlohmann::json& j, const std::string& base_dir);
-// Parses JSON text; syntax errors are TaskErrors with field "<json>".
-Task parse_task_text(const std::string& text, const std::string& base_dir);
+Task parse_task(const nlohmann::json& j, const std::string& base_dir,
+                const FilePolicy& files = FilePolicy::permissive());
+// Parses JSON text; syntax errors and the limits are TaskErrors with field "<json>".
+Task parse_task_text(const std::string& text, const std::string& base_dir,
+                     const FilePolicy& files = FilePolicy::permissive());
 
 }  // namespace qtraj

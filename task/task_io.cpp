@@ -11,6 +11,7 @@
 
 #include <Eigen/Eigenvalues>
 
+#include "task/file_policy.hpp"
 #include "task/task.hpp"
 #include "task/trajectory_io.hpp"
 
@@ -165,8 +166,8 @@ std::vector<std::string> parameter_names(const ModelInfo& m) {
 
 class TaskParser {
  public:
-  TaskParser(const json& j, std::string base_dir, std::string default_name)
-      : j_(j), default_name_(std::move(default_name)) {
+  TaskParser(const json& j, std::string base_dir, std::string default_name, const FilePolicy& files)
+      : j_(j), default_name_(std::move(default_name)), files_(files) {
     task_.base_dir = std::move(base_dir);
   }
 
@@ -329,12 +330,7 @@ class TaskParser {
     if (const json* u = find(*v, "urdf")) {
       const std::string rel = string(*u, child(f, "urdf"));
       if (rel.empty()) fail(child(f, "urdf"), "must not be empty");
-      std::filesystem::path path(rel);
-      if (path.is_relative() && !task_.base_dir.empty()) path = std::filesystem::path(task_.base_dir) / path;
-      std::error_code ec;
-      if (!std::filesystem::is_regular_file(path, ec))
-        fail(child(f, "urdf"), "cannot read URDF file '" + path.string() + "'");
-      o.urdf = std::filesystem::absolute(path, ec).lexically_normal().string();
+      o.urdf = resolve_task_file(files_, task_.base_dir, rel, child(f, "urdf"), "URDF");
     }
     if (const json* m = find(*v, "arm_mount")) {
       const std::string fm = child(f, "arm_mount");
@@ -1105,31 +1101,32 @@ class TaskParser {
     if (!p) fail("initial_guess.path", "missing (a trajectory file, relative to the task's directory)");
     const std::string rel = string(*p, "initial_guess.path");
     if (rel.empty()) fail("initial_guess.path", "must not be empty");
-    std::filesystem::path path(rel);
-    if (path.is_relative() && !task_.base_dir.empty()) path = std::filesystem::path(task_.base_dir) / path;
-    std::ifstream in(path);
-    if (!in) fail("initial_guess.path", "cannot read trajectory file '" + path.string() + "'");
+    // Confined (a server), the file is someone else's: no message quotes what it holds.
+    const bool quote = !files_.confined;
+    const std::string text = read_task_file(files_, task_.base_dir, rel, "initial_guess.path", "trajectory");
+    const std::string where = quote ? "'" + rel + "'" : std::string("the trajectory file");
     json t;
     try {
-      t = json::parse(in);
-    } catch (const json::exception& e) {
-      fail("initial_guess.path", "'" + path.string() + "' is not a JSON file (" + e.what() + ")");
+      t = parse_json_limited(text, "initial_guess.path", false);
+    } catch (const TaskError& e) {
+      fail("initial_guess.path", where + " is not a JSON file (" + std::string(e.what()).substr(e.field.size() + 2) + ")");
     }
     TrajectoryNodes n;
     try {
       n = read_trajectory_nodes(t, "initial_guess.path");
     } catch (const TaskError& e) {
-      fail("initial_guess.path", "'" + path.string() + "': " + std::string(e.what()).substr(e.field.size() + 2));
+      fail("initial_guess.path", where + (quote ? ": " + std::string(e.what()).substr(e.field.size() + 2)
+                                               : std::string(" is not a usable qtraj trajectory file")));
     }
-    const std::string where = "'" + path.string() + "'";
     if (n.model != model().name)
-      fail("initial_guess.path", where + " is a trajectory of model " + n.model + ", the task's model is " + model().name);
+      fail("initial_guess.path", where + " is a trajectory of " + (quote ? "model " + n.model : "another model") +
+                                     ", the task's model is " + model().name);
     if (n.state_names != model().state_names)
-      fail("initial_guess.path", where + ": state_names [" + join(n.state_names) + "] do not match model " +
-                                     model().name + " [" + join(model().state_names) + "]");
+      fail("initial_guess.path", where + ": state_names " + (quote ? "[" + join(n.state_names) + "] " : "") +
+                                     "do not match model " + model().name + " [" + join(model().state_names) + "]");
     if (n.control_names != model().control_names)
-      fail("initial_guess.path", where + ": control_names [" + join(n.control_names) + "] do not match model " +
-                                     model().name + " [" + join(model().control_names) + "]");
+      fail("initial_guess.path", where + ": control_names " + (quote ? "[" + join(n.control_names) + "] " : "") +
+                                     "do not match model " + model().name + " [" + join(model().control_names) + "]");
     auto& g = ocp().guess;
     const int Js = static_cast<int>(n.u.rows());
     if (Js == J()) {
@@ -1231,6 +1228,7 @@ class TaskParser {
 
   const json& j_;
   std::string default_name_;
+  FilePolicy files_;
   Task task_;
   Eigen::VectorXd hover_;         // hover state with the task's parameters
   Eigen::VectorXd start_, goal_;  // end points of the quasi-static interpolation
@@ -1238,51 +1236,31 @@ class TaskParser {
   std::set<std::string> used_parameters_;
 };
 
-// Rejects duplicate keys, which nlohmann::json would otherwise silently resolve to the last one.
-json parse_json_text(const std::string& text) {
-  std::vector<std::set<std::string>> keys;
-  json::parser_callback_t cb = [&keys](int /*depth*/, json::parse_event_t event, json& parsed) {
-    if (event == json::parse_event_t::object_start) {
-      keys.emplace_back();
-    } else if (event == json::parse_event_t::object_end) {
-      if (!keys.empty()) keys.pop_back();
-    } else if (event == json::parse_event_t::key && !keys.empty()) {
-      const std::string k = parsed.get<std::string>();
-      if (!keys.back().insert(k).second) throw TaskError("<json>", "duplicate key \"" + k + "\"");
-    }
-    return true;
-  };
-  try {
-    return json::parse(text, cb);
-  } catch (const json::exception& e) {
-    std::string m = e.what();
-    const auto p = m.find("] ");
-    if (m.rfind("[json.exception", 0) == 0 && p != std::string::npos) m = m.substr(p + 2);
-    throw TaskError("<json>", m);
-  }
-}
-
-Task parse_with_name(const json& j, const std::string& base_dir, const std::string& default_name) {
-  return TaskParser(j, base_dir, default_name).parse();
+Task parse_with_name(const json& j, const std::string& base_dir, const std::string& default_name,
+                     const FilePolicy& files) {
+  return TaskParser(j, base_dir, default_name, files).parse();
 }
 
 }  // namespace
 
-Task parse_task(const nlohmann::json& j, const std::string& base_dir) {
-  return parse_with_name(j, base_dir, "task");
+Task parse_task(const nlohmann::json& j, const std::string& base_dir, const FilePolicy& files) {
+  return parse_with_name(j, base_dir, "task", files);
 }
 
-Task parse_task_text(const std::string& text, const std::string& base_dir) {
-  return parse_task(parse_json_text(text), base_dir);
+Task parse_task_text(const std::string& text, const std::string& base_dir, const FilePolicy& files) {
+  return parse_task(parse_json_limited(text, "<json>"), base_dir, files);
 }
 
-Task load_task_file(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw TaskError("<file>", "cannot read task file '" + path + "'");
-  std::ostringstream ss;
-  ss << in.rdbuf();
+Task load_task_file(const std::string& path, const FilePolicy& files) {
+  // Read as any file a task names (regular file, size cap, non-blocking open), "<file>" errors.
+  std::string text;
+  try {
+    text = read_task_file(files, "", path, "<file>", "task");
+  } catch (const TaskError& e) {
+    throw TaskError("<file>", std::string(e.what()).substr(e.field.size() + 2));
+  }
   const std::filesystem::path p(path);
-  Task t = parse_with_name(parse_json_text(ss.str()), p.parent_path().string(), p.stem().string());
+  Task t = parse_with_name(parse_json_limited(text, "<json>"), p.parent_path().string(), p.stem().string(), files);
   t.path = path;
   return t;
 }

@@ -251,6 +251,30 @@ nlohmann::json trajectory_to_json(const Task& task, const Solution& s) {
   return out;
 }
 
+std::size_t estimate_trajectory_bytes(const Task& task) {
+  const ModelInfo& m = *task.model;
+  const OcpProblem& p = task.problem;
+  double T = p.horizon;
+  if (const int h = p.free_horizon_index(); h >= 0) {
+    const FreeParameter& f = p.free_parameters[static_cast<size_t>(h)];
+    T = std::isfinite(f.upper) ? f.upper : std::max(f.initial, p.horizon);
+  }
+  if (!(T > 0) || !std::isfinite(T)) T = 0;
+  const double rate = p.sample_rate > 0 ? p.sample_rate : 100.0;
+  const double samples = std::floor(T * rate + 1e-9) + 2;
+  const double J = p.intervals;
+  const double np = static_cast<double>(m.point_names.size());
+  const double per_sample = 1 + m.nx + m.nu + 3 * np;
+  const double per_node = 1 + m.nx + m.nu + 3 * np;
+  // A number prints as at most 24 characters (17 significant digits, sign, exponent) plus a
+  // separator; the brackets of each row, the names, statistics and obstacles are the rest.
+  const double numbers = samples * per_sample + (J + 1) * per_node;
+  const double rows = (samples + J + 1) * (3 + np) * 2;
+  const double fixed = 16384 + 256.0 * static_cast<double>(p.obstacles.size() + m.parameters.size());
+  const double bytes = 25 * numbers + rows + fixed;
+  return bytes >= 1e18 ? static_cast<std::size_t>(1e18) : static_cast<std::size_t>(bytes);
+}
+
 void write_json_file(const std::string& path, const nlohmann::json& j) {
   std::error_code ec;
   if (std::filesystem::exists(path, ec) && !std::filesystem::is_regular_file(path, ec)) {

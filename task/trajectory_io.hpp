@@ -19,6 +19,12 @@ inline constexpr const char* kTrajectoryFormat = "qtraj-trajectory-1";
 // The trajectory file of `s`, a solution of task.problem.
 nlohmann::json trajectory_to_json(const Task& task, const Solution& s);
 
+// An upper estimate of the size of trajectory_to_json(task, s).dump() for any solution of the
+// task (T at its largest when it is free): the dense samples dominate, about
+// T * output.sample_rate * (1 + nx + nu + 3 * points) numbers. The server refuses a task whose
+// estimate exceeds its reply bound before solving it.
+std::size_t estimate_trajectory_bytes(const Task& task);
+
 // Writes j (indented) to path, through a temporary file renamed into place.
 // Throws std::runtime_error on I/O errors.
 void write_json_file(const std::string& path, const nlohmann::json& j);
