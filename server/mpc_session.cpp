@@ -37,11 +37,10 @@ Eigen::MatrixXd shift_rows(const Eigen::MatrixXd& rows, double h, double dt) {
 
 MpcSession::MpcSession(const std::string& task_text, const std::string& base_dir, double time_s,
                        const std::vector<double>& state, double time_budget_s, int max_iterations,
-                       const SolveCallbacks& callbacks, MpcStep* first) {
-  nlohmann::json j = nlohmann::json::parse(task_text, nullptr, false);
-  if (j.is_discarded()) throw TaskError("<json>", "the task is not valid JSON");
+                       const SolveCallbacks& callbacks, MpcStep* first, const FilePolicy& files) {
+  nlohmann::json j = parse_json_limited(task_text, "<json>");
   settings_ = take_mpc_section(&j);
-  task_ = parse_task(j, base_dir);
+  task_ = parse_task(j, base_dir, files);
   OcpProblem& p = task_.problem;
   if (p.free_horizon_index() >= 0)
     throw TaskError("horizon.T", "an MPC window needs a fixed horizon (T is free in this task)");

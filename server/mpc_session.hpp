@@ -52,7 +52,8 @@ class MpcSession {
   // solves cold. Throws TaskError for a malformed task or state.
   MpcSession(const std::string& task_text, const std::string& base_dir, double time_s,
              const std::vector<double>& state, double time_budget_s, int max_iterations,
-             const SolveCallbacks& callbacks, MpcStep* first);
+             const SolveCallbacks& callbacks, MpcStep* first,
+             const FilePolicy& files = FilePolicy::permissive());
 
   // Warm-started update from the measured state at time_s (s, increasing).
   MpcStep update(double time_s, const std::vector<double>& state, int max_iterations,

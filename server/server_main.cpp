@@ -12,6 +12,7 @@
 #include <atomic>
 #include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <iostream>
 #include <thread>
 
@@ -65,9 +66,21 @@ int main(int argc, char** argv) {
       ->check(CLI::NonNegativeNumber);
   app.add_option("--reply-cache", so.reply_cache_entries, "recent replies kept for repeated request ids")
       ->check(CLI::Range(0, 1000000));
+  app.add_option("--reply-cache-bytes", so.reply_cache_bytes, "bytes of recent replies kept at most")
+      ->check(CLI::Range(size_t{0}, size_t{1} << 40));
+  app.add_option("--max-reply-bytes", so.max_reply_bytes,
+                 "largest trajectory a plan reply carries (0: the IDL's bound); larger ones are refused before solving")
+      ->check(CLI::Range(size_t{0}, size_t{1} << 40));
+  app.add_option("--client-queue", po.per_client_queue,
+                 "queued requests of one client at most; beyond it BUSY (0: half the queue)")
+      ->check(CLI::Range(0, 100000));
   app.add_option("--allow-client-paths", so.allow_client_paths,
-                 "resolve a task's relative paths against the client's base_dir (true/false)");
-  app.add_option("--task-dir", so.task_dir, "base directory of relative paths when client paths are not allowed");
+                 "true: honour a request's base_dir and let tasks read any file this user can (a private "
+                 "server only); false (default): only files inside task-dir and models/urdf");
+  app.add_option("--task-dir", so.task_dir, "the folder whose files tasks may name (relative paths start here)");
+  std::uintmax_t max_file_bytes = qtraj::kDefaultMaxFileBytes;
+  app.add_option("--max-file-bytes", max_file_bytes, "largest file a task may name (bytes)")
+      ->check(CLI::Range(std::uintmax_t{1}, std::uintmax_t{1} << 32));
   app.add_flag("--log-mpc-updates", so.log_mpc_updates, "log one line per MPC update");
   CLI11_PARSE(app, argc, argv);
 
@@ -78,6 +91,21 @@ int main(int argc, char** argv) {
     setenv("CYCLONEDDS_URI", uri.c_str(), 1);
   }
   if (po.worker_path.empty()) po.worker_path = executable_dir() + "/qtraj-worker";
+  if (!so.task_dir.empty()) {
+    std::error_code ec;
+    const auto dir = std::filesystem::canonical(so.task_dir, ec);
+    if (ec || !std::filesystem::is_directory(dir, ec)) {
+      std::cerr << "qtraj-server: task-dir " << so.task_dir << " is not a directory\n";
+      return 2;
+    }
+    so.task_dir = dir.string();
+  }
+  po.files = so.allow_client_paths ? qtraj::FilePolicy::permissive()
+                                   : qtraj::FilePolicy::confined_to(
+                                         so.task_dir.empty() ? std::vector<std::string>{}
+                                                             : std::vector<std::string>{so.task_dir});
+  po.files.max_file_bytes = max_file_bytes;
+  po.max_reply_bytes = plan_reply_bound(so);
   if (access(po.worker_path.c_str(), X_OK) != 0) {
     std::cerr << "qtraj-server: worker executable " << po.worker_path << " not found or not executable\n";
     return 2;

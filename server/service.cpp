@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <ctime>
 #include <deque>
 #include <iostream>
@@ -14,6 +15,8 @@
 #include <mutex>
 #include <random>
 #include <set>
+#include <string_view>
+#include <type_traits>
 
 #include "idl/qtraj_dds.hpp"
 
@@ -84,6 +87,7 @@ struct Inflight {
   std::string session_id;
   dds_guid_t participant{};
   bool have_participant = false;
+  uint64_t fingerprint = 0;  // of the request's content: a repeated id must repeat the request
 };
 
 struct Cached {
@@ -91,7 +95,47 @@ struct Cached {
   std::string session_id;
   std::shared_ptr<const JobResult> result;
   double time_s = 0.0;
+  uint64_t fingerprint = 0;
+  size_t bytes = 0;
 };
+
+// The bound of an IDL string field (without its NUL); none for an unbounded one.
+template <class T>
+constexpr size_t bound_of() {
+  if constexpr (std::is_array_v<T>) return std::extent_v<T> - 1;
+  else return SIZE_MAX;
+}
+constexpr size_t kTrajectoryBound = bound_of<decltype(PlanReply::trajectory_json)>();
+
+// FNV-1a over the parts, keyed per process so that no client can aim at a collision.
+uint64_t fingerprint(std::initializer_list<std::string_view> parts) {
+  static const uint64_t seed = [] {
+    std::random_device rd;
+    return (static_cast<uint64_t>(rd()) << 32) ^ rd();
+  }();
+  uint64_t h = 1469598103934665603ull ^ seed;
+  for (std::string_view p : parts) {
+    for (unsigned char c : p) h = (h ^ c) * 1099511628211ull;
+    h = (h ^ 0xffu) * 1099511628211ull;  // separator
+  }
+  return h;
+}
+
+template <size_t N>
+std::string_view text_of(const char (&a)[N]) {
+  return {a, strnlen(a, N)};
+}
+inline std::string_view text_of(const char* p) { return p ? std::string_view(p) : std::string_view(); }
+
+std::string_view bytes_of(const dds_sequence_double& s) {
+  return {reinterpret_cast<const char*>(s._buffer), s._length * sizeof(double)};
+}
+std::string_view bytes_of(const double& v) { return {reinterpret_cast<const char*>(&v), sizeof v}; }
+
+size_t result_bytes(const JobResult& r) {
+  return sizeof(JobResult) + r.message.size() + r.task.size() + r.trajectory_json.size() +
+         sizeof(double) * (r.controls.size() + r.states.size());
+}
 
 }  // namespace
 
@@ -114,6 +158,7 @@ struct Service::Impl {
   std::map<RequestKey, Inflight> inflight;
   std::map<RequestKey, Cached> cache;
   std::deque<RequestKey> cache_order;
+  size_t cache_bytes = 0;
   std::map<dds_instance_handle_t, dds_guid_t> publication_participant;
   std::set<std::string> matched_plan, matched_mpc;
 
@@ -261,15 +306,27 @@ struct Service::Impl {
     else write_mpc_reply(key, kind, session_id, time_s, r, f);
   }
 
+  // Bounded by entries and by bytes; holds only what a reply can carry (on_done checks first).
   void remember(const RequestKey& key, JobKind kind, const std::string& session_id, double time_s,
-                const JobResult& r) {
+                const JobResult& r, uint64_t fp) {
     if (r.status == SolveStatus::kBusy) return;  // a retry of a BUSY request deserves a new try
+    const size_t bytes = result_bytes(r) + session_id.size() + 128;
     std::lock_guard<std::mutex> lk(mu);
-    if (cache.count(key)) return;
-    cache[key] = Cached{kind, session_id, std::make_shared<JobResult>(r), time_s};
+    if (cache.count(key) || opt.reply_cache_entries <= 0) return;
+    if (bytes > opt.reply_cache_bytes) {
+      log_line("id=" + key.str() + ": reply of " + std::to_string(bytes) +
+               " bytes not cached (reply-cache-bytes " + std::to_string(opt.reply_cache_bytes) + ")");
+      return;
+    }
+    cache[key] = Cached{kind, session_id, std::make_shared<JobResult>(r), time_s, fp, bytes};
     cache_order.push_back(key);
-    while (static_cast<int>(cache_order.size()) > opt.reply_cache_entries) {
-      cache.erase(cache_order.front());
+    cache_bytes += bytes;
+    while (static_cast<int>(cache_order.size()) > opt.reply_cache_entries || cache_bytes > opt.reply_cache_bytes) {
+      auto it = cache.find(cache_order.front());
+      if (it != cache.end()) {
+        cache_bytes -= it->second.bytes;
+        cache.erase(it);
+      }
       cache_order.pop_front();
     }
   }
@@ -282,23 +339,38 @@ struct Service::Impl {
     r.status = st;
     r.message = message;
     send_reply(key, kind, session_id, time_s, r, f);
-    remember(key, kind, session_id, time_s, r);
+    remember(key, kind, session_id, time_s, r, f.fingerprint);
     log_line(std::string(to_string(kind)) + " id=" + key.str() + " " + what + " status=" +
              qtraj::to_string(st) + " (" + message + ")");
   }
 
   // True when the request was handled as a repeat (cached reply resent, or still in flight).
+  // A repeated id whose request differs from the first (another task, base_dir, state) is never
+  // answered with the first one's result: refused INVALID_REQUEST, or ignored while in flight
+  // (one id has one answer, and the pending reply gives it).
   bool repeat(const RequestKey& key, const Inflight& f) {
     Cached c;
     {
       std::lock_guard<std::mutex> lk(mu);
-      if (inflight.count(key)) {
-        log_line("id=" + key.str() + " repeated while in flight: the pending reply will answer it");
+      if (auto in = inflight.find(key); in != inflight.end()) {
+        log_line("id=" + key.str() + (in->second.fingerprint == f.fingerprint
+                                          ? " repeated while in flight: the pending reply will answer it"
+                                          : " repeated with a different request while in flight: ignored"));
         return true;
       }
       auto it = cache.find(key);
       if (it == cache.end()) return false;
       c = it->second;
+    }
+    if (c.fingerprint != f.fingerprint) {
+      JobResult r;
+      r.status = SolveStatus::kInvalidRequest;
+      r.message = "request_id: this id was already answered for a different request (another task, "
+                  "base_dir or state); a new request needs a new sequence number";
+      send_reply(key, f.kind, f.session_id, c.time_s, r, f);
+      log_line(std::string(to_string(f.kind)) + " id=" + key.str() +
+               " repeated with a different request: refused, not answered from the cache");
+      return true;
     }
     send_reply(key, c.kind, c.session_id, c.time_s, *c.result, f);
     log_line(std::string(to_string(c.kind)) + " id=" + key.str() +
@@ -307,8 +379,8 @@ struct Service::Impl {
   }
 
   Inflight route_of(dds_entity_t reader, const dds_sample_info_t& info, JobKind kind,
-                    const std::string& session_id) {
-    Inflight f{kind, session_id, {}, false};
+                    const std::string& session_id, uint64_t fp) {
+    Inflight f{kind, session_id, {}, false, fp};
     f.have_participant = participant_of(reader, info.publication_handle, &f.participant);
     return f;
   }
@@ -324,6 +396,12 @@ struct Service::Impl {
   }
 
   void admit(Job job, const Inflight& f) {
+    // Fairness is per participant (a client cannot dodge it by changing its client id), else
+    // per client id.
+    job.owner = f.have_participant
+                    ? fingerprint({std::string_view(reinterpret_cast<const char*>(f.participant.v),
+                                                    sizeof f.participant.v)})
+                    : job.key.client;
     const RequestKey key = job.key;
     const JobKind kind = job.kind;
     const std::string sid = job.session_id;
@@ -343,6 +421,12 @@ struct Service::Impl {
         answer_now(key, kind, sid, t, SolveStatus::kBusy,
                    "the queue is full (" + std::to_string(pool.load().queue_capacity) +
                        " waiting); retry later or on another server",
+                   f, "rejected");
+        break;
+      case WorkerPool::Admit::kClientBusy:
+        answer_now(key, kind, sid, t, SolveStatus::kBusy,
+                   "this client already has " + std::to_string(pool.load().per_client_queue) +
+                       " requests waiting (the per-client share of the queue); retry later or on another server",
                    f, "rejected");
         break;
       case WorkerPool::Admit::kNoSession:
@@ -368,7 +452,8 @@ struct Service::Impl {
     }
     ++received;
     const RequestKey key{s.request_id.client_id, s.request_id.sequence_number};
-    const Inflight f = route_of(plan_request_reader.get(), info, JobKind::kPlan, "");
+    const Inflight f = route_of(plan_request_reader.get(), info, JobKind::kPlan, "",
+                                fingerprint({"plan", text_of(s.task_json), text_of(s.base_dir)}));
     if (repeat(key, f)) return;
     auto reject = [&](const std::string& m) {
       answer_now(key, JobKind::kPlan, "", 0, SolveStatus::kInvalidRequest, m, f, "rejected");
@@ -415,7 +500,8 @@ struct Service::Impl {
     ++received;
     const RequestKey key{s.request_id.client_id, s.request_id.sequence_number};
     const std::string sid = from_bounded(s.session_id);
-    const Inflight f = route_of(mpc_open_reader.get(), info, JobKind::kMpcOpen, sid);
+    const Inflight f = route_of(mpc_open_reader.get(), info, JobKind::kMpcOpen, sid,
+                                fingerprint({"open", sid, text_of(s.task_json), text_of(s.base_dir), bytes_of(s.state)}));
     if (repeat(key, f)) return;
     auto reject = [&](const std::string& m) {
       answer_now(key, JobKind::kMpcOpen, sid, s.time_s, SolveStatus::kInvalidRequest, m, f, "rejected");
@@ -457,7 +543,8 @@ struct Service::Impl {
     const std::string sid = from_bounded(s.session_id);
     const bool close = s.kind == qtraj_msg_dds__MpcRequest_Constants_CLOSE;
     const JobKind kind = close ? JobKind::kMpcClose : JobKind::kMpcUpdate;
-    const Inflight f = route_of(mpc_request_reader.get(), info, kind, sid);
+    const Inflight f = route_of(mpc_request_reader.get(), info, kind, sid,
+                                fingerprint({close ? "close" : "update", sid, bytes_of(s.time_s), bytes_of(s.state)}));
     if (repeat(key, f)) return;
     auto reject = [&](const std::string& m) {
       answer_now(key, kind, sid, s.time_s, SolveStatus::kInvalidRequest, m, f, "rejected");
@@ -516,7 +603,15 @@ struct Service::Impl {
   // ---- results from the pool (slot threads) ----
 
   void on_done(const Job& job, JobResult&& r) {
-    Inflight f{job.kind, job.session_id, {}, false};
+    // What the reply cannot carry is neither sent nor cached: the error that says so is.
+    const size_t bound = plan_reply_bound(opt);
+    if (job.kind == JobKind::kPlan && r.trajectory_json.size() > bound) {
+      r.status = SolveStatus::kInternalError;
+      r.message = "the trajectory (" + std::to_string(r.trajectory_json.size()) + " bytes) exceeds the reply's bound (" +
+                  std::to_string(bound) + " bytes); lower output.sample_rate";
+      std::string().swap(r.trajectory_json);
+    }
+    Inflight f{job.kind, job.session_id, {}, false, 0};
     {
       std::lock_guard<std::mutex> lk(mu);
       auto it = inflight.find(job.key);
@@ -526,7 +621,7 @@ struct Service::Impl {
       }
     }
     send_reply(job.key, job.kind, job.session_id, job.time_s, r, f);
-    remember(job.key, job.kind, job.session_id, job.time_s, r);
+    remember(job.key, job.kind, job.session_id, job.time_s, r, f.fingerprint);
     if (job.kind == JobKind::kMpcUpdate && !opt.log_mpc_updates && r.status != SolveStatus::kInternalError)
       return;
     std::string line = std::string(to_string(job.kind)) + " id=" + job.key.str();
@@ -656,6 +751,10 @@ struct Service::Impl {
     return 0;
   }
 };
+
+size_t plan_reply_bound(const ServiceOptions& opt) {
+  return opt.max_reply_bytes > 0 ? std::min(opt.max_reply_bytes, kTrajectoryBound) : kTrajectoryBound;
+}
 
 Service::Service(ServiceOptions options, WorkerPool& pool)
     : impl_(std::make_unique<Impl>(std::move(options), pool)) {}

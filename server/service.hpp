@@ -21,9 +21,14 @@ struct ServiceOptions {
   double mpc_update_budget_s = 1.0;    // default budget of an MPC update
   double heartbeat_period_s = 0.5;
   double drain_timeout_s = 60.0;       // then running solves are canceled
-  bool allow_client_paths = true;      // honour PlanRequest_.base_dir
-  std::string task_dir;                // base directory when client paths are not allowed
+  // Files a task names: false (the default) confines them to task_dir and the repository's
+  // models/urdf, whatever the request's base_dir says; true honours base_dir and lets a task
+  // read any file the server's user can (a server private to one user only).
+  bool allow_client_paths = false;
+  std::string task_dir;                // the folder tasks' relative paths start from
   int reply_cache_entries = 512;       // recent replies kept for repeated request ids
+  std::size_t reply_cache_bytes = 128u << 20;  // and at most this many bytes of them
+  std::size_t max_reply_bytes = 0;     // a plan's trajectory text; 0: the IDL's bound
   bool log_mpc_updates = false;        // one log line per MPC update (noisy at fleet rates)
 };
 
@@ -45,6 +50,9 @@ class Service {
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
+
+// The largest trajectory text a plan reply carries: opt.max_reply_bytes, at most the IDL's bound.
+std::size_t plan_reply_bound(const ServiceOptions& opt);
 
 // One log line on stderr with a UTC timestamp; thread-safe.
 void log_line(const std::string& text);

@@ -7,6 +7,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <map>
@@ -89,6 +90,20 @@ void add_step(json* h, const MpcStep& step) {
   (*h)["message"] = step.message;
 }
 
+std::string num(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%g", v);
+  return b;
+}
+
+// The server's file policy for this job ("files" in the header; none: confined to nothing).
+// A confined policy always includes the repository's URDF folder (models/urdf).
+FilePolicy files_of(const json& header) {
+  FilePolicy p = file_policy_from_json(header.contains("files") ? header["files"] : json());
+  if (p.confined) p.roots.push_back(repository_dir() + "/models/urdf");
+  return p;
+}
+
 class Worker {
  public:
   void run() {
@@ -124,15 +139,35 @@ class Worker {
  private:
   json plan(uint64_t job, const Frame& f, std::string* blob) {
     JobContext ctx{job, f.header.value("feedback", false), {}};
-    Task task = parse_task_text(f.blob, f.header.value("base_dir", std::string()));
+    Task task = parse_task_text(f.blob, f.header.value("base_dir", std::string()), files_of(f.header));
     const double budget = f.header.value("time_budget_s", 0.0);
     const int max_iter = f.header.value("max_iterations", 0);
     if (budget > 0) task.problem.solver.max_wall_time = budget;
     if (max_iter > 0) task.problem.solver.max_iter = max_iter;
+    // A result the reply cannot carry is refused before any solver time is spent on it.
+    const size_t bound = f.header.value("max_reply_bytes", size_t{0});
+    if (bound > 0) {
+      const size_t estimate = estimate_trajectory_bytes(task);
+      if (estimate > bound) {
+        const double rate = task.problem.sample_rate;
+        const double fit = std::floor(rate * static_cast<double>(bound) / static_cast<double>(estimate));
+        throw TaskError("output.sample_rate",
+                        "the trajectory file would take about " + std::to_string(estimate) + " bytes at " +
+                            num(rate) + " Hz, more than this server's reply bound of " + std::to_string(bound) +
+                            " bytes; set output.sample_rate to at most " + num(std::max(fit, 0.0)) +
+                            " Hz (or solve it with qtraj solve)");
+      }
+    }
     const Solution s = solve(task.problem, make_callbacks(&ctx));
     json h = solution_header(job, s);
     h["task"] = task.name;
     if (s.x.size() > 0) *blob = trajectory_to_json(task, s).dump();
+    if (bound > 0 && blob->size() > bound) {  // the estimate missed: never ship what cannot be sent
+      h["status"] = static_cast<int>(SolveStatus::kInternalError);
+      h["message"] = "the trajectory (" + std::to_string(blob->size()) + " bytes) exceeds the reply bound (" +
+                     std::to_string(bound) + " bytes); lower output.sample_rate";
+      blob->clear();
+    }
     return h;
   }
 
@@ -144,7 +179,7 @@ class Worker {
     auto session = std::make_unique<MpcSession>(
         f.blob, f.header.value("base_dir", std::string()), f.header.value("time_s", 0.0),
         f.header.value("state", std::vector<double>{}), f.header.value("time_budget_s", 0.0),
-        f.header.value("max_iterations", 0), make_callbacks(&ctx), &first);
+        f.header.value("max_iterations", 0), make_callbacks(&ctx), &first, files_of(f.header));
     json h = solution_header(job, first.solution);
     h["task"] = session->task().name;
     if (first.x.size() == 0) {  // nothing to warm-start from: the session is not kept

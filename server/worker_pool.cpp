@@ -7,10 +7,12 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cinttypes>
 #include <cmath>
 #include <cstdio>
+#include <atomic>
 #include <cstring>
 #include <stdexcept>
 
@@ -48,7 +50,10 @@ struct WorkerPool::Slot {
   uint64_t running_job = 0;
   RequestKey running_key;
   JobKind running_kind = JobKind::kPlan;
+  uint64_t running_owner = 0;
   int sessions = 0;
+  // Set by cancel_running: a worker still running its job then is killed (drain deadline).
+  std::atomic<int64_t> kill_at_ns{0};
 };
 
 namespace {
@@ -76,6 +81,7 @@ WorkerPool::WorkerPool(PoolOptions options, LogFn log) : opt_(std::move(options)
   if (opt_.workers < 1) opt_.workers = 1;
   if (opt_.reserved_mpc_workers >= opt_.workers) opt_.reserved_mpc_workers = opt_.workers - 1;
   if (opt_.reserved_mpc_workers < 0) opt_.reserved_mpc_workers = 0;
+  if (opt_.per_client_queue <= 0) opt_.per_client_queue = std::max(1, opt_.plan_queue_capacity / 2);
   for (int i = 0; i < opt_.workers; ++i) {
     auto s = std::make_unique<Slot>();
     s->index = i;
@@ -192,15 +198,24 @@ WorkerPool::Admit WorkerPool::submit(Job job) {
     if (stop_) return Admit::kBusy;
     job.job_id = next_job_++;
     switch (job.kind) {
-      case JobKind::kPlan:
+      case JobKind::kPlan: {
         if (static_cast<int>(plans_.size()) >= opt_.plan_queue_capacity) return Admit::kBusy;
+        int mine = 0;
+        for (const auto& j : plans_) mine += j.owner == job.owner;
+        if (mine >= opt_.per_client_queue) return Admit::kClientBusy;
         plans_.push_back(std::move(job));
         break;
+      }
       case JobKind::kMpcOpen: {
-        int queued_opens = 0;
+        int queued_opens = 0, mine = 0;
         for (auto& s : slots_)
-          for (auto& j : s->mpc) queued_opens += j.kind == JobKind::kMpcOpen;
+          for (auto& j : s->mpc)
+            if (j.kind == JobKind::kMpcOpen) {
+              ++queued_opens;
+              mine += j.owner == job.owner;
+            }
         if (queued_opens >= opt_.plan_queue_capacity) return Admit::kBusy;
+        if (mine >= opt_.per_client_queue) return Admit::kClientBusy;
         lost_sessions_.erase(job.session);
         int slot;
         auto it = session_slot_.find(job.session);
@@ -281,9 +296,17 @@ found_queued:
 }
 
 void WorkerPool::cancel_running() {
+  const int64_t at = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                         (Clock::now() + std::chrono::duration<double>(opt_.kill_grace_s)).time_since_epoch())
+                         .count();
   std::lock_guard<std::mutex> lk(mu_);
+  cancel_all_ = true;  // and every job that starts from now on (the queued ones)
   for (auto& s : slots_)
-    if (s->busy && s->control) s->control->cancel_job.store(s->running_job);
+    if (s->busy && s->control) {
+      s->control->cancel_job.store(s->running_job);
+      int64_t expected = 0;
+      s->kill_at_ns.compare_exchange_strong(expected, at);
+    }
 }
 
 bool WorkerPool::wait_idle(double timeout_s) {
@@ -346,6 +369,7 @@ WorkerPool::Load WorkerPool::load() const {
   }
   l.sessions = static_cast<int>(session_slot_.size());
   l.queue_capacity = opt_.plan_queue_capacity;
+  l.per_client_queue = opt_.per_client_queue;
   l.solved = solved_;
   l.restarts = restarts_;
   return l;
@@ -363,13 +387,35 @@ void WorkerPool::run_slot(int i) {
         job = std::move(s.mpc.front());
         s.mpc.pop_front();
       } else {
-        job = std::move(plans_.front());
-        plans_.pop_front();
+        // Fair between clients: the oldest plan of the owner with the fewest plans running and,
+        // among those, the one served longest ago, so that a flooder's backlog does not go
+        // first again (round robin between owners).
+        std::map<uint64_t, int> running;
+        for (const auto& o : slots_)
+          if (o->busy && o->running_kind == JobKind::kPlan) ++running[o->running_owner];
+        auto rank = [&](const Job& j) {
+          auto it = last_start_.find(j.owner);
+          return std::make_pair(running[j.owner], it == last_start_.end() ? uint64_t{0} : it->second);
+        };
+        auto pick = plans_.begin();
+        for (auto it = plans_.begin(); it != plans_.end(); ++it)
+          if (rank(*it) < rank(*pick)) pick = it;
+        if (last_start_.size() > 4096) last_start_.clear();
+        last_start_[pick->owner] = ++starts_;
+        job = std::move(*pick);
+        plans_.erase(pick);
       }
       s.busy = true;
       s.running_job = job.job_id;
       s.running_key = job.key;
       s.running_kind = job.kind;
+      s.running_owner = job.owner;
+      if (cancel_all_) {  // a drain past its deadline: start it canceled, with the same kill grace
+        if (s.control) s.control->cancel_job.store(job.job_id);
+        s.kill_at_ns.store(std::chrono::duration_cast<std::chrono::nanoseconds>(
+                               (Clock::now() + std::chrono::duration<double>(opt_.kill_grace_s)).time_since_epoch())
+                               .count());
+      }
       ++solved_;
     }
     JobResult r;
@@ -400,6 +446,7 @@ void WorkerPool::run_slot(int i) {
       std::lock_guard<std::mutex> lk(mu_);
       s.busy = false;
       s.running_job = 0;
+      s.kill_at_ns.store(0);
     }
     idle_cv_.notify_all();
   }
@@ -422,6 +469,8 @@ JobResult WorkerPool::execute(Slot& s, const Job& job) {
       type = worker::MsgType::kPlan;
       h["feedback"] = job.want_feedback;
       h["base_dir"] = job.base_dir;
+      h["files"] = to_json(opt_.files);
+      h["max_reply_bytes"] = opt_.max_reply_bytes;
       blob = &job.task_text;
       break;
     case JobKind::kMpcOpen:
@@ -430,6 +479,7 @@ JobResult WorkerPool::execute(Slot& s, const Job& job) {
       h["time_s"] = job.time_s;
       h["state"] = job.state;
       h["base_dir"] = job.base_dir;
+      h["files"] = to_json(opt_.files);
       blob = &job.task_text;
       break;
     case JobKind::kMpcUpdate:
@@ -448,14 +498,19 @@ JobResult WorkerPool::execute(Slot& s, const Job& job) {
   const auto deadline =
       start + std::chrono::duration_cast<Clock::duration>(
                   std::chrono::duration<double>(job.time_budget_s + opt_.kill_grace_s));
-  bool killed_for_time = false;
+  bool killed_for_time = false, killed_for_drain = false;
   bool sent = worker::write_frame(s.job_fd, type, h, blob ? *blob : std::string());
   worker::Frame f;
   while (sent) {
-    const worker::ReadStatus rs = s.reader.read(&f, limited ? 100 : 1000);
+    const worker::ReadStatus rs = s.reader.read(&f, 100);
     if (rs == worker::ReadStatus::kTimeout) {
-      if (limited && Clock::now() > deadline) {
+      const auto now = Clock::now();
+      const int64_t kill_at = s.kill_at_ns.load();
+      if (limited && now > deadline) {
         killed_for_time = true;
+        kill(s.pid, SIGKILL);
+      } else if (kill_at != 0 && now.time_since_epoch() > std::chrono::nanoseconds(kill_at)) {
+        killed_for_drain = true;
         kill(s.pid, SIGKILL);
       }
       continue;
@@ -520,7 +575,11 @@ JobResult WorkerPool::execute(Slot& s, const Job& job) {
     }
     s.sessions = 0;
   }
-  if (killed_for_time) {
+  if (killed_for_drain && !killed_for_time) {
+    r.status = SolveStatus::kCanceled;
+    r.message = "canceled (the server is shutting down) and its worker did not stop within the kill grace (" +
+                std::to_string(opt_.kill_grace_s) + " s); it was killed and no iterate is available";
+  } else if (killed_for_time) {
     r.status = SolveStatus::kTimeLimit;
     r.message = "the solve did not stop within its time budget (" + std::to_string(job.time_budget_s) +
                 " s) plus the kill grace; its worker was killed and no iterate is available";

@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "solver/status.hpp"
+#include "task/file_policy.hpp"
 
 namespace qtraj::server {
 
@@ -55,6 +56,7 @@ struct Job {
   bool want_feedback = false;
   Clock::time_point received;
   uint64_t tag = 0;            // opaque to the pool (the service's reply routing)
+  uint64_t owner = 0;          // who sent it (participant, else client id): per-client fairness
 };
 
 struct JobResult {
@@ -86,6 +88,11 @@ struct PoolOptions {
   int plan_queue_capacity = 16;   // queued plans and session opens beyond running ones
   int reserved_mpc_workers = 0;   // slots 0..n-1 take MPC jobs only (0: every slot takes both)
   double kill_grace_s = 2.0;      // beyond the budget before a stuck worker is killed
+  // Queued plans (and session opens) of one owner; beyond it that owner gets BUSY while others
+  // still find room. 0: half the queue (at least 1).
+  int per_client_queue = 0;
+  FilePolicy files = FilePolicy::confined_to({});  // what tasks may read (sent with every job)
+  std::size_t max_reply_bytes = 0;  // a plan's trajectory beyond it is refused before solving
 };
 
 class WorkerPool {
@@ -104,15 +111,18 @@ class WorkerPool {
   // Starts the slot threads; results and progress are delivered on them.
   void start(DoneFn done, ProgressFn progress);
 
-  enum class Admit { kQueued, kBusy, kNoSession, kLostSession };
-  // Queues a job. kBusy: the plan queue is full (the caller answers BUSY). kNoSession /
+  enum class Admit { kQueued, kBusy, kClientBusy, kNoSession, kLostSession };
+  // Queues a job. kBusy: the plan queue is full (the caller answers BUSY). kClientBusy: this
+  // owner already has per_client_queue plans (or opens) queued (BUSY too). kNoSession /
   // kLostSession: an MPC update/close for a session this server does not (any longer) hold.
   Admit submit(Job job);
 
   // Cancels a plan by request key: a queued plan is answered CANCELED at once (through done),
   // a running one is asked to stop at its next iteration. False when unknown.
   bool cancel(const RequestKey& key);
-  // Asks every running job to stop.
+  // Asks every running job to stop, and every job that starts later (the queued ones) to stop at
+  // once; a worker that has not answered kill_grace_s later is killed (its job answered
+  // CANCELED) and respawned, so that a drain ends whatever the workers do.
   void cancel_running();
 
   // Waits until no job is queued or running, or the timeout passes. True when idle.
@@ -121,7 +131,7 @@ class WorkerPool {
   void stop();
 
   struct Load {
-    int workers = 0, busy = 0, queued = 0, sessions = 0, queue_capacity = 0;
+    int workers = 0, busy = 0, queued = 0, sessions = 0, queue_capacity = 0, per_client_queue = 0;
     uint64_t solved = 0, restarts = 0;
   };
   Load load() const;
@@ -150,6 +160,9 @@ class WorkerPool {
   uint64_t next_job_ = 1;
   uint64_t solved_ = 0, restarts_ = 0;
   bool stop_ = false;
+  bool cancel_all_ = false;  // cancel_running was called: jobs start canceled
+  std::map<uint64_t, uint64_t> last_start_;  // owner -> when its last plan started (fairness)
+  uint64_t starts_ = 0;
 };
 
 }  // namespace qtraj::server

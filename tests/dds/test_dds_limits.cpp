@@ -1,0 +1,349 @@
+// Integration tests of the server's confinement and limits over loopback DDS
+// (deploy/cyclonedds-loopback.xml), each on its own domain (QTRAJ_TEST_DOMAIN_BASE + 40..):
+// files outside the task folder refused, a reused request id never answered with another task's
+// result, one client's flood not starving another, an oversized result refused before solving,
+// deep JSON answered with an error, and a drain that ends although a worker is stuck.
+// Each test prints its figures ("[ figures ]").
+#include <gtest/gtest.h>
+
+#include <signal.h>
+#include <sys/stat.h>
+
+#include <atomic>
+#include <chrono>
+#include <cstdlib>
+#include <filesystem>
+#include <iostream>
+#include <map>
+#include <thread>
+
+#include "client/qtraj_client.hpp"
+#include "dds_test_util.hpp"
+#include "idl/qtraj_dds.hpp"
+#include "solver/solve.hpp"
+#include "task/task.hpp"
+#include "task/trajectory_io.hpp"
+
+namespace qtraj {
+namespace {
+
+using test::ServerProcess;
+using test::task_text;
+using Clock = std::chrono::steady_clock;
+using json = nlohmann::json;
+namespace fs = std::filesystem;
+
+const std::string kSecret = "TOP-SECRET-CONTENT-4711";
+
+ClientOptions on_domain(int d) {
+  ClientOptions o;
+  o.domain = d;
+  o.discovery_timeout_s = 10.0;
+  return o;
+}
+
+double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+struct TempDir {
+  TempDir() {
+    char tmpl[] = "/tmp/qtraj_dds_limits_XXXXXX";
+    path = mkdtemp(tmpl);
+  }
+  ~TempDir() {
+    std::error_code ec;
+    fs::remove_all(path, ec);
+  }
+  std::string path;
+};
+
+std::string with_guess(const std::string& path) {
+  return test::patched_task("quick.json", {{"initial_guess", {{"type", "trajectory"}, {"path", path}}}});
+}
+
+TEST(DdsLimits, RequestsNamingFilesOutsideTheTaskDirAreRefused) {
+  const int d = test::domain_for(40);
+  TempDir dir;
+  fs::create_directories(dir.path + "/tasks");
+  fs::create_directories(dir.path + "/private");
+  {  // a usable guess inside the task folder, and a secret next to it
+    const Task t = parse_task_text(task_text("quick.json"), "");
+    Solution s;
+    s.x = t.problem.guess.x;
+    s.u = t.problem.guess.u;
+    s.horizon = t.problem.horizon;
+    write_json_file(dir.path + "/tasks/guess.json", trajectory_to_json(t, s));
+    std::ofstream(dir.path + "/private/secret.json") << "{\"format\": \"" << kSecret << "\"}";
+    fs::create_symlink(dir.path + "/private/secret.json", dir.path + "/tasks/link.json");
+  }
+  ServerProcess server(d, "confined", {"--workers", "1", "--task-dir", dir.path + "/tasks"});
+  Client client(on_domain(d));
+  ASSERT_EQ(client.wait_for_servers(1, 10.0), 1);
+  int refused = 0, asked = 0;
+  std::string first_message;
+  auto expect_refused = [&](const std::string& path, const std::string& base_dir,
+                            const std::string& why = "is not inside the folders") {
+    PlanOptions po;
+    po.base_dir = base_dir;
+    const PlanResult r = client.plan(with_guess(path), po);
+    ++asked;
+    EXPECT_EQ(r.status, SolveStatus::kInvalidRequest) << path << ": " << r.message;
+    EXPECT_EQ(r.message.rfind("initial_guess.path: ", 0), 0u) << r.message;
+    EXPECT_NE(r.message.find(why), std::string::npos) << r.message;
+    EXPECT_EQ(r.message.find(kSecret), std::string::npos) << r.message;
+    EXPECT_EQ(r.message.find("root:"), std::string::npos) << r.message;
+    EXPECT_TRUE(r.trajectory_json.empty());
+    refused += r.status == SolveStatus::kInvalidRequest;
+    return r.message.substr(r.message.find("' "));  // without the name as given
+  };
+  const std::string exists = expect_refused(dir.path + "/private/secret.json", "");
+  const std::string missing = expect_refused(dir.path + "/private/none.json", "");
+  EXPECT_EQ(exists, missing);  // "exists" and "does not exist" are one answer
+  expect_refused("/etc/passwd", "");
+  expect_refused("../private/secret.json", "");
+  // A client's base_dir is not honoured: these name files of the task folder (which has none).
+  expect_refused("etc/passwd", "/", "no trajectory file");
+  expect_refused("secret.json", dir.path + "/private", "no trajectory file");
+  expect_refused("link.json", "");                // a symlink out of the folder
+  expect_refused("/proc/self/fd/3", "");          // the worker's own job pipe: no hang
+  // A file inside the folder is read.
+  const PlanResult ok = client.plan(with_guess("guess.json"));
+  EXPECT_EQ(ok.status, SolveStatus::kOk) << ok.message;
+  std::cout << "[ figures ] outside files: " << asked << " asked, " << refused
+            << " refused INVALID_REQUEST, 0 quoted; inside file: " << to_string(ok.status) << "\n";
+  EXPECT_EQ(server.log().find(kSecret), std::string::npos);
+}
+
+// Raw DDS access, to send two requests with one request id (the client library never does).
+// The helpers accept bounded (char array) and unbounded (char*) IDL strings alike.
+template <size_t N>
+void set_text(char (&dst)[N], const std::string& s) {
+  dds::copy_bounded(dst, s);
+}
+inline void set_text(char*& dst, const std::string& s) { dst = dds_string_dup(s.c_str()); }
+template <size_t N>
+std::string get_text(const char (&src)[N]) {
+  return dds::from_bounded(src);
+}
+inline std::string get_text(const char* src) { return src ? src : ""; }
+
+struct RawPlanClient {
+  explicit RawPlanClient(int domain)
+      : participant(dds::make_participant(domain)), topics(participant.get()),
+        writer(dds::make_writer(participant.get(), topics.plan_request.get(), dds::QosKind::kRequestReply)),
+        reader(dds::make_reader(participant.get(), topics.plan_reply.get(), dds::QosKind::kRequestReply)) {}
+
+  bool wait_matched(double timeout_s) {
+    const auto t0 = Clock::now();
+    while (since(t0) < timeout_s) {
+      dds_publication_matched_status_t pm{};
+      dds_subscription_matched_status_t sm{};
+      dds_get_publication_matched_status(writer.get(), &pm);
+      dds_get_subscription_matched_status(reader.get(), &sm);
+      if (pm.current_count > 0 && sm.current_count > 0) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    return false;
+  }
+
+  void send(const std::string& server, uint64_t client, int64_t seq, const std::string& task) {
+    auto* s = static_cast<qtraj_msg_dds__PlanRequest_*>(std::calloc(1, sizeof(qtraj_msg_dds__PlanRequest_)));
+    ASSERT_NE(s, nullptr);
+    s->request_id.client_id = client;
+    s->request_id.sequence_number = seq;
+    set_text(s->server_id, server);
+    set_text(s->task_json, task);
+    set_text(s->base_dir, "");
+    dds::write_checked(writer.get(), s, "dds_write(plan_request)");
+    std::free(s);  // (an unbounded IDL would leak its few strings here: a test)
+  }
+
+  struct Reply {
+    int status = -1;
+    std::string message;
+    size_t trajectory_bytes = 0;
+    std::string trajectory;
+  };
+  // The next reply to (client, seq), or status -1 after the timeout.
+  Reply next(uint64_t client, int64_t seq, double timeout_s) {
+    const auto t0 = Clock::now();
+    while (since(t0) < timeout_s) {
+      void* samples[1] = {nullptr};
+      dds_sample_info_t info[1];
+      const dds_return_t n = dds_take(reader.get(), samples, info, 1, 1);
+      if (n > 0) {
+        const auto* r = static_cast<const qtraj_msg_dds__PlanReply_*>(samples[0]);
+        Reply out;
+        const bool mine = info[0].valid_data && r->request_id.client_id == client &&
+                          r->request_id.sequence_number == seq;
+        if (mine) {
+          out.status = r->status;
+          out.message = get_text(r->message);
+          out.trajectory = get_text(r->trajectory_json);
+          out.trajectory_bytes = out.trajectory.size();
+        }
+        dds_return_loan(reader.get(), samples, n);
+        if (mine) return out;
+        continue;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return {};
+  }
+
+  dds::Entity participant;
+  dds::Topics topics;
+  dds::Entity writer, reader;
+};
+
+TEST(DdsLimits, ARepeatedIdWithAnotherTaskIsNotAnsweredFromTheCache) {
+  const int d = test::domain_for(41);
+  ServerProcess server(d, "cache", {"--workers", "1"});
+  Client probe(on_domain(d));  // waits for the server's heartbeat
+  ASSERT_EQ(probe.wait_for_servers(1, 10.0), 1);
+  RawPlanClient raw(d);
+  ASSERT_TRUE(raw.wait_matched(10.0));
+  const uint64_t client = 0x5eed5eed00000001ull;
+  const std::string four = task_text("quick.json");
+  const std::string two = test::patched_task("quick.json", {{"terminal_state", {{"position", {2, 0, 0}}}}});
+  raw.send("cache", client, 1, four);
+  const auto first = raw.next(client, 1, 60.0);
+  ASSERT_EQ(first.status, static_cast<int>(SolveStatus::kOk)) << first.message;
+  // The same id with another task: refused, and not with the first result.
+  raw.send("cache", client, 1, two);
+  const auto other = raw.next(client, 1, 30.0);
+  EXPECT_EQ(other.status, static_cast<int>(SolveStatus::kInvalidRequest)) << other.message;
+  EXPECT_EQ(other.message.rfind("request_id: ", 0), 0u) << other.message;
+  EXPECT_EQ(other.trajectory_bytes, 0u);
+  // The same id with the same task (a retry): the cached result, not solved again.
+  raw.send("cache", client, 1, four);
+  const auto retry = raw.next(client, 1, 30.0);
+  EXPECT_EQ(retry.status, static_cast<int>(SolveStatus::kOk)) << retry.message;
+  EXPECT_EQ(retry.trajectory, first.trajectory);
+  // A new id with the second task is solved, with its own result.
+  raw.send("cache", client, 2, two);
+  const auto fresh = raw.next(client, 2, 60.0);
+  EXPECT_EQ(fresh.status, static_cast<int>(SolveStatus::kOk)) << fresh.message;
+  EXPECT_NE(fresh.trajectory, first.trajectory);
+  ASSERT_TRUE(test::log_contains(server, "plan id=5eed5eed00000001:2 task=dds_quick status=OK"));
+  const std::string log = server.log();
+  const int solved = test::count_occurrences(log, "task=dds_quick status=OK");
+  EXPECT_EQ(solved, 2);
+  EXPECT_EQ(test::count_occurrences(log, "repeated with a different request: refused"), 1);
+  EXPECT_EQ(test::count_occurrences(log, "answered from the reply cache"), 1);
+  std::cout << "[ figures ] one id, 3 requests (task A, task B, task A): solved 1, refused 1, from cache 1; "
+               "a new id for task B solved; solves in the log: "
+            << solved << "\n";
+}
+
+TEST(DdsLimits, OneClientsFloodDoesNotStarveAnother) {
+  const int d = test::domain_for(42);
+  // One worker, a queue of 8: one client may queue 4 (half).
+  ServerProcess server(d, "fair", {"--workers", "1", "--queue", "8"});
+  Client flooder(on_domain(d)), other(on_domain(d));
+  ASSERT_EQ(flooder.wait_for_servers(1, 10.0), 1);
+  ASSERT_EQ(other.wait_for_servers(1, 10.0), 1);
+  PlanOptions slow;
+  slow.time_budget_s = 0.5;
+  slow.retries = 0;
+  constexpr int kFlood = 12;
+  std::vector<std::shared_ptr<PlanCall>> flood;
+  for (int k = 0; k < kFlood; ++k) flood.push_back(flooder.plan_async(task_text("slow.json"), slow));
+  // Wait until the flood is in: the BUSY answers to its excess (at least 12 - 1 - 4) are back.
+  auto ready = [&] {
+    int n = 0;
+    for (auto& c : flood) n += c->future().wait_for(std::chrono::seconds(0)) == std::future_status::ready;
+    return n;
+  };
+  for (const auto t0 = Clock::now(); ready() < kFlood - 5 && since(t0) < 30;)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  const int busy_before = ready();
+  std::map<SolveStatus, int> count;
+  PlanOptions quick;
+  quick.retries = 0;
+  const PlanResult mine = other.plan(task_text("quick.json"), quick);
+  const int flood_done = ready();
+  EXPECT_EQ(mine.status, SolveStatus::kOk) << mine.message;
+  int busy_share = 0;
+  for (auto& c : flood) {
+    const PlanResult r = c->future().get();
+    ++count[r.status];
+    busy_share += r.status == SolveStatus::kBusy && r.message.find("per-client share") != std::string::npos;
+  }
+  // 1 running + 4 queued (or 4 queued, when the burst came in before the worker took one);
+  // the rest BUSY at once, every one of them for the per-client share (the queue had room).
+  EXPECT_EQ(count[SolveStatus::kBusy] + count[SolveStatus::kTimeLimit], kFlood);
+  EXPECT_GE(count[SolveStatus::kBusy], kFlood - 5);
+  EXPECT_LE(count[SolveStatus::kBusy], kFlood - 4);
+  EXPECT_EQ(busy_share, count[SolveStatus::kBusy]);
+  EXPECT_GE(busy_before, kFlood - 5);
+  // Fair order: the second client's plan ran before the flooder's queued ones, so when it was
+  // answered at most the flooder's first (running) plan and its BUSY answers were done.
+  EXPECT_LE(flood_done, count[SolveStatus::kBusy] + 1);
+  std::cout << "[ figures ] flood: " << kFlood << " plans from one client -> " << count[SolveStatus::kTimeLimit]
+            << " served, " << count[SolveStatus::kBusy] << " BUSY (per-client share); the other client's plan: "
+            << to_string(mine.status) << " (queue " << mine.queue_time_s << " s), answered when "
+            << flood_done << " of the flood's " << kFlood << " were answered\n";
+}
+
+TEST(DdsLimits, AnOversizedResultIsRefusedBeforeSolving) {
+  const int d = test::domain_for(43);
+  ServerProcess server(d, "oversize", {"--workers", "1", "--max-reply-bytes", "500000"});
+  Client client(on_domain(d));
+  ASSERT_EQ(client.wait_for_servers(1, 10.0), 1);
+  // 10 s at 5 kHz: about 50000 samples of 21 numbers, far beyond 500 kB.
+  const std::string big = test::patched_task("slow.json", {{"output", {{"sample_rate", 5000}}}});
+  const PlanResult r = client.plan(big);
+  EXPECT_EQ(r.status, SolveStatus::kInvalidRequest) << r.message;
+  EXPECT_EQ(r.message.rfind("output.sample_rate: ", 0), 0u) << r.message;
+  EXPECT_NE(r.message.find("500000"), std::string::npos) << r.message;
+  EXPECT_EQ(r.iterations, 0);  // not solved: the slow task would run until its budget
+  // The default rate fits and is solved.
+  const PlanResult ok = client.plan(task_text("quick.json"));
+  EXPECT_EQ(ok.status, SolveStatus::kOk) << ok.message;
+  EXPECT_LE(ok.trajectory_json.size(), 500000u);
+  // Deep JSON: an error, and the worker lives on (no restart).
+  const std::string deep = "{\"model\": \"quadrotor\", \"description\": " + std::string(90000, '[') +
+                           std::string(90000, ']') + "}";
+  const PlanResult dj = client.plan(deep);
+  EXPECT_EQ(dj.status, SolveStatus::kInvalidRequest) << dj.message;
+  EXPECT_NE(dj.message.find("<json>"), std::string::npos) << dj.message;
+  EXPECT_EQ(client.plan(task_text("quick.json")).status, SolveStatus::kOk);
+  EXPECT_EQ(server.log().find("respawning"), std::string::npos);
+  std::cout << "[ figures ] oversized result (sample_rate 5000 Hz, bound 500000 bytes): "
+            << to_string(r.status) << " after " << r.iterations << " iterations, " << r.solve_time_s
+            << " s solve; default-rate trajectory " << ok.trajectory_json.size()
+            << " bytes; 90000-deep JSON: " << to_string(dj.status) << ", worker restarts 0\n";
+}
+
+TEST(DdsLimits, SigtermDrainEndsAlthoughAWorkerIsStuck) {
+  const int d = test::domain_for(44);
+  ServerProcess server(d, "stuck", {"--workers", "1", "--drain-timeout", "1", "--kill-grace", "1"});
+  Client client(on_domain(d));
+  ASSERT_EQ(client.wait_for_servers(1, 10.0), 1);
+  std::atomic<bool> running{false};
+  PlanOptions po;
+  po.time_budget_s = 500;  // far beyond the drain: only the drain deadline may end it
+  po.retries = 0;
+  po.on_progress = [&](const PlanProgress&) { running = true; };
+  auto call = client.plan_async(task_text("slow.json"), po);
+  const auto start = Clock::now();
+  while (!running.load() && since(start) < 20.0) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  const auto workers = server.workers();
+  ASSERT_EQ(workers.size(), 1u);
+  ::kill(workers[0], SIGSTOP);  // stuck: reads no cancel word, answers nothing
+  const auto t_term = Clock::now();
+  ::kill(server.pid(), SIGTERM);
+  const PlanResult r = call->future().get();
+  const double answered_s = since(t_term);
+  EXPECT_EQ(r.status, SolveStatus::kCanceled) << r.message;
+  EXPECT_NE(r.message.find("kill grace"), std::string::npos) << r.message;
+  EXPECT_EQ(server.wait_exit(30.0), 0);
+  const double exited_s = since(t_term);
+  ::kill(workers[0], SIGKILL);  // (already killed by the server; harmless)
+  std::cout << "[ figures ] stuck worker, drain-timeout 1 s + kill-grace 1 s: plan answered "
+            << to_string(r.status) << " " << answered_s << " s after SIGTERM, server exited " << exited_s
+            << " s after SIGTERM\n";
+}
+
+}  // namespace
+}  // namespace qtraj
