@@ -1,5 +1,5 @@
 // Integration tests of the server's confinement and limits over loopback DDS
-// (deploy/cyclonedds-loopback.xml), each on its own domain (QTRAJ_TEST_DOMAIN_BASE + 40..):
+// (deploy/cyclonedds-loopback.xml), each on its own domain (QTRAJ_TEST_DOMAIN_BASE + 40..45):
 // files outside the task folder refused, a reused request id never answered with another task's
 // result, one client's flood not starving another, an oversized result refused before solving,
 // deep JSON answered with an error, and a drain that ends although a worker is stuck.
@@ -313,6 +313,35 @@ TEST(DdsLimits, AnOversizedResultIsRefusedBeforeSolving) {
             << to_string(r.status) << " after " << r.iterations << " iterations, " << r.solve_time_s
             << " s solve; default-rate trajectory " << ok.trajectory_json.size()
             << " bytes; 90000-deep JSON: " << to_string(dj.status) << ", worker restarts 0\n";
+}
+
+TEST(DdsLimits, AStuckWorkerIsKilledWithinItsBudgetPlusGraceAndReplaced) {
+  const int d = test::domain_for(45);
+  ServerProcess server(d, "wedged", {"--workers", "1", "--kill-grace", "1"});
+  Client client(on_domain(d));
+  ASSERT_EQ(client.wait_for_servers(1, 10.0), 1);
+  std::atomic<bool> running{false};
+  PlanOptions po;
+  po.time_budget_s = 1.0;
+  po.retries = 0;
+  po.on_progress = [&](const PlanProgress&) { running = true; };
+  auto call = client.plan_async(task_text("slow.json"), po);
+  const auto start = Clock::now();
+  while (!running.load() && since(start) < 20.0) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  const auto workers = server.workers();
+  ASSERT_EQ(workers.size(), 1u);
+  ::kill(workers[0], SIGSTOP);  // blocked: checks no budget, answers nothing
+  const PlanResult r = call->future().get();
+  EXPECT_EQ(r.status, SolveStatus::kTimeLimit) << r.message;
+  EXPECT_NE(r.message.find("kill grace"), std::string::npos) << r.message;
+  const PlanResult next = client.plan(task_text("quick.json"));  // a new worker answers
+  EXPECT_EQ(next.status, SolveStatus::kOk) << next.message;
+  EXPECT_TRUE(test::log_contains(server, "killed by signal Killed running plan"));
+  EXPECT_TRUE(test::log_contains(server, "respawning"));
+  ::kill(workers[0], SIGKILL);  // (already killed by the server; harmless)
+  std::cout << "[ figures ] stopped worker, budget 1 s + kill-grace 1 s: answered " << to_string(r.status)
+            << " after " << r.solve_time_s << " s in the worker, replaced; next plan " << to_string(next.status)
+            << "\n";
 }
 
 TEST(DdsLimits, SigtermDrainEndsAlthoughAWorkerIsStuck) {
