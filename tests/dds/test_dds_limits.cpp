@@ -1,5 +1,5 @@
 // Integration tests of the server's confinement and limits over loopback DDS
-// (deploy/cyclonedds-loopback.xml), each on its own domain (QTRAJ_TEST_DOMAIN_BASE + 40..45):
+// (deploy/cyclonedds-loopback.xml), each on its own domain (QTRAJ_TEST_DOMAIN_BASE + 40..46):
 // files outside the task folder refused, a reused request id never answered with another task's
 // result, one client's flood not starving another, an oversized result refused before solving,
 // deep JSON answered with an error, and a drain that ends although a worker is stuck.
@@ -15,6 +15,7 @@
 #include <filesystem>
 #include <iostream>
 #include <map>
+#include <sstream>
 #include <thread>
 
 #include "client/qtraj_client.hpp"
@@ -235,6 +236,55 @@ TEST(DdsLimits, ARepeatedIdWithAnotherTaskIsNotAnsweredFromTheCache) {
             << solved << "\n";
 }
 
+long rss_kib(pid_t pid) {
+  std::istringstream ss(test::read_file("/proc/" + std::to_string(pid) + "/status"));
+  std::string line;
+  while (std::getline(ss, line))
+    if (line.rfind("VmRSS:", 0) == 0) return std::atol(line.c_str() + 6);
+  return -1;
+}
+
+TEST(DdsLimits, TheReplyCacheKeepsItsByteBudget) {
+  const int d = test::domain_for(46);
+  // A budget below one plan's reply (about 265 kB): replies are sent, not kept.
+  ServerProcess server(d, "budget-cache", {"--workers", "1", "--reply-cache-bytes", "100000"});
+  Client probe(on_domain(d));
+  ASSERT_EQ(probe.wait_for_servers(1, 10.0), 1);
+  RawPlanClient raw(d);
+  ASSERT_TRUE(raw.wait_matched(10.0));
+  const uint64_t client = 0x5eed5eed00000002ull;
+  raw.send("budget-cache", client, 1, task_text("quick.json"));
+  const auto first = raw.next(client, 1, 60.0);
+  ASSERT_EQ(first.status, static_cast<int>(SolveStatus::kOk)) << first.message;
+  EXPECT_TRUE(test::log_contains(server, "not cached (reply-cache-bytes 100000)"));
+  // A retry of it is solved again (nothing held), and small replies (errors) are still kept.
+  raw.send("budget-cache", client, 1, task_text("quick.json"));
+  EXPECT_EQ(raw.next(client, 1, 60.0).status, static_cast<int>(SolveStatus::kOk));
+  raw.send("budget-cache", client, 2, "{ not json");
+  EXPECT_EQ(raw.next(client, 2, 30.0).status, static_cast<int>(SolveStatus::kInvalidRequest));
+  raw.send("budget-cache", client, 2, "{ not json");
+  EXPECT_EQ(raw.next(client, 2, 30.0).status, static_cast<int>(SolveStatus::kInvalidRequest));
+  ASSERT_TRUE(test::log_contains(server, "id=5eed5eed00000002:2 repeated: answered from the reply cache"));
+  EXPECT_EQ(test::count_occurrences(server.log(), "task=dds_quick status=OK"), 2);
+  // Many requests whose result would exceed the reply bound: refused up front, memory flat.
+  const long rss0 = rss_kib(server.pid());
+  const std::string big = test::patched_task("quick.json", {{"output", {{"sample_rate", 10000}}},
+                                                            {"horizon", {{"T", 60}}}});
+  int refused = 0;
+  constexpr int kBig = 60;
+  for (int k = 0; k < kBig; ++k) {
+    raw.send("budget-cache", client, 100 + k, big);
+    refused += raw.next(client, 100 + k, 30.0).status == static_cast<int>(SolveStatus::kInvalidRequest);
+  }
+  const long rss1 = rss_kib(server.pid());
+  EXPECT_EQ(refused, kBig);
+  EXPECT_LT(rss1 - rss0, 64 * 1024);  // not 60 x 8 MiB of results
+  std::cout << "[ figures ] reply cache of 100000 bytes: a 265 kB reply sent, not kept (retry solved again: 2 "
+               "solves); "
+            << kBig << " requests with oversized results: " << refused << " refused before solving; server RSS "
+            << rss0 / 1024 << " -> " << rss1 / 1024 << " MiB\n";
+}
+
 TEST(DdsLimits, OneClientsFloodDoesNotStarveAnother) {
   const int d = test::domain_for(42);
   // One worker, a queue of 8: one client may queue 4 (half).
@@ -276,13 +326,22 @@ TEST(DdsLimits, OneClientsFloodDoesNotStarveAnother) {
   EXPECT_LE(count[SolveStatus::kBusy], kFlood - 4);
   EXPECT_EQ(busy_share, count[SolveStatus::kBusy]);
   EXPECT_GE(busy_before, kFlood - 5);
-  // Fair order: the second client's plan ran before the flooder's queued ones, so when it was
-  // answered at most the flooder's first (running) plan and its BUSY answers were done.
-  EXPECT_LE(flood_done, count[SolveStatus::kBusy] + 1);
+  // Fair order: the second client's plan ran before the flooder's queued ones. The server logs
+  // each plan after its reply, in the order its one worker ran them: before the second client's
+  // line, at most the flooder's first (running) plan.
+  ASSERT_TRUE(test::log_contains(server, "plan id=" + mine.id.str() + " "));
+  const std::string log = server.log();
+  const std::string before = log.substr(0, log.find("plan id=" + mine.id.str() + " "));
+  char flooder_id[24];
+  std::snprintf(flooder_id, sizeof flooder_id, "%016llx:", static_cast<unsigned long long>(flooder.client_id()));
+  const int flood_solved_before = test::count_occurrences(before, std::string("plan id=") + flooder_id) -
+                                  test::count_occurrences(before, "status=BUSY");
+  EXPECT_LE(flood_solved_before, 1) << log;
   std::cout << "[ figures ] flood: " << kFlood << " plans from one client -> " << count[SolveStatus::kTimeLimit]
             << " served, " << count[SolveStatus::kBusy] << " BUSY (per-client share); the other client's plan: "
             << to_string(mine.status) << " (queue " << mine.queue_time_s << " s), answered when "
-            << flood_done << " of the flood's " << kFlood << " were answered\n";
+            << flood_done << " of the flood's " << kFlood << " were answered (" << flood_solved_before
+            << " of its plans solved before it)\n";
 }
 
 TEST(DdsLimits, AnOversizedResultIsRefusedBeforeSolving) {
