@@ -191,6 +191,10 @@ TEST(FilePolicy, TaskParserAppliesThePolicyToTheGuessAndTheUrdf) {
       EXPECT_EQ(e.field, "model_options.urdf") << e.what();
       EXPECT_NE(std::string(e.what()).find("is not inside the folders"), std::string::npos) << e.what();
     }
+    // The repository's URDF folder, as the server's workers allow it, by absolute name.
+    const std::string urdf_dir = repository_dir() + "/models/urdf";
+    m["model_options"] = {{"urdf", urdf_dir + "/ur5.urdf"}};
+    EXPECT_NO_THROW(parse_task(m, f.root(), FilePolicy::confined_to({f.root(), urdf_dir})));
   }
 }
 
