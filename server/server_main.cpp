@@ -69,7 +69,7 @@ int main(int argc, char** argv) {
   app.add_option("--reply-cache-bytes", so.reply_cache_bytes, "bytes of recent replies kept at most")
       ->check(CLI::Range(size_t{0}, size_t{1} << 40));
   app.add_option("--max-reply-bytes", so.max_reply_bytes,
-                 "largest trajectory a plan reply carries (0: the IDL's bound); larger ones are refused before solving")
+                 "largest trajectory a plan reply carries (0: 8 MiB, the IDL's bound); larger ones are refused before solving")
       ->check(CLI::Range(size_t{0}, size_t{1} << 40));
   app.add_option("--client-queue", po.per_client_queue,
                  "queued requests of one client at most; beyond it BUSY (0: half the queue)")

@@ -753,7 +753,9 @@ struct Service::Impl {
 };
 
 size_t plan_reply_bound(const ServiceOptions& opt) {
-  return opt.max_reply_bytes > 0 ? std::min(opt.max_reply_bytes, kTrajectoryBound) : kTrajectoryBound;
+  // 8 MiB unless configured, and never beyond what the IDL field holds.
+  const size_t wanted = opt.max_reply_bytes > 0 ? opt.max_reply_bytes : size_t{8} << 20;
+  return std::min(wanted, kTrajectoryBound);
 }
 
 Service::Service(ServiceOptions options, WorkerPool& pool)

@@ -28,7 +28,7 @@ struct ServiceOptions {
   std::string task_dir;                // the folder tasks' relative paths start from
   int reply_cache_entries = 512;       // recent replies kept for repeated request ids
   std::size_t reply_cache_bytes = 128u << 20;  // and at most this many bytes of them
-  std::size_t max_reply_bytes = 0;     // a plan's trajectory text; 0: the IDL's bound
+  std::size_t max_reply_bytes = 0;     // a plan's trajectory text; 0: 8 MiB (at most the IDL's bound)
   bool log_mpc_updates = false;        // one log line per MPC update (noisy at fleet rates)
 };
 
