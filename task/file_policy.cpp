@@ -74,10 +74,17 @@ Resolved resolve(const FilePolicy& policy, const std::string& base_dir, const st
     // One answer for everything outside, whether it exists or not.
     const std::string outside = shown(name) + " is not inside the folders this server reads " + kind +
                                 "s from (its task-dir); name a file relative to it";
+    // Inside both as written (so that no lookup outside the folders happens at all, and none can
+    // serve as an oracle) and once symlinks are resolved.
+    const fs::path lexical = p.lexically_normal();
+    bool ok = false;
+    for (const auto& root : roots) ok = ok || inside(lexical, root);
+    for (const auto& root : policy.roots) ok = ok || inside(lexical, fs::path(root).lexically_normal());
+    if (!ok) throw TaskError(field, outside);
     std::error_code ec;
     r.path = fs::weakly_canonical(p, ec);
     if (ec) throw TaskError(field, outside);
-    bool ok = false;
+    ok = false;
     for (const auto& root : roots) ok = ok || inside(r.path, root);
     if (!ok) throw TaskError(field, outside);
     if (::lstat(r.path.c_str(), &r.st) != 0)
