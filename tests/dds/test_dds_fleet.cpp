@@ -56,7 +56,7 @@ double closest(const json& a, const json& b) {
 }
 
 TEST(DdsFleet, SecondVehicleKeepsItsDistanceFromTheFirst) {
-  const int d = test::domain_for(40);
+  const int d = test::domain_for(60);
   ServerProcess server(d, "fleet", {"--workers", "1"});
   ClientOptions o;
   o.domain = d;
