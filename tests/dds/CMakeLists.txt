@@ -9,3 +9,12 @@ gtest_discover_tests(test_dds_service DISCOVERY_TIMEOUT 60
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
   PROPERTIES LABELS dds TIMEOUT 120 ENVIRONMENT
   "CYCLONEDDS_URI=file://${QTRAJ_SOURCE_DIR}/deploy/cyclonedds-loopback.xml")
+
+# DDS Security over loopback (deploy/security/): a PKI made in a temporary directory, a secure
+# server, and members, unauthenticated, foreign-CA, ungranted and forged-grant participants.
+if(TARGET qtraj)
+  add_test(NAME dds_security
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/dds_security_test.sh ${QTRAJ_SOURCE_DIR}
+      $<TARGET_FILE:qtraj> $<TARGET_FILE:qtraj-server> $<TARGET_FILE:qtraj-worker>)
+  set_tests_properties(dds_security PROPERTIES LABELS dds TIMEOUT 120)
+endif()
