@@ -4,7 +4,7 @@
 if(NOT TARGET qtraj_client OR NOT TARGET qtraj-server)
   return()
 endif()
-foreach(name dds_mpc_latency dds_fleet_throughput)
+foreach(name dds_mpc_latency dds_fleet_throughput dds_mpc_loss)
   add_executable(bench_${name} ${CMAKE_CURRENT_LIST_DIR}/${name}.cpp)
   target_include_directories(bench_${name} PRIVATE ${QTRAJ_SOURCE_DIR})
   target_link_libraries(bench_${name} PRIVATE qtraj_client qtraj_mpc qtraj_task qtraj_solver)
