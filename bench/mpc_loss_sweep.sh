@@ -5,7 +5,7 @@
 # and one MPC session, one update every 0.2 s) run inside. Nothing leaves the namespace.
 # Needs root (ip netns, iptables).
 #
-#   mpc_loss_sweep.sh BUILD_DIR [--config CYCLONE_XML] [--losses "0 5 20 40"] [--dup PERCENT]
+#   mpc_loss_sweep.sh BUILD_DIR|BENCH_EXE [--config CYCLONE_XML] [--losses "0 5 20 40"] [--dup PERCENT]
 #                     [--updates N] [--timeout S] [--check]
 #
 # --config   the Cyclone configuration (default deploy/cyclonedds-loopback.xml)
@@ -33,6 +33,7 @@ while [ $# -gt 0 ]; do
   esac
 done
 bench="$build/bench/bench_dds_mpc_loss"
+[ -f "$build" ] && bench="$build"  # or the benchmark executable itself (CTest passes it)
 [ -x "$bench" ] || { echo "no $bench (cmake --build $build --target bench_dds_mpc_loss)" >&2; exit 2; }
 if [ "$(id -u)" != 0 ] || ! command -v iptables >/dev/null || ! ip netns list >/dev/null 2>&1; then
   echo "SKIP: needs root, ip netns and iptables (scripts/setup.sh installs iproute2 and iptables)"

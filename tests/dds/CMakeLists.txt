@@ -18,3 +18,13 @@ if(TARGET qtraj)
       $<TARGET_FILE:qtraj> $<TARGET_FILE:qtraj-server> $<TARGET_FILE:qtraj-worker>)
   set_tests_properties(dds_security PROPERTIES LABELS dds TIMEOUT 120)
 endif()
+
+# Timing under loss (bench/mpc_loss_sweep.sh): MPC updates through 0/5/20/40 % packet loss and
+# 5 % duplication in network namespaces of its own; asserts every update answered and none
+# duplicated to the user (the latencies are printed, not asserted). Needs root (exit 77: skipped).
+if(QTRAJ_BUILD_BENCH AND EXISTS ${QTRAJ_SOURCE_DIR}/bench/dds_mpc_loss.cpp)
+  add_test(NAME dds_mpc_loss_sweep
+    COMMAND bash ${QTRAJ_SOURCE_DIR}/bench/mpc_loss_sweep.sh $<TARGET_FILE:bench_dds_mpc_loss>
+      --updates 30 --dup 5 --timeout 10 --check)
+  set_tests_properties(dds_mpc_loss_sweep PROPERTIES LABELS dds TIMEOUT 180 SKIP_RETURN_CODE 77)
+endif()
