@@ -28,3 +28,7 @@ if(QTRAJ_BUILD_BENCH AND EXISTS ${QTRAJ_SOURCE_DIR}/bench/dds_mpc_loss.cpp)
       --updates 30 --dup 5 --timeout 10 --check)
   set_tests_properties(dds_mpc_loss_sweep PROPERTIES LABELS dds TIMEOUT 180 SKIP_RETURN_CODE 77)
 endif()
+
+# deploy/fastdds-profile.xml sets the QoS the code sets, for every topic, over loopback only.
+add_test(NAME fastdds_profile COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/fastdds_profile_test.sh ${QTRAJ_SOURCE_DIR})
+set_tests_properties(fastdds_profile PROPERTIES LABELS dds TIMEOUT 30)
