@@ -190,7 +190,9 @@ int run_mpc(const MpcCliOptions& o) {
           updates.push_back({{"t", t}, {"latency_s", lat}, {"solve_time_s", up.solve_time_s},
                              {"iterations", up.iterations}, {"status", to_string(up.status)},
                              {"objective", up.objective}});
-          if (up.has_plan()) current = std::move(up);
+          // An UNSAFE_PATH window enters an obstacle between its nodes: keep flying the last
+          // safe plan instead.
+          if (up.has_plan() && up.status != SolveStatus::kUnsafePath) current = std::move(up);
         } catch (const TimeoutError& e) {
           ++missed;
           updates.push_back({{"t", t}, {"status", "TIMEOUT"}, {"message", e.what()}});

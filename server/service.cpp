@@ -575,7 +575,7 @@ struct Service::Impl {
   void on_cancel(const CancelRequest& s, const dds_sample_info_t& info) {
     if (from_bounded(s.server_id) != id) return;
     const RequestKey key{s.request_id.client_id, s.request_id.sequence_number};
-    const Inflight f = route_of(cancel_reader.get(), info, JobKind::kPlan, "");
+    const Inflight f = route_of(cancel_reader.get(), info, JobKind::kPlan, "", 0);
     if (!owner_ok(key, f, "cancel")) return;
     {
       std::lock_guard<std::mutex> lk(mu);

@@ -47,3 +47,26 @@ gtest_discover_tests(test_dds_limits DISCOVERY_TIMEOUT 60
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
   PROPERTIES LABELS dds TIMEOUT 120 ENVIRONMENT
   "CYCLONEDDS_URI=file://${QTRAJ_SOURCE_DIR}/deploy/cyclonedds-loopback.xml")
+
+# DDS Security over loopback (deploy/security/): a PKI made in a temporary directory, a secure
+# server, and members, unauthenticated, foreign-CA, ungranted and forged-grant participants.
+if(TARGET qtraj)
+  add_test(NAME dds_security
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/dds_security_test.sh ${QTRAJ_SOURCE_DIR}
+      $<TARGET_FILE:qtraj> $<TARGET_FILE:qtraj-server> $<TARGET_FILE:qtraj-worker>)
+  set_tests_properties(dds_security PROPERTIES LABELS dds TIMEOUT 120)
+endif()
+
+# Timing under loss (bench/mpc_loss_sweep.sh): MPC updates through 0/5/20/40 % packet loss and
+# 5 % duplication in network namespaces of its own; asserts every update answered and none
+# duplicated to the user (the latencies are printed, not asserted). Needs root (exit 77: skipped).
+if(QTRAJ_BUILD_BENCH AND EXISTS ${QTRAJ_SOURCE_DIR}/bench/dds_mpc_loss.cpp)
+  add_test(NAME dds_mpc_loss_sweep
+    COMMAND bash ${QTRAJ_SOURCE_DIR}/bench/mpc_loss_sweep.sh $<TARGET_FILE:bench_dds_mpc_loss>
+      --updates 30 --dup 5 --timeout 10 --check)
+  set_tests_properties(dds_mpc_loss_sweep PROPERTIES LABELS dds TIMEOUT 180 SKIP_RETURN_CODE 77)
+endif()
+
+# deploy/fastdds-profile.xml sets the QoS the code sets, for every topic, over loopback only.
+add_test(NAME fastdds_profile COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/fastdds_profile_test.sh ${QTRAJ_SOURCE_DIR})
+set_tests_properties(fastdds_profile PROPERTIES LABELS dds TIMEOUT 30)
