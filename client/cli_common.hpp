@@ -21,6 +21,7 @@ namespace qtraj::cli {
 enum ExitCode : int { kExitOk = 0, kExitNotSolved = 1, kExitInvalid = 2, kExitError = 3 };
 
 void add_solve_command(CLI::App& app, int& exit_code);
+void add_plot_command(CLI::App& app, int& exit_code);  // client/cli_plot.cpp
 
 // Summary lines from a trajectory file's constraint reports (docs/task-format.md, trajectory
 // file): each terminal point's distance to its target, the obstacles' smallest margins.

@@ -15,6 +15,7 @@
 #include <string>
 
 #include "client/cli_common.hpp"
+#include "client/cli_progress.hpp"
 #include "client/qtraj_client.hpp"
 #include "server/mpc_session.hpp"
 #include "solver/reference_integrator.hpp"
@@ -28,7 +29,7 @@ struct MpcCliOptions {
   std::string task_path, output_path = "mpc_run.json", session = "vehicle", server;
   int domain = -1, max_iterations = 0;
   double duration = 0.0, period = 0.0, timeout = 1.0;
-  bool quiet = false;
+  bool quiet = false, no_progress = false;
 };
 
 double percentile(std::vector<double> v, double q) {
@@ -177,6 +178,7 @@ int run_mpc(const MpcCliOptions& o) {
                 << plan.iterations << " iterations, " << plan.solve_time_s << " s, " << to_string(plan.status)
                 << ")\n";
     MpcPlan current = plan;
+    ProgressLine progress(!o.quiet && !o.no_progress);
     Eigen::VectorXd x = x0;
     for (int k = 0; k < steps; ++k) {
       const double t = k * period;
@@ -213,7 +215,16 @@ int run_mpc(const MpcCliOptions& o) {
       x = x_next;
       t_exec.push_back(t + period);
       x_exec.push_back(x);
+      if (progress.enabled()) {
+        const Eigen::Vector3d f = disturbance_at(settings, t);
+        char b[200];
+        std::snprintf(b, sizeof b, "  t %6.2f / %.2f s  update %d/%d  latency %.1f ms  x y z (%.2f, %.2f, %.2f)%s",
+                      t + period, steps * period, k, steps - 1, latencies.empty() ? 0.0 : 1e3 * latencies.back(),
+                      x[0], x[1], x[2], f.norm() > 0 ? "  gust" : "");
+        progress.show(b, k + 1 == steps);
+      }
     }
+    progress.clear();
     client.mpc_close(o.session);
   } catch (const NoServerError& e) {
     std::cerr << "qtraj mpc: " << e.what() << " (start one with qtraj-server; check --domain and CYCLONEDDS_URI)\n";
@@ -292,7 +303,8 @@ void add_mpc_command(CLI::App& app, int& exit_code) {
   cmd->add_option("--timeout", o->timeout, "s to wait for each update's reply")->check(CLI::PositiveNumber);
   cmd->add_option("--session", o->session, "session id (the vehicle's name)");
   cmd->add_option("--server", o->server, "server id (default: the least-loaded live one)");
-  cmd->add_flag("-q,--quiet", o->quiet, "print no summary");
+  cmd->add_flag("--no-progress", o->no_progress, "no live progress line (shown only on a terminal)");
+  cmd->add_flag("-q,--quiet", o->quiet, "print no summary and no progress");
   cmd->callback([o, &exit_code] { exit_code = run_mpc(*o); });
 }
 

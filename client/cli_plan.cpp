@@ -11,6 +11,7 @@
 #include <string>
 
 #include "client/cli_common.hpp"
+#include "client/cli_progress.hpp"
 #include "client/qtraj_client.hpp"
 #include "task/trajectory_io.hpp"
 
@@ -48,14 +49,14 @@ int run_plan(const PlanCliOptions& o) {
   po.server_id = o.server;
   std::error_code ec;
   po.base_dir = std::filesystem::absolute(o.task_path, ec).parent_path().string();
-  const bool tty = isatty(2);
-  if (!o.quiet && !o.no_progress) {
-    po.on_progress = [tty](const PlanProgress& p) {
+  // Shown only on a terminal (client/cli_progress.hpp); the callback runs on the client's thread.
+  auto progress = std::make_shared<ProgressLine>(!o.quiet && !o.no_progress);
+  if (progress->enabled()) {
+    po.on_progress = [progress](const PlanProgress& p) {
       char b[200];
       std::snprintf(b, sizeof b, "  iteration %4d  objective %.6e  infeasibility %.2e  %.2f s  (%s)",
                     p.iteration, p.objective, p.primal_infeasibility, p.elapsed_s, p.server_id.c_str());
-      if (tty) std::cerr << "\r" << b << std::flush;
-      else std::cerr << b << "\n";
+      progress->show(b);
     };
   }
   PlanResult r;
@@ -74,7 +75,7 @@ int run_plan(const PlanCliOptions& o) {
     std::cerr << "qtraj plan: " << e.what() << "\n";
     return kExitError;
   }
-  if (tty && !o.quiet && !o.no_progress) std::cerr << "\n";
+  progress->clear();
   if (r.status == SolveStatus::kInvalidRequest) {
     std::cerr << "qtraj plan: invalid task " << o.task_path << ": " << r.message << "\n";
     return kExitInvalid;
@@ -136,8 +137,8 @@ void add_plan_command(CLI::App& app, int& exit_code) {
   cmd->add_option("--max-iterations", o->max_iterations, "NLP iteration limit (default: the task's)")
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--server", o->server, "send to this server id (default: the least-loaded live one)");
-  cmd->add_flag("--no-progress", o->no_progress, "do not show solver progress");
-  cmd->add_flag("-q,--quiet", o->quiet, "print no summary");
+  cmd->add_flag("--no-progress", o->no_progress, "no live progress line (shown only on a terminal)");
+  cmd->add_flag("-q,--quiet", o->quiet, "print no summary and no progress");
   cmd->callback([o, &exit_code] { exit_code = run_plan(*o); });
 }
 

@@ -7,6 +7,7 @@
 #include <string>
 
 #include "client/cli_common.hpp"
+#include "client/cli_progress.hpp"
 #include "solver/solve.hpp"
 #include "task/task.hpp"
 #include "task/trajectory_io.hpp"
@@ -18,7 +19,7 @@ struct SolveOptions {
   std::string task_path;
   std::string output_path;
   int print_level = -1;  // -1: the task's solver.print_level
-  bool quiet = false;
+  bool quiet = false, no_progress = false;
 };
 
 // Max distance of x_J to the terminal constraint set, over the constrained components.
@@ -115,7 +116,19 @@ int run_solve(const SolveOptions& opt) {
   Solution s;
   nlohmann::json traj;
   try {
-    s = solve(task.problem);
+    ProgressLine progress(!opt.quiet && !opt.no_progress);
+    SolveCallbacks cb;
+    if (progress.enabled())
+      cb.on_iteration = [&progress](const IterationInfo& it) {
+        char b[160];
+        std::snprintf(b, sizeof b, "  iteration %4d  objective %.6e  infeasibility %.2e  %.2f s%s", it.iteration,
+                      it.objective, it.primal_infeasibility, it.elapsed_s,
+                      it.round > 0 ? ("  (relaxation round " + std::to_string(it.round) + ")").c_str() : "");
+        progress.show(b);
+        return true;
+      };
+    s = solve(task.problem, cb);
+    progress.clear();
     traj = trajectory_to_json(task, s);
   } catch (const std::exception& e) {
     std::cerr << "qtraj solve: internal error: " << e.what() << "\n";
@@ -148,7 +161,8 @@ void add_solve_command(CLI::App& app, int& exit_code) {
   cmd->add_option("-o,--output", opt->output_path, "trajectory file to write (JSON)")->required();
   cmd->add_option("--print-level", opt->print_level, "Ipopt print level, overrides the task's solver.print_level")
       ->check(CLI::Range(0, 12));
-  cmd->add_flag("-q,--quiet", opt->quiet, "print no summary");
+  cmd->add_flag("--no-progress", opt->no_progress, "no live progress line (shown only on a terminal)");
+  cmd->add_flag("-q,--quiet", opt->quiet, "print no summary and no progress");
   cmd->callback([opt, &exit_code] { exit_code = run_solve(*opt); });
 }
 

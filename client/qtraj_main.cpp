@@ -14,6 +14,7 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   int exit_code = qtraj::cli::kExitOk;
   qtraj::cli::add_solve_command(app, exit_code);
+  qtraj::cli::add_plot_command(app, exit_code);
 #ifdef QTRAJ_WITH_DDS_CLI
   qtraj::cli::add_plan_command(app, exit_code);
   qtraj::cli::add_status_command(app, exit_code);

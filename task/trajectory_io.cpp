@@ -128,6 +128,14 @@ nlohmann::json trajectory_to_json(const Task& task, const Solution& s) {
   for (int i = 0; i < n_free; ++i)
     if (p.free_parameters[i].model_index != FreeParameter::kHorizon) par[p.free_parameters[i].name] = free[i];
   out["parameters"] = par;
+  // The bounds as constrained (docs/task-format.md), for plots; null where a side is infinite.
+  auto bound = [](const Eigen::VectorXd& v) {
+    json a = json::array();
+    for (int i = 0; i < v.size(); ++i) a.push_back(std::isfinite(v[i]) ? json(v[i]) : json(nullptr));
+    return a;
+  };
+  out["bounds"] = {{"state_lower", bound(p.state_lower)}, {"state_upper", bound(p.state_upper)},
+                   {"control_lower", bound(p.control_lower)}, {"control_upper", bound(p.control_upper)}};
 
   json solver;
   solver["status"] = to_string(s.status);
