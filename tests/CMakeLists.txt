@@ -20,3 +20,8 @@ if(TARGET test_aerial_manipulator)
   target_include_directories(test_aerial_manipulator PRIVATE ${orocos_kdl_INCLUDE_DIRS})
   target_link_libraries(test_aerial_manipulator PRIVATE ${orocos_kdl_LIBRARIES} PkgConfig::URDFDOM)
 endif()
+
+# qtraj plot (a shell test of the command line)
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/plot/CMakeLists.txt)
+  add_subdirectory(plot)
+endif()

@@ -82,9 +82,12 @@ class Run:
             raise InputError("%s is not a trajectory file: not JSON (%s)" % (path, e))
         fmt = j.get("format") if isinstance(j, dict) else None
         if fmt not in (TRAJECTORY_FORMAT, MPC_RUN_FORMAT):
-            raise InputError('%s is not a trajectory file: "format" is %s, expected "%s" or "%s"'
+            hint = ""
+            if isinstance(j, dict) and "model" in j and "horizon" in j:
+                hint = " (it looks like a task file: solve it first, qtraj solve TASK -o TRAJ.json)"
+            raise InputError('%s is not a trajectory file: "format" is %s, expected "%s" or "%s"%s'
                              % (path, json.dumps(fmt) if fmt is not None else "missing",
-                                TRAJECTORY_FORMAT, MPC_RUN_FORMAT))
+                                TRAJECTORY_FORMAT, MPC_RUN_FORMAT, hint))
         self.j = j
         self.kind = "mpc" if fmt == MPC_RUN_FORMAT else "trajectory"
         self.label = label or j.get("task") or os.path.basename(path)
@@ -389,6 +392,15 @@ def panel_3d(ax, runs):
                 ax.scatter(*tp["target"], color="k", marker="*", s=60,
                            label="target (%s)" % tp.get("point", "") if r_i == 0 else None)
                 extent.append(np.array([tp["target"]], dtype=float))
+        if run.disturbances:
+            scale = 0.15 * float(np.ptp(p, axis=0).max() or 1.0)
+            fmax = max(float(np.linalg.norm(d["force"])) for d in run.disturbances) or 1.0
+            for d_i, d in enumerate(run.disturbances):
+                k = int(np.searchsorted(run.ts, float(d["start"])))
+                k = min(k, len(run.ts) - 1)
+                f = np.array(d["force"], dtype=float) * scale / fmax
+                ax.quiver(p[k, 0], p[k, 1], p[k, 2], f[0], f[1], f[2], color="C5", linewidth=1.5,
+                          label="gust (force direction)" if d_i == 0 and r_i == 0 else None)
         if r_i == 0:
             t_end = run.ts[-1]
             for i, o in enumerate(run.obstacles):
