@@ -62,12 +62,14 @@ EXPERIMENTS = [
 
 # Why qtraj's figures differ, per experiment (beyond machine and tolerance).
 NOTES = {
-    "table1_v10obs": "The paper relaxes obstacles in l1 (ACADO); qtraj's SQP linearises them, so the "
-                     "straight guess through both spheres is pushed out without relaxation rounds.",
-    "table1_reach": "The paper's 6.74 s is ACADO with a numerical arm model; qtraj uses analytic CRBA/RNEA "
-                    "with forward-mode AD and a terminal point constraint on the end effector.",
-    "topt": "The paper's SQP hits the rotor bounds more and more as it converges (bang-null-bang); qtraj's "
-            "Riccati interior-point QP handles the active bounds without the slowdown.",
+    "table1_v10obs": "The paper relaxes the obstacle constraints in l1; qtraj's SQP linearises them and "
+                     "pushes the straight guess out of both spheres without relaxation rounds, to a local "
+                     "optimum that swings wide of them (margins above) at the cost of many more iterations.",
+    "table1_reach": "qtraj states the reach as a terminal point constraint on the end effector (exact "
+                    "derivatives of the arm's kinematics) and leaves the carrier's final position free.",
+    "topt": "The controls are bang-bang on the rotor-acceleration bounds, as in the paper's figure; the paper's "
+            "SQP slowed down as more bounds became active (longer QPs, shorter steps), qtraj's interior-point "
+            "QPs do not.",
     "flip": "As in the paper the flip is encoded in the guess (roll = pi at nodes 16-18); qtraj solves it "
             "with Ipopt (L-BFGS), the paper with ACADO's SQP.",
     "mpc": "Latency here is the full DDS round trip (send to reply) on this machine; the paper's 0.1 s is "
@@ -200,7 +202,7 @@ def main():
             code, so, se, wall = run([args.qtraj, "solve", path, "-o", out_json, "--quiet"], args.timeout, env)
         else:
             code, so, se, wall = mpc_run(args, path, name, out_json, env)
-        r = dict(name=name, task=os.path.relpath(path, repo), kind=kind, code=code, wall=wall,
+        r = dict(name=name, task=os.path.relpath(path, repo), task_path=path, kind=kind, code=code, wall=wall,
                  error=last_line(se) if code != 0 else "", traj=None, figure=None)
         try:
             r["traj"] = json.load(open(out_json))
@@ -248,7 +250,7 @@ def summary(r):
         return dict(status="done" if r["code"] == 0 else "exit %s" % r["code"], iters="1 per update",
                     time="update p50 %.1f ms, p99 %.1f ms (worker p50 %.1f ms)" % (
                         1e3 * lat.get("p50", 0), 1e3 * lat.get("p99", 0), 1e3 * st.get("p50", 0)),
-                    objective="-", T="%s s window" % "8", check=check)
+                    objective="-", T="%s s window" % fmt_num(task_horizon(r), "%g"), check=check)
     s = t.get("solver") or {}
     status = s.get("status", "?")
     if r["code"] != 0:
@@ -256,6 +258,30 @@ def summary(r):
     T = (t.get("parameters") or {}).get("T")
     return dict(status=status, iters=str(s.get("iterations", "-")), time=fmt_num(s.get("solve_time_s"), "%.3f") + " s",
                 objective=fmt_num(s.get("objective"), "%.4e"), T=fmt_num(T, "%.4g") + " s", check=check_figures(t))
+
+
+def task_horizon(r):
+    try:
+        h = json.load(open(r["task_path"])).get("horizon") or {}
+        T = h.get("T")
+        return T.get("initial") if isinstance(T, dict) else T
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
+def solver_words(r):
+    """How the example is solved, from its task file's "solver" section."""
+    try:
+        sv = json.load(open(r["task_path"])).get("solver") or {}
+    except (OSError, ValueError):
+        sv = {}
+    method = sv.get("method", "ipopt")
+    words = "own SQP (Riccati interior-point QPs)" if method == "sqp" else "Ipopt"
+    if sv.get("hessian"):
+        words += " with the %s Hessian" % sv["hessian"]
+    if sv.get("tol"):
+        words += " at tol %g" % sv["tol"]
+    return words
 
 
 def differs(e, r):
@@ -282,8 +308,8 @@ def differs(e, r):
     if note:
         sentence += note
     elif e and e.get("paper_time"):
-        sentence += ("Different solver (qtraj's own SQP with a Riccati interior-point QP, or Ipopt, "
-                     "tolerance 1e-8) and machine than the paper's ACADO (KKT below 1e-12).")
+        sentence += ("The solver and the machine differ: qtraj's %s against the paper's ACADO SQP (KKT below "
+                     "1e-12) on a 2015 machine." % solver_words(r))
     return sentence.strip()
 
 
