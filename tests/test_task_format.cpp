@@ -516,6 +516,30 @@ TEST(TrajectoryFile, PointsAreWritten) {
   EXPECT_EQ(traj["samples"]["t"].size(), 101u);
 }
 
+TEST(TrajectoryFile, BoundsAreWritten) {
+  const Task t = parse_task(json::parse(R"({"model": "quadrotor", "horizon": {"T": 1, "intervals": 4},
+      "bounds": {"state": {"V1": [50, 300], "pitch": [-1.4, 1.4]}, "control": {"dV2": [-314, 314]}}})"), ".");
+  Solution s;
+  s.x = t.problem.guess.x;
+  s.u = t.problem.guess.u;
+  s.horizon = 1;
+  const json traj = trajectory_to_json(t, s);
+  ASSERT_TRUE(traj.contains("bounds"));
+  const json& b = traj["bounds"];
+  ASSERT_EQ(b["state_lower"].size(), 16u);
+  ASSERT_EQ(b["state_upper"].size(), 16u);
+  ASSERT_EQ(b["control_lower"].size(), 4u);
+  ASSERT_EQ(b["control_upper"].size(), 4u);
+  EXPECT_TRUE(b["state_lower"][0].is_null());  // x: unbounded, written as null
+  EXPECT_TRUE(b["state_upper"][0].is_null());
+  EXPECT_EQ(b["state_lower"][4], -1.4);        // pitch
+  EXPECT_EQ(b["state_upper"][4], 1.4);
+  EXPECT_EQ(b["state_lower"][12], 50.0);       // V1
+  EXPECT_EQ(b["state_upper"][12], 300.0);
+  EXPECT_EQ(b["control_lower"][1], -314.0);    // dV2
+  EXPECT_EQ(b["control_upper"][1], 314.0);
+}
+
 TEST(TrajectoryFile, GuessFromAnotherModelIsRejected) {
   TempDir dir;
   const Task p = parse_task(json::parse(R"({"model": "quadrotor_pendulum", "horizon": {"T": 1, "intervals": 4}})"), ".");
