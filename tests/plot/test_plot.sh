@@ -46,6 +46,17 @@ assert b["state_lower"][i] == 50 and b["state_upper"][i] == 300, b
 assert b["state_lower"][0] is None, b  # x is unbounded
 PY
 
+# Moving obstacles (a constant velocity; a path of centres): their centre tracks are drawn.
+python3 - "$work/quadrotor_vertical_10m_obstacles.json" "$work/moving.json" <<'PY' || fail "moving obstacles"
+import json, sys
+j = json.load(open(sys.argv[1]))
+j["obstacles"][0]["velocity"] = [0.3, -0.5, 0.2]
+j["obstacles"][1]["path"] = {"t": [0, 4, 8], "center": [[-0.3, 0.1, 6.5], [-2, -3, 6.5], [-0.3, -6, 7]]}
+json.dump(j, open(sys.argv[2], "w"))
+PY
+"$qtraj" plot "$work/moving.json" -o "$work/moving.png" --dpi 60 || fail "qtraj plot, moving obstacles (exit $?)"
+check_png "$work/moving.png"
+
 # SVG and PDF.
 f=$work/pendulum_swing_up.svg
 "$qtraj" plot "$work/pendulum_swing_up.json" -o "$f" || fail "qtraj plot to SVG (exit $?)"
