@@ -140,6 +140,16 @@ class Run:
         self.position = self.xs[:, [self.state_names.index(c) for c in ("x", "y", "z")]] \
             if all(c in self.state_names for c in ("x", "y", "z")) else self.xs[:, :3]
 
+    def thrust_axis(self):
+        """Body z axis in the world frame on the samples (R = Rz(yaw) Ry(pitch) Rx(roll))."""
+        import numpy as np
+        if not all(n in self.state_names for n in ("roll", "pitch", "yaw")):
+            return None
+        r, p, y = (self.state(n) for n in ("roll", "pitch", "yaw"))
+        return np.stack([np.cos(y) * np.sin(p) * np.cos(r) + np.sin(y) * np.sin(r),
+                         np.sin(y) * np.sin(p) * np.cos(r) - np.cos(y) * np.sin(r),
+                         np.cos(p) * np.cos(r)], axis=1)
+
     def state(self, name):
         return self.xs[:, self.state_names.index(name)]
 
@@ -370,6 +380,15 @@ def panel_3d(ax, runs):
         ax.scatter(*p[0], color=c, marker="o", s=18)
         ax.scatter(*p[-1], color=c, marker="s", s=18)
         extent.append(p)
+        thrust = run.thrust_axis()
+        if thrust is not None:
+            # The thrust axis (body z) at a few instants: shows the attitude, e.g. a flip.
+            idx = np.linspace(0, len(p) - 1, 13).round().astype(int)
+            length = 0.09 * float(np.ptp(p, axis=0).max() or 1.0)
+            for n, k in enumerate(idx):
+                q = p[k] + length * thrust[k]
+                ax.plot([p[k, 0], q[0]], [p[k, 1], q[1]], [p[k, 2], q[2]], color="C6", linewidth=1.3,
+                        label="thrust axis" if n == 0 and r_i == 0 else None)
         if run.kind == "trajectory" and len(run.tn) and run.xn.size:
             ix = [run.state_names.index(k) for k in ("x", "y", "z")]
             ax.scatter(run.xn[:, ix[0]], run.xn[:, ix[1]], run.xn[:, ix[2]], color=c, s=5)
@@ -426,6 +445,9 @@ def panel_3d(ax, runs):
     ax.set_ylim(mid[1] - 0.55 * span[1], mid[1] + 0.55 * span[1])
     ax.set_zlim(mid[2] - 0.55 * span[2], mid[2] + 0.55 * span[2])
     ax.set_box_aspect(tuple(span))  # equal scale on the three axes
+    from matplotlib.ticker import MaxNLocator
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.set_major_locator(MaxNLocator(nbins=4))
     ax.set_xlabel("x [m]", fontsize=8)
     ax.set_ylabel("y [m]", fontsize=8)
     ax.set_zlabel("z [m]", fontsize=8)
