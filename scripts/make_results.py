@@ -203,7 +203,8 @@ def main():
         else:
             code, so, se, wall = mpc_run(args, path, name, out_json, env)
         r = dict(name=name, task=os.path.relpath(path, repo), task_path=path, kind=kind, code=code, wall=wall,
-                 error=last_line(se) if code != 0 else "", traj=None, figure=None)
+                 error=last_line(se).replace(repo + "/", "").replace("|", "/") if code != 0 else "",
+                 traj=None, figure=None)
         try:
             r["traj"] = json.load(open(out_json))
         except (OSError, ValueError):
@@ -226,7 +227,8 @@ def main():
     other = []
     for r in results:
         for e in EXPERIMENTS:
-            if bool(e.get("mpc")) == (r["kind"] == "mpc") and re.search(e["match"], r["name"]):
+            # Closed-loop runs belong to MPC experiments only; an MPC task's open-loop solve may too.
+            if (e.get("mpc") or r["kind"] == "solve") and re.search(e["match"], r["name"]):
                 assigned[e["key"]].append(r)
                 break
         else:
@@ -240,7 +242,8 @@ def summary(r):
     """status, iterations, solve time, objective, T (or the MPC run's figures)."""
     t = r["traj"]
     if t is None:
-        return dict(status="failed (exit %s): %s" % (r["code"], r["error"] or "no output"), iters="-", time="-",
+        why = "timed out" if r["code"] is None else "failed (exit %s)" % r["code"]
+        return dict(status="%s: %s" % (why, r["error"] or "no output"), iters="-", time="-",
                     objective="-", T="-", check="-")
     if r["kind"] == "mpc":
         lat = t.get("latency_s") or {}
@@ -293,7 +296,7 @@ def differs(e, r):
     if r["kind"] == "solve":
         s = t.get("solver") or {}
         it, st = s.get("iterations"), s.get("solve_time_s")
-        if e and e.get("paper_time") and isinstance(st, (int, float)) and st > 0:
+        if e and e.get("paper_time") and not e.get("mpc") and isinstance(st, (int, float)) and st > 0:
             ratio = e["paper_time"] / st
             parts.append("%s s in %s iterations against %s s in %s (%s)" % (
                 fmt_num(st, "%.3g"), it, fmt_num(e["paper_time"], "%.3g"), e.get("paper_iter", "?"),

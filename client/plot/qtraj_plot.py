@@ -69,7 +69,6 @@ class Run:
     """One file, normalised: dense samples (ts, xs), nodes or executed steps (tn, xn, un)."""
 
     def __init__(self, path, label=None):
-        import numpy as np
         self.path = path
         try:
             with open(path, "rb") as f:
