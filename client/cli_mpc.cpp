@@ -254,6 +254,21 @@ int run_mpc(const MpcCliOptions& o) {
   out["disturbances"] = nlohmann::json::array();
   for (const auto& d : settings.disturbances)
     out["disturbances"].push_back({{"start", d.start}, {"end", d.end}, {"force", {d.force[0], d.force[1], d.force[2]}}});
+  // The task's obstacles and bounds, so that `qtraj plot` draws them with the run.
+  out["obstacles"] = nlohmann::json::array();
+  for (const auto& ob : p.obstacles) {
+    nlohmann::json e = {{"center", {ob.center[0], ob.center[1], ob.center[2]}}, {"A", nlohmann::json::array()}};
+    for (int r = 0; r < 3; ++r) e["A"].push_back({ob.A(r, 0), ob.A(r, 1), ob.A(r, 2)});
+    if (ob.point >= 0 && ob.point < static_cast<int>(m.point_names.size())) e["point"] = m.point_names[ob.point];
+    out["obstacles"].push_back(e);
+  }
+  auto bound = [](const Eigen::VectorXd& v) {
+    nlohmann::json a = nlohmann::json::array();
+    for (int i = 0; i < v.size(); ++i) a.push_back(std::isfinite(v[i]) ? nlohmann::json(v[i]) : nlohmann::json(nullptr));
+    return a;
+  };
+  out["bounds"] = {{"state_lower", bound(p.state_lower)}, {"state_upper", bound(p.state_upper)},
+                   {"control_lower", bound(p.control_lower)}, {"control_upper", bound(p.control_upper)}};
   out["executed"] = {{"t", t_exec}, {"x", rows(x_exec)}, {"u", rows(u_exec)}};
   out["samples"] = {{"t", t_dense}, {"x", rows(x_dense)}};
   out["updates"] = updates;

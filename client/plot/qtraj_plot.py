@@ -178,7 +178,9 @@ def obstacle_margin(run, o):
     import numpy as np
     A = np.array(o["A"], dtype=float)
     point = o.get("point")
-    if point and point in run.points:
+    if point:
+        if point not in run.points:
+            return None, None  # the file has no track of that point
         t, p = run.points[point]
     else:
         t, p = run.ts, run.position
@@ -302,6 +304,8 @@ def panel_margins(ax, runs):
         cs = colors(len(run.obstacles))
         for i, (o, c) in enumerate(zip(run.obstacles, cs)):
             t, m = obstacle_margin(run, o)
+            if t is None:
+                continue
             where = " (%s)" % o["point"] if o.get("point") else ""
             ax.plot(t, m, LINESTYLES[r_i % 2], color=c, linewidth=1.2,
                     label=("obstacle %d%s" % (i + 1, where)) if r_i == 0 else None)
