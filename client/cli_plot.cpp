@@ -52,8 +52,11 @@ int run_plot(const PlotOptions& o) {
                  "$QTRAJ_PLOT_SCRIPT, <prefix>/share/qtraj/ and the source tree's client/plot/)\n";
     return kExitError;
   }
+  // $QTRAJ_PYTHON, else Debian's python3 (where python3-matplotlib is), else python3 on PATH.
   const char* env_python = std::getenv("QTRAJ_PYTHON");
-  const std::string python = env_python && *env_python ? env_python : "python3";
+  const std::string python = env_python && *env_python       ? env_python
+                             : access("/usr/bin/python3", X_OK) == 0 ? "/usr/bin/python3"
+                                                                      : "python3";
   std::vector<std::string> args{python, script};
   if (o.compare.empty()) args.push_back(o.file);
   else args.insert(args.end(), {"--compare", o.compare[0], o.compare[1]});

@@ -528,12 +528,16 @@ def main(argv):
     if not (args.dpi > 0 and args.dpi <= 1000):
         sys.stderr.write("qtraj plot: --dpi must be in (0, 1000]\n")
         return EXIT_INVALID
-    _import_matplotlib()
+    try:
+        import numpy  # noqa: F401  (reading needs only numpy; matplotlib after the files are valid)
+    except ImportError:
+        _import_matplotlib()
     try:
         runs = [Run(f) for f in files]
     except InputError as e:
         sys.stderr.write("qtraj plot: %s\n" % e)
         return EXIT_INVALID
+    _import_matplotlib()
     if len(runs) == 2 and runs[0].state_names != runs[1].state_names:
         sys.stderr.write("qtraj plot: --compare: %s and %s have different states (%s vs %s)\n"
                          % (files[0], files[1], runs[0].model, runs[1].model))
