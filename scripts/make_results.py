@@ -64,7 +64,7 @@ EXPERIMENTS = [
 NOTES = {
     "table1_v10obs": "The paper relaxes the obstacle constraints in l1; qtraj's SQP linearises them and "
                      "pushes the straight guess out of both spheres without relaxation rounds, to a local "
-                     "optimum that swings wide of them (margins above) at the cost of many more iterations.",
+                     "optimum that swings wide of them (see the margins panel) at the cost of many more iterations.",
     "table1_reach": "qtraj states the reach as a terminal point constraint on the end effector (exact "
                     "derivatives of the arm's kinematics) and leaves the carrier's final position free.",
     "topt": "The controls are bang-bang on the rotor-acceleration bounds, as in the paper's figure; the paper's "
@@ -272,6 +272,14 @@ def task_horizon(r):
         return None
 
 
+def solver_tol(r):
+    try:
+        tol = (json.load(open(r["task_path"])).get("solver") or {}).get("tol")
+    except (OSError, ValueError):
+        tol = None
+    return "tol %g" % tol if tol else "default tol"
+
+
 def solver_words(r):
     """How the example is solved, from its task file's "solver" section."""
     try:
@@ -282,8 +290,6 @@ def solver_words(r):
     words = "own SQP (Riccati interior-point QPs)" if method == "sqp" else "Ipopt"
     if sv.get("hessian"):
         words += " with the %s Hessian" % sv["hessian"]
-    if sv.get("tol"):
-        words += " at tol %g" % sv["tol"]
     return words
 
 
@@ -298,21 +304,22 @@ def differs(e, r):
         it, st = s.get("iterations"), s.get("solve_time_s")
         if e and e.get("paper_time") and not e.get("mpc") and isinstance(st, (int, float)) and st > 0:
             ratio = e["paper_time"] / st
-            parts.append("%s s in %s iterations against %s s in %s (%s)" % (
-                fmt_num(st, "%.3g"), it, fmt_num(e["paper_time"], "%.3g"), e.get("paper_iter", "?"),
+            parts.append("%s s in %s iterations (%s) against %s s in %s (KKT below 1e-12): %s" % (
+                fmt_num(st, "%.3g"), it, solver_tol(r), fmt_num(e["paper_time"], "%.3g"), e.get("paper_iter", "?"),
                 ("%.0fx faster" % ratio) if ratio >= 1.5 else ("%.1fx slower" % (1 / ratio)) if ratio < 0.67
                 else "about the same"))
     else:
         lat = t.get("latency_s") or {}
         parts.append("update latency p50 %.1f ms against the paper's ~100 ms per SQP iteration" % (
             1e3 * lat.get("p50", 0)))
+        if r["task"] == MPC_FALLBACK_TASK:
+            parts.append("the task is the DDS tests' %s, as examples/paper has no MPC task yet" % MPC_FALLBACK_TASK)
     note = NOTES.get(e["key"]) if e else None
     sentence = ("; ".join(parts) + ". ") if parts else ""
     if note:
         sentence += note
     elif e and e.get("paper_time"):
-        sentence += ("The solver and the machine differ: qtraj's %s against the paper's ACADO SQP (KKT below "
-                     "1e-12) on a 2015 machine." % solver_words(r))
+        sentence += "Solver and machine differ: qtraj's %s, the paper's ACADO SQP." % solver_words(r)
     return sentence.strip()
 
 
@@ -332,7 +339,7 @@ def write_page(page, repo, args, assigned, other):
              "solved with `qtraj solve`, the MPC experiment run in closed loop through a local `qtraj-server` "
              "(loopback), each result drawn by `qtraj plot`. The paper's figures are Geisert & Mansard's "
              "(ACADO, Table I and section V). Times are wall time of the solve on this machine (%s, %d cores, "
-             "%s), %s." % (cpu or platform.machine(), os.cpu_count() or 0, platform.system(),
+             "%s; times vary between runs when other work shares the machine), %s." % (cpu or platform.machine(), os.cpu_count() or 0, platform.system(),
                            datetime.datetime.utcnow().strftime("%Y-%m-%d %H:%M UTC")))
     L.append("")
     L.append("Reproduce one row with the command under its figure; regenerate the page with "
