@@ -300,6 +300,7 @@ def panel_controls(ax, runs, title, unit, names):
 
 
 def panel_margins(ax, runs):
+    labelled = set()
     for r_i, run in enumerate(runs):
         cs = colors(len(run.obstacles))
         for i, (o, c) in enumerate(zip(run.obstacles, cs)):
@@ -307,8 +308,10 @@ def panel_margins(ax, runs):
             if t is None:
                 continue
             where = " (%s)" % o["point"] if o.get("point") else ""
+            label = "obstacle %d%s" % (i + 1, where)
             ax.plot(t, m, LINESTYLES[r_i % 2], color=c, linewidth=1.2,
-                    label=("obstacle %d%s" % (i + 1, where)) if r_i == 0 else None)
+                    label=label if label not in labelled else None)
+            labelled.add(label)
     ax.axhline(0.0, color="k", linewidth=0.8)
     ax.set_yscale("symlog", linthresh=1.0)
     finish(ax, "obstacle margins $(p-c)^T A (p-c) - 1$ on the samples", "")
@@ -373,6 +376,7 @@ def ellipsoid_surface(center, A, n=18):
 def panel_3d(ax, runs):
     import numpy as np
     extent = []
+    drawn = set()
     path_colors = ["C0", "C3"]
     for r_i, run in enumerate(runs):
         c = path_colors[r_i % 2]
@@ -423,9 +427,13 @@ def panel_3d(ax, runs):
                 f = np.array(d["force"], dtype=float) * scale / fmax
                 ax.quiver(p[k, 0], p[k, 1], p[k, 2], f[0], f[1], f[2], color="C5", linewidth=1.5,
                           label="gust (force direction)" if d_i == 0 and r_i == 0 else None)
-        if r_i == 0:
+        # Each obstacle once (a comparison of one task's runs has the same obstacles twice).
+        key = lambda o: json.dumps([o.get(k) for k in ("center", "A", "path", "velocity", "point")])  # noqa: E731
+        new = [o for o in run.obstacles if key(o) not in drawn]
+        drawn.update(key(o) for o in new)
+        if new:
             t_end = run.ts[-1]
-            for i, o in enumerate(run.obstacles):
+            for i, o in enumerate(new):
                 if obstacle_moves(o):
                     tt = np.linspace(run.ts[0], t_end, 60)
                     cc = obstacle_center(o, tt)
