@@ -15,6 +15,7 @@
 #include <string>
 
 #include "client/cli_common.hpp"
+#include "client/cli_progress.hpp"
 #include "client/qtraj_client.hpp"
 #include "server/mpc_session.hpp"
 #include "solver/reference_integrator.hpp"
@@ -28,7 +29,7 @@ struct MpcCliOptions {
   std::string task_path, output_path = "mpc_run.json", session = "vehicle", server;
   int domain = -1, max_iterations = 0;
   double duration = 0.0, period = 0.0, timeout = 1.0;
-  bool quiet = false;
+  bool quiet = false, no_progress = false;
 };
 
 double percentile(std::vector<double> v, double q) {
@@ -176,6 +177,7 @@ int run_mpc(const MpcCliOptions& o) {
                 << plan.iterations << " iterations, " << plan.solve_time_s << " s, " << to_string(plan.status)
                 << ")\n";
     MpcPlan current = plan;
+    ProgressLine progress(!o.quiet && !o.no_progress);
     Eigen::VectorXd x = x0;
     for (int k = 0; k < steps; ++k) {
       const double t = k * period;
@@ -214,7 +216,16 @@ int run_mpc(const MpcCliOptions& o) {
       x = x_next;
       t_exec.push_back(t + period);
       x_exec.push_back(x);
+      if (progress.enabled()) {
+        const Eigen::Vector3d f = disturbance_at(settings, t);
+        char b[200];
+        std::snprintf(b, sizeof b, "  t %6.2f / %.2f s  update %d/%d  latency %.1f ms  x y z (%.2f, %.2f, %.2f)%s",
+                      t + period, steps * period, k, steps - 1, latencies.empty() ? 0.0 : 1e3 * latencies.back(),
+                      x[0], x[1], x[2], f.norm() > 0 ? "  gust" : "");
+        progress.show(b, k + 1 == steps);
+      }
     }
+    progress.clear();
     client.mpc_close(o.session);
   } catch (const NoServerError& e) {
     std::cerr << "qtraj mpc: " << e.what() << " (start one with qtraj-server; check --domain and CYCLONEDDS_URI)\n";
@@ -244,6 +255,21 @@ int run_mpc(const MpcCliOptions& o) {
   out["disturbances"] = nlohmann::json::array();
   for (const auto& d : settings.disturbances)
     out["disturbances"].push_back({{"start", d.start}, {"end", d.end}, {"force", {d.force[0], d.force[1], d.force[2]}}});
+  // The task's obstacles and bounds, so that `qtraj plot` draws them with the run.
+  out["obstacles"] = nlohmann::json::array();
+  for (const auto& ob : p.obstacles) {
+    nlohmann::json e = {{"center", {ob.center[0], ob.center[1], ob.center[2]}}, {"A", nlohmann::json::array()}};
+    for (int r = 0; r < 3; ++r) e["A"].push_back({ob.A(r, 0), ob.A(r, 1), ob.A(r, 2)});
+    if (ob.point >= 0 && ob.point < static_cast<int>(m.point_names.size())) e["point"] = m.point_names[ob.point];
+    out["obstacles"].push_back(e);
+  }
+  auto bound = [](const Eigen::VectorXd& v) {
+    nlohmann::json a = nlohmann::json::array();
+    for (int i = 0; i < v.size(); ++i) a.push_back(std::isfinite(v[i]) ? nlohmann::json(v[i]) : nlohmann::json(nullptr));
+    return a;
+  };
+  out["bounds"] = {{"state_lower", bound(p.state_lower)}, {"state_upper", bound(p.state_upper)},
+                   {"control_lower", bound(p.control_lower)}, {"control_upper", bound(p.control_upper)}};
   out["executed"] = {{"t", t_exec}, {"x", rows(x_exec)}, {"u", rows(u_exec)}};
   out["samples"] = {{"t", t_dense}, {"x", rows(x_dense)}};
   out["updates"] = updates;
@@ -293,7 +319,8 @@ void add_mpc_command(CLI::App& app, int& exit_code) {
   cmd->add_option("--timeout", o->timeout, "s to wait for each update's reply")->check(CLI::PositiveNumber);
   cmd->add_option("--session", o->session, "session id (the vehicle's name)");
   cmd->add_option("--server", o->server, "server id (default: the least-loaded live one)");
-  cmd->add_flag("-q,--quiet", o->quiet, "print no summary");
+  cmd->add_flag("--no-progress", o->no_progress, "no live progress line (shown only on a terminal)");
+  cmd->add_flag("-q,--quiet", o->quiet, "print no summary and no progress");
   cmd->callback([o, &exit_code] { exit_code = run_mpc(*o); });
 }
 
