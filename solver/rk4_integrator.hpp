@@ -114,12 +114,15 @@ class Rk4Integrator final : public ShootingIntegrator {
     bind_parameters(setup_, pf, T, p.data());
     const int M = setup_.integrator.substeps_of(j);
     const S hj = T / static_cast<double>(setup_.intervals);
-    const S h = hj / static_cast<double>(M);
+    const bool uniform = setup_.integrator.interval_substeps.empty();
+    const S h = uniform ? S(T / static_cast<double>(setup_.intervals * M)) : S(hj / static_cast<double>(M));
     std::array<S, kNx> z, zs, k1, k2, k3, k4;
     S c = S(0.0 * h), l1, l2, l3, l4;
     for (int i = 0; i < kNx; ++i) z[i] = x[i];
     for (int s = 0; s < M; ++s) {
-      const S t = hj * static_cast<double>(j) + h * static_cast<double>(s);
+      // Uniform substeps: the time exactly as h (j M + s), as before per-interval steps existed.
+      const S t = uniform ? S(h * static_cast<double>(j * M + s))
+                          : S(hj * static_cast<double>(j) + h * static_cast<double>(s));
       rhs(z.data(), u, p.data(), pf, t, k1.data(), l1);
       for (int i = 0; i < kNx; ++i) zs[i] = z[i] + 0.5 * h * k1[i];
       rhs(zs.data(), u, p.data(), pf, S(t + 0.5 * h), k2.data(), l2);

@@ -440,6 +440,31 @@ Solution solve(const OcpProblem& problem, const SolveCallbacks& callbacks) {
     Solution next = solve_nlp(work, callbacks, start);
     iterations += next.iterations;
     ++round;
+    // A warm start that fails (the raised margins put the start far outside the new feasible
+    // set, where the multipliers mislead): once more without the multipliers, then with Ipopt
+    // (the answer is checked all the same).
+    for (int retry = 0; retry < 2 && !is_success(next.status) && next.status != SolveStatus::kCanceled &&
+                        next.status != SolveStatus::kTimeLimit;
+         ++retry) {
+      OcpProblem again = work;
+      again.guess.lambda.resize(0);
+      again.guess.z_lower.resize(0);
+      again.guess.z_upper.resize(0);
+      again.solver.warm_start = false;
+      if (retry == 1) {
+        if (again.solver.method == NlpMethod::kIpopt) break;
+        again.solver.method = NlpMethod::kIpopt;
+        again.solver.hessian = again.integrator.type == IntegratorType::kRk4 ? HessianApproximation::kExact
+                                                                             : HessianApproximation::kLimitedMemory;
+      }
+      Solution other = solve_nlp(again, callbacks, start);
+      iterations += other.iterations;
+      if (is_success(other.status) || retry == 1) {
+        if (is_success(other.status)) note = std::string("refinement round ") + std::to_string(round) +
+                                               (retry == 0 ? " restarted without multipliers" : " solved by Ipopt");
+        next = std::move(other);
+      }
+    }
     if (!is_success(next.status)) {
       // Keep the last converged iterate; its check decides below, unless the user stopped.
       note = std::string("refinement round ") + std::to_string(round) + " stopped: " +

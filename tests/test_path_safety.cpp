@@ -231,3 +231,18 @@ TEST(PathSafety, SqpElasticModeFromAGuessInsideAnObstacle) {
   ASSERT_EQ(si.status, SolveStatus::kOk) << si.message;
   EXPECT_GE(di.min_distance, -1e-6);
 }
+
+// Per-interval RK4 steps all equal to the uniform count give the same discrete map, so the same
+// solution (the refinement's integrator is the solver's, only finer where it must be).
+TEST(PathSafety, UniformIntervalSubstepsAreTheUniformMap) {
+  Task a = load_task_file(std::string(QTRAJ_SOURCE_DIR) + "/examples/paper/quadrotor_horizontal_10m.json");
+  a.problem.path_safety.enabled = false;
+  Task b = a;
+  b.problem.integrator.interval_substeps.assign(b.problem.intervals, b.problem.integrator.substeps);
+  const Solution sa = solve(a.problem), sb = solve(b.problem);
+  ASSERT_EQ(sa.status, SolveStatus::kOk) << sa.message;
+  ASSERT_EQ(sb.status, SolveStatus::kOk) << sb.message;
+  EXPECT_EQ(sa.iterations, sb.iterations);
+  EXPECT_NEAR(sa.objective, sb.objective, 1e-9 * std::abs(sa.objective));
+  EXPECT_LT((sa.x - sb.x).cwiseAbs().maxCoeff(), 1e-7);
+}
