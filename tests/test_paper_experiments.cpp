@@ -76,7 +76,6 @@ std::vector<Eigen::Vector3d> sampled(const nlohmann::json& out, const std::strin
 // The window (paper V.C.2): the window's plane is x = the edges' centre x; the opening lies
 // between the lower end of the top edge and the upper end of the bottom edge.
 class Window : public ::testing::TestWithParam<const char*> {};
-GTEST_ALLOW_UNINSTANTIATED_PARAMETERIZED_TEST(Window);  // the window examples: see below
 
 TEST_P(Window, LoadAndVehiclePassThroughTheOpening) {
   Solved r;
@@ -118,7 +117,30 @@ TEST_P(Window, LoadAndVehiclePassThroughTheOpening) {
     }
     EXPECT_GE(crossings, 1);
   }
+  // Figures 5 and 6: with the terminal cost alone the vehicle first backs up to swing the load
+  // (back and forth); with the running cost added going back is costly and it swings the load
+  // side to side while going forward.
+  double x_min = kInf, y_max = 0.0;
+  for (const Eigen::Vector3d& q : sampled(r.out, "")) {
+    x_min = std::min(x_min, q.x());
+    y_max = std::max(y_max, std::abs(q.y()));
+  }
+  std::printf("[ window   ] %-40s vehicle: smallest x %.2f m, largest |y| %.2f m\n", GetParam(), x_min, y_max);
+  if (std::string(GetParam()).find("terminal") != std::string::npos) {
+    EXPECT_LT(x_min, -1.0);
+  } else {
+    EXPECT_GT(x_min, -0.1);
+    EXPECT_GT(y_max, 0.5);
+  }
 }
+
+INSTANTIATE_TEST_SUITE_P(Paper, Window,
+                         ::testing::Values("pendulum_window_terminal_cost.json",
+                                           "pendulum_window_running_cost.json"),
+                         [](const ::testing::TestParamInfo<const char*>& i) {
+                           std::string n = i.param;
+                           return n.substr(0, n.find('.'));
+                         });
 
 // ---------------------------------------------------------------------------------------------
 // Pick and place with the grasp model (paper V.D).
