@@ -70,3 +70,17 @@ endif()
 # deploy/fastdds-profile.xml sets the QoS the code sets, for every topic, over loopback only.
 add_test(NAME fastdds_profile COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/fastdds_profile_test.sh ${QTRAJ_SOURCE_DIR})
 set_tests_properties(fastdds_profile PROPERTIES LABELS dds TIMEOUT 30)
+
+# The paper's MPC past obstacles (examples/paper/quadrotor_mpc_obstacles.json): `qtraj mpc` in
+# closed loop against a qtraj-server child process.
+add_executable(test_paper_mpc test_paper_mpc.cpp)
+target_link_libraries(test_paper_mpc PRIVATE GTest::gtest GTest::gtest_main Eigen3::Eigen nlohmann_json::nlohmann_json)
+target_include_directories(test_paper_mpc PRIVATE ${QTRAJ_SOURCE_DIR})
+target_compile_definitions(test_paper_mpc PRIVATE QTRAJ_SOURCE_DIR="${QTRAJ_SOURCE_DIR}"
+  QTRAJ_SERVER_PATH="$<TARGET_FILE:qtraj-server>" QTRAJ_WORKER_PATH="$<TARGET_FILE:qtraj-worker>"
+  QTRAJ_CLI_PATH="$<TARGET_FILE:qtraj>")
+add_dependencies(test_paper_mpc qtraj-server qtraj-worker qtraj)
+gtest_discover_tests(test_paper_mpc DISCOVERY_TIMEOUT 60
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
+  PROPERTIES LABELS dds TIMEOUT 120 ENVIRONMENT
+  "CYCLONEDDS_URI=file://${QTRAJ_SOURCE_DIR}/deploy/cyclonedds-loopback.xml")
