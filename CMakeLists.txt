@@ -49,6 +49,7 @@ endif()
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/client/CMakeLists.txt)
   add_subdirectory(client)
 endif()
+add_subdirectory(deploy)  # cmake --install: configuration, systemd unit, models (docs/deployment.md)
 
 if(QTRAJ_BUILD_TESTS)
   enable_testing()

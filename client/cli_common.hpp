@@ -10,8 +10,12 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <limits>
 #include <ostream>
+#include <string>
+
+#include <unistd.h>
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
@@ -22,6 +26,18 @@ enum ExitCode : int { kExitOk = 0, kExitNotSolved = 1, kExitInvalid = 2, kExitEr
 
 void add_solve_command(CLI::App& app, int& exit_code);
 void add_plot_command(CLI::App& app, int& exit_code);  // client/cli_plot.cpp
+
+// --cyclonedds-config FILE, as qtraj-server takes it: sets CYCLONEDDS_URI (file:// added to a
+// plain path; a URI or inline XML as it is) before any DDS participant exists. Throws
+// CLI::ValidationError for a plain path that cannot be read.
+inline void use_cyclonedds_config(const std::string& config) {
+  if (config.empty()) return;
+  const bool plain = config.find("://") == std::string::npos && config[0] != '<';
+  if (plain && access(config.c_str(), R_OK) != 0)
+    throw CLI::ValidationError("--cyclonedds-config", config + " cannot be read");
+  const std::string uri = plain ? "file://" + config : config;
+  setenv("CYCLONEDDS_URI", uri.c_str(), 1);
+}
 
 // Summary lines from a trajectory file's constraint reports (docs/task-format.md, trajectory
 // file): each terminal point's distance to its target, the obstacles' smallest margins.

@@ -47,7 +47,8 @@ int run_status(const StatusOptions& o) {
   }
   if (servers.empty()) {
     std::cout << "no qtraj server on domain " << (o.domain < 0 ? std::string("(default)") : std::to_string(o.domain))
-              << " within " << o.wait << " s\n";
+              << " within " << o.wait << " s (check --domain, --cyclonedds-config or CYCLONEDDS_URI, and the "
+                 "interface Cyclone binds: docs/deployment.md, Troubleshooting)\n";
     return kExitNotSolved;
   }
   std::printf("%-32s %7s %-8s %7s %5s %9s %8s %9s %8s %8s %9s\n", "SERVER", "PID", "VERSION", "WORKERS",

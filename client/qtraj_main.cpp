@@ -12,6 +12,14 @@ void add_mpc_command(CLI::App& app, int& exit_code);
 int main(int argc, char** argv) {
   CLI::App app{"qtraj: trajectory optimization for quadrotor-based robots"};
   app.require_subcommand(1);
+  // Before the subcommands: they inherit fallthrough, so the option may also follow the
+  // subcommand's name (qtraj status --cyclonedds-config FILE). Applied while parsing, before
+  // any subcommand creates its DDS participant.
+  app.fallthrough();
+  app.add_option_function<std::string>("--cyclonedds-config", qtraj::cli::use_cyclonedds_config,
+                                       "Cyclone DDS configuration file for plan, status and mpc "
+                                       "(sets CYCLONEDDS_URI, as qtraj-server's option does)")
+      ->trigger_on_parse();
   int exit_code = qtraj::cli::kExitOk;
   qtraj::cli::add_solve_command(app, exit_code);
   qtraj::cli::add_plot_command(app, exit_code);

@@ -1,16 +1,25 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<!-- Cyclone DDS configuration for a real deployment on one LAN (qtraj-server on the ground
-     station or a compute box, vehicles and operators on the same network).
-     Use it with  CYCLONEDDS_URI=file:///etc/qtraj/cyclonedds-lan.xml  or
-     qtraj-server --cyclonedds-config /etc/qtraj/cyclonedds-lan.xml.
-     Set the interface to the LAN's (name or address); tests and demos use
-     cyclonedds-loopback.xml instead and never leave 127.0.0.1. -->
+<!-- Cyclone DDS 0.10 configuration for a deployment on one LAN (qtraj-server on the ground
+     station or a compute box, vehicles and operators on the same network); docs/deployment.md.
+     Installed as /etc/qtraj/cyclonedds-lan.xml (cmake install), named by qtraj-server.conf's
+     cyclonedds-config key; clients take it with the option cyclonedds-config or CYCLONEDDS_URI.
+     Tests and demos use cyclonedds-loopback.xml instead and never leave 127.0.0.1.
+
+     The interface is NAMED, never guessed: with autodetermination Cyclone takes the first
+     non-loopback interface it likes (on a host with docker0 or a VPN often the wrong one, and
+     then every client finds nothing). Set it here, or leave the element as it is and set the
+     environment variable QTRAJ_DDS_INTERFACE (the systemd unit reads /etc/qtraj/qtraj.env);
+     unset, it is eth0. A name that does not exist stops the participant with the log line
+     "NAME: does not match an available interface". An address works too: address="192.168.1.10".
+     qtraj-server logs the interfaces it bound at start ("dds selected interfaces: ..."). -->
 <CycloneDDS xmlns="https://cdds.io/config">
   <Domain Id="any">
     <General>
       <Interfaces>
-        <!-- The LAN interface; "auto" picks the first non-loopback one. -->
-        <NetworkInterface autodetermine="true" priority="default" multicast="default"/>
+        <!-- The LAN interface by name (attribute name; or address="..." for its IPv4 address).
+             autodetermine="true" instead of a name lets Cyclone pick: avoid it on hosts with
+             more than one interface. -->
+        <NetworkInterface name="${QTRAJ_DDS_INTERFACE:-eth0}"/>
       </Interfaces>
       <!-- Multicast for discovery only (SPDP); data goes unicast, which behaves better on Wi-Fi. -->
       <AllowMulticast>spdp</AllowMulticast>
@@ -21,9 +30,16 @@
       <MaxAutoParticipantIndex>200</MaxAutoParticipantIndex>
       <!-- A killed server is noticed after this lease (clients then retry elsewhere). -->
       <LeaseDuration>3s</LeaseDuration>
-      <!-- Peers outside multicast reach (another subnet): list them here.
+      <!-- Without multicast (a network that drops it, Wi-Fi access points, another subnet):
+           set AllowMulticast to false above and list every host of the domain as a Peer (its
+           address or host name; this host included, so that two processes on it find each
+           other). Discovery is then unicast SPDP to each peer's first MaxAutoParticipantIndex
+           port pairs: lower MaxAutoParticipantIndex to the processes a host runs at most (e.g.
+           9), because each participant sends one SPDP message per peer and port every
+           SPDPInterval, so discovery traffic grows with peers x index (docs/deployment.md).
       <Peers>
         <Peer address="192.168.1.20"/>
+        <Peer address="192.168.1.21"/>
       </Peers>
       -->
     </Discovery>

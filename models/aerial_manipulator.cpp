@@ -1,6 +1,7 @@
 #include "models/aerial_manipulator.hpp"
 
 #include <cmath>
+#include <filesystem>
 #include <functional>
 #include <stdexcept>
 
@@ -111,7 +112,19 @@ void merge_inertial(const urdf::Link& link, const Pose& T, am_detail::Inertia<do
 AerialManipulator::Mount AerialManipulator::default_mount() { return {0.0, 0.0, -0.2, kPi, 0.0, 0.0}; }
 
 std::string AerialManipulator::default_urdf_path() {
-  return std::string(QTRAJ_SOURCE_DIR) + "/models/urdf/ur5.urdf";
+  // An installed program (<prefix>/bin/qtraj-worker) reads the installed copy,
+  // <prefix>/share/qtraj/models/urdf/ur5.urdf (cmake --install); a build, the source tree's.
+  static const std::string path = [] {
+    namespace fs = std::filesystem;
+    std::error_code ec;
+    const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+    if (!ec) {
+      const fs::path installed = exe.parent_path().parent_path() / "share/qtraj/models/urdf/ur5.urdf";
+      if (fs::is_regular_file(installed, ec)) return installed.string();
+    }
+    return std::string(QTRAJ_SOURCE_DIR) + "/models/urdf/ur5.urdf";
+  }();
+  return path;
 }
 
 std::shared_ptr<const AerialManipulator> AerialManipulator::load(const std::string& urdf_path,

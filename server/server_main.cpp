@@ -13,10 +13,15 @@
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <functional>
 #include <iostream>
+#include <mutex>
 #include <thread>
+#include <vector>
 
 #include <CLI/CLI.hpp>
+#include <dds/dds.h>
 
 #include "server/service.hpp"
 #include "server/worker_pool.hpp"
@@ -31,6 +36,82 @@ std::string executable_dir() {
   const auto slash = p.rfind('/');
   return slash == std::string::npos ? "." : p.substr(0, slash);
 }
+
+// The interfaces and addresses Cyclone binds. Cyclone 0.10's API does not expose them (the
+// participant's builtin-topic sample has no locators), but its configuration trace says them at
+// domain creation: the "config" trace category is switched on for this process (a fragment
+// appended to CYCLONEDDS_URI, trace file /dev/null) and a trace sink keeps the lines about
+// interfaces, addresses and ports while the participant is created. A configuration with its
+// own Tracing section is left alone (its trace file has them).
+class BoundInterfaces {
+ public:
+  static void enable_trace() {
+    const char* env = std::getenv("CYCLONEDDS_URI");
+    std::string uri = env ? env : "";
+    if (has_own_tracing(uri)) return;
+    uri += (uri.empty() ? "" : ",") +
+           std::string("<Tracing><Category>config</Category><OutputFile>/dev/null</OutputFile></Tracing>");
+    setenv("CYCLONEDDS_URI", uri.c_str(), 1);
+    enabled_ = true;
+  }
+  void start() {
+    if (enabled_) dds_set_trace_sink(&BoundInterfaces::sink, this);
+    started_ = enabled_;
+  }
+  ~BoundInterfaces() {
+    if (started_) dds_set_trace_sink(nullptr, nullptr);
+  }
+  // Stops collecting and logs what was bound.
+  void stop_and_log(const std::function<void(const std::string&)>& log) {
+    if (!enabled_) {
+      log("dds interfaces: the configuration has its own Tracing section: see its trace file");
+      return;
+    }
+    dds_set_trace_sink(nullptr, nullptr);
+    started_ = false;
+    std::lock_guard<std::mutex> lk(mu_);
+    if (lines_.empty()) log("dds interfaces: Cyclone reported none");
+    for (const auto& l : lines_) log("dds " + l);
+  }
+
+ private:
+  // A Tracing section in CYCLONEDDS_URI, inline or in one of its files.
+  static bool has_own_tracing(const std::string& uri) {
+    if (uri.find("Tracing") != std::string::npos) return true;
+    size_t pos = 0;
+    while (pos < uri.size()) {
+      size_t end = uri.find(',', pos);
+      if (end == std::string::npos) end = uri.size();
+      std::string item = uri.substr(pos, end - pos);
+      pos = end + 1;
+      if (item.empty() || item[0] == '<') continue;
+      if (item.rfind("file://", 0) == 0) item = item.substr(7);
+      std::ifstream in(item);
+      const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+      if (text.find("<Tracing") != std::string::npos) return true;
+    }
+    return false;
+  }
+  static void sink(void* self, const dds_log_data_t* d) {
+    // "Multicast Ports" only when multicast is in use.
+    static const char* const keep[] = {"interfaces:", "selected interfaces:", "selected interface ",
+                                       "using network interface", "ownip:", "Unicast Ports:",
+                                       "Multicast Ports:"};
+    std::string m(d->message, d->size);
+    while (!m.empty() && (m.back() == '\n' || m.back() == ' ')) m.pop_back();
+    for (const char* k : keep)
+      if (m.rfind(k, 0) == 0) {
+        auto* b = static_cast<BoundInterfaces*>(self);
+        std::lock_guard<std::mutex> lk(b->mu_);
+        b->lines_.push_back(m);
+        return;
+      }
+  }
+  static inline bool enabled_ = false;
+  bool started_ = false;
+  std::mutex mu_;
+  std::vector<std::string> lines_;
+};
 
 }  // namespace
 
@@ -85,11 +166,21 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
 
   if (!cyclone_config.empty()) {
+    if (cyclone_config.find("://") == std::string::npos && cyclone_config[0] != '<' &&
+        access(cyclone_config.c_str(), R_OK) != 0) {
+      std::cerr << "qtraj-server: cyclonedds-config " << cyclone_config << " cannot be read\n";
+      return 2;
+    }
     const std::string uri = cyclone_config.find("://") == std::string::npos && cyclone_config[0] != '<'
                                 ? "file://" + cyclone_config
                                 : cyclone_config;
     setenv("CYCLONEDDS_URI", uri.c_str(), 1);
   }
+  {
+    const char* uri = std::getenv("CYCLONEDDS_URI");
+    log_line(std::string("dds configuration: CYCLONEDDS_URI=") + (uri && *uri ? uri : "(unset: Cyclone's defaults)"));
+  }
+  BoundInterfaces::enable_trace();
   if (po.worker_path.empty()) po.worker_path = executable_dir() + "/qtraj-worker";
   if (!so.task_dir.empty()) {
     std::error_code ec;
@@ -121,7 +212,10 @@ int main(int argc, char** argv) {
 
   try {
     WorkerPool pool(po, [](const std::string& m) { log_line(m); });  // before any DDS entity
+    BoundInterfaces bound;
+    bound.start();
     Service service(so, pool);
+    bound.stop_and_log([](const std::string& m) { log_line(m); });
     std::atomic<bool> done{false};
     std::thread signals([&] {
       timespec tick{0, 200 * 1000 * 1000};

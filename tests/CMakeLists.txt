@@ -13,6 +13,10 @@ endforeach()
 if(QTRAJ_WITH_DDS AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/dds/CMakeLists.txt)
   add_subdirectory(dds)
 endif()
+# Deployment: cmake --install into a staging prefix, and a LAN in network namespaces.
+if(QTRAJ_WITH_DDS AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/deploy/CMakeLists.txt)
+  add_subdirectory(deploy)
+endif()
 
 # test_aerial_manipulator: KDL as the independent reference, the URDF read again with urdfdom.
 if(TARGET test_aerial_manipulator)
