@@ -3,7 +3,7 @@
 # of the test's own 10.213.0.0/24, the shipped deploy/cyclonedds-lan.xml unchanged (multicast
 # SPDP, unicast data). Each host names its own interface through QTRAJ_DDS_INTERFACE, which the
 # LAN configuration reads, and every host's interface has another name, so nothing works unless
-# the naming does; server 1 also has a decoy docker0 (when the kernel has dummy interfaces).
+# the naming does; server 1 also has a decoy docker0 with an address of its own.
 #
 #   host      namespace     interface  address      runs
 #   switch    qtd-PID-sw    br0        -            the bridge (and the hosts' veth peers)
@@ -20,11 +20,13 @@
 #
 #   netns_test.sh SOURCE_DIR QTRAJ QTRAJ_SERVER
 set -euo pipefail
-src="$1"
-qtraj="$2"
-server="$3"
+src="$(realpath "$1")"
+qtraj="$(realpath "$2")"
+server="$(realpath "$3")"
 lan="$src/deploy/cyclonedds-lan.xml"
 domain="${QTRAJ_NETNS_TEST_DOMAIN:-211}"
+peers_index="${QTRAJ_NETNS_PEERS_INDEX:-9}"  # MaxAutoParticipantIndex of the multicast-free phase
+window=5                                      # s of idle traffic counted per configuration
 if [ "$(id -u)" != 0 ] || ! command -v ip >/dev/null || ! command -v iptables >/dev/null ||
   ! ip netns list >/dev/null 2>&1; then
   echo "SKIP: needs root, ip netns and iptables (scripts/setup.sh installs iproute2 and iptables)"
@@ -62,13 +64,13 @@ for h in srv1 srv2 gcs uav; do
   ip -n "$ns" addr add "${addr[$h]}/24" dev "${ifname[$h]}"
   ip -n "$ns" link set "${ifname[$h]}" up
 done
-decoy=no
-if ip -n "$p-srv1" link add docker0 type dummy 2>/dev/null; then
-  ip -n "$p-srv1" addr add 172.17.0.1/16 dev docker0
-  ip -n "$p-srv1" link set docker0 up
-  decoy=yes
-fi
-echo "hosts: ${addr[srv1]} ${addr[srv2]} ${addr[gcs]} ${addr[uav]} on one bridge; decoy docker0 on srv1: $decoy"
+# The decoy: an interface with carrier and an address, as docker0 has with a container running
+# (a veth pair inside server 1's namespace).
+ip -n "$p-srv1" link add docker0 type veth peer name vethdecoy
+ip -n "$p-srv1" addr add 172.17.0.1/16 dev docker0
+ip -n "$p-srv1" link set vethdecoy up
+ip -n "$p-srv1" link set docker0 up
+echo "hosts: ${addr[srv1]} ${addr[srv2]} ${addr[gcs]} ${addr[uav]} on one bridge; decoy docker0 172.17.0.1 on srv1"
 
 # on HOST CMD...: runs CMD in HOST's namespace with the LAN configuration and HOST's interface.
 on() {
@@ -76,10 +78,16 @@ on() {
   shift
   ip netns exec "$p-$h" env -u CYCLONEDDS_URI QTRAJ_DDS_INTERFACE="${ifname[$h]}" "$@"
 }
+# start_server HOST ID CONFIG: a qtraj-server in HOST's namespace; $! is the server's own pid
+# (ip and env exec it).
+start_server() {
+  ip netns exec "$p-$1" env -u CYCLONEDDS_URI QTRAJ_DDS_INTERFACE="${ifname[$1]}" "$server" \
+    --cyclonedds-config "$3" --domain "$domain" --workers 1 --id "$2" >"$2.log" 2>&1 &
+}
 cd "$work"
-on srv1 "$server" --cyclonedds-config "$lan" --domain "$domain" --workers 1 --id srv-a >srv-a.log 2>&1 &
+start_server srv1 srv-a "$lan"
 pid_a=$!
-on srv2 "$server" --cyclonedds-config "$lan" --domain "$domain" --workers 1 --id srv-b >srv-b.log 2>&1 &
+start_server srv2 srv-b "$lan"
 pid_b=$!
 
 # status_json HOST: the servers HOST sees (JSON).
@@ -122,20 +130,24 @@ PY
 udp_sent() {
   ip netns exec "$p-$1" iptables -Z OUTPUT
   sleep "$2"
-  ip netns exec "$p-$1" iptables -L OUTPUT -v -n -x | awk '$3 == "ACCEPT" && $4 == "udp" {n += $1} END {print n + 0}'
+  ip netns exec "$p-$1" iptables -L OUTPUT -v -n -x | awk '$3 == "ACCEPT" && ($4 == "udp" || $4 == "17") {n += $1} END {print n + 0}'
 }
 for h in srv1 srv2 gcs uav; do ip netns exec "$p-$h" iptables -A OUTPUT -p udp -j ACCEPT; done
-idle_mc="$(udp_sent srv1 3)"
+idle_mc="$(udp_sent srv1 "$window")"
 
 # Failover: a long plan from the ground station; the server running it is killed.
-on gcs "$qtraj" plan "$src/tests/dds/tasks/slow.json" -o gcs-slow.json --time-budget 3 --retries 1 \
+on gcs "$qtraj" plan "$src/tests/dds/tasks/slow.json" -o gcs-slow.json --time-budget 4 --retries 1 \
   --timeout 60 --cyclonedds-config "$lan" --domain "$domain" --no-progress >failover.out 2>&1 &
 plan_pid=$!
+# The server whose worker starts computing runs it (worker CPU time, read every 0.1 s: quicker
+# than the heartbeat, so that the kill lands well inside the plan's 4 s budget).
+cpu() { local t=0 w; for w in $(pgrep -P "$1"); do t=$((t + $(awk '{print $14 + $15}' "/proc/$w/stat" 2>/dev/null || echo 0))); done; echo "$t"; }
+base_a="$(cpu "$pid_a")" base_b="$(cpu "$pid_b")"
 victim=""
-for _ in $(seq 1 40); do
-  victim="$(python3 -c 'import json,sys; s=json.loads(sys.argv[1] or "[]"); print(next((x["server_id"] for x in s if x["workers_busy"] > 0), ""))' "$(status_json uav)")"
-  [ -n "$victim" ] && break
-  sleep 0.25
+for _ in $(seq 1 100); do
+  sleep 0.1
+  if [ $(($(cpu "$pid_a") - base_a)) -ge 20 ]; then victim=srv-a; break; fi
+  if [ $(($(cpu "$pid_b") - base_b)) -ge 20 ]; then victim=srv-b; break; fi
 done
 [ -n "$victim" ] || fail "the long plan never started on a server"
 if [ "$victim" = srv-a ]; then kill -KILL "$pid_a"; other=srv-b; else kill -KILL "$pid_b"; other=srv-a; fi
@@ -156,18 +168,19 @@ for h in srv1 srv2 gcs uav; do
   ip netns exec "$p-$h" iptables -I OUTPUT 1 -d 224.0.0.0/4 -j DROP
 done
 peers="$work/cyclonedds-lan-peers.xml"
-python3 - "$lan" "$peers" "${addr[srv1]}" "${addr[srv2]}" "${addr[gcs]}" "${addr[uav]}" <<'PY'
+python3 - "$lan" "$peers" "$peers_index" "${addr[srv1]}" "${addr[srv2]}" "${addr[gcs]}" "${addr[uav]}" <<'PY'
 import re, sys
 s = open(sys.argv[1]).read()
 s = s.replace("<AllowMulticast>spdp</AllowMulticast>", "<AllowMulticast>false</AllowMulticast>")
-s = re.sub(r"<MaxAutoParticipantIndex>\d+</MaxAutoParticipantIndex>", "<MaxAutoParticipantIndex>9</MaxAutoParticipantIndex>", s)
-peers = "".join('<Peer address="%s"/>' % a for a in sys.argv[3:])
+s = re.sub(r"<MaxAutoParticipantIndex>\d+</MaxAutoParticipantIndex>",
+           "<MaxAutoParticipantIndex>%d</MaxAutoParticipantIndex>" % int(sys.argv[3]), s)
+peers = "".join('<Peer address="%s"/>' % a for a in sys.argv[4:])
 s = s.replace("<Discovery>", "<Discovery><Peers>%s</Peers>" % peers, 1)
 assert "AllowMulticast>false" in s and "<Peers>" in s
 open(sys.argv[2], "w").write(s)
 PY
 xmllint --noout "$peers"
-on srv1 "$server" --cyclonedds-config "$peers" --domain "$domain" --workers 1 --id srv-c >srv-c.log 2>&1 &
+start_server srv1 srv-c "$peers"
 pid_c=$!
 seen=0
 for _ in $(seq 1 10); do
@@ -182,9 +195,10 @@ grep -q "^status      OK" <<<"$out" || fail "plan on srv-c without multicast: $o
 dropped="$(ip netns exec "$p-srv1" iptables -L OUTPUT -v -n -x | awk '$3 == "DROP" {n += $1} END {print n + 0}')"
 grep -q "dds selected interfaces: ${ifname[srv1]}" srv-c.log || fail "srv-c did not bind ${ifname[srv1]}"
 echo "without multicast (Peers, $dropped multicast packets dropped on srv1): status sees srv-c, plan OK"
-idle_uc="$(udp_sent srv1 3)"
-echo "idle discovery traffic of one server over 3 s: multicast SPDP $idle_mc UDP packets;" \
-  "unicast Peers (4 peers x 10 ports) $idle_uc UDP packets"
+idle_uc="$(udp_sent srv1 "$window")"
+awk -v w="$window" -v mc="$idle_mc" -v uc="$idle_uc" -v i="$peers_index" 'BEGIN {
+  printf "idle discovery traffic of one server (UDP packets sent, %d s): multicast SPDP %.1f/s; " \
+         "Peers, 4 peers x %d ports, MaxAutoParticipantIndex %d: %.1f/s\n", w, mc / w, i + 1, i, uc / w }'
 kill -TERM "$pid_c"
 wait "$pid_c" || true
 echo PASS
