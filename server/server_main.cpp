@@ -237,7 +237,12 @@ int main(int argc, char** argv) {
     signals.join();
     return rc;
   } catch (const std::exception& e) {
-    log_line(std::string("cannot start: ") + e.what());
+    const std::string what = e.what();
+    log_line("cannot start: " + what +
+             (what.find("dds_create_participant") != std::string::npos
+                  ? " (Cyclone's message above says why: an interface that does not exist, a configuration "
+                    "that cannot be read; docs/deployment.md, Troubleshooting)"
+                  : ""));
     return 1;
   }
 }

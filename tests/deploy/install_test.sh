@@ -57,12 +57,15 @@ fi
 echo "installed files: binaries, configuration, unit, models present; paths consistent"
 
 # The installed server from its installed configuration (loopback transport on the command line).
+# CYCLONEDDS_URI names a file that does not exist: were --cyclonedds-config not applied, Cyclone
+# would fail to start instead of falling back to its defaults (which leave loopback).
 loop="$stage/etc/qtraj/cyclonedds-loopback.xml"
+guard="file:///nonexistent/qtraj-install-test-uses-cyclonedds-config-only.xml"
 cd "$stage"
-env -u CYCLONEDDS_URI "$stage/bin/qtraj-server" --config "$conf" --cyclonedds-config "$loop" \
+env CYCLONEDDS_URI="$guard" "$stage/bin/qtraj-server" --config "$conf" --cyclonedds-config "$loop" \
   --domain "$domain" --workers 1 --id install-test >"$stage/server.log" 2>&1 &
 server_pid=$!
-out="$(env -u CYCLONEDDS_URI "$stage/bin/qtraj" status --cyclonedds-config "$loop" --domain "$domain" --wait 20 --json)" ||
+out="$(env CYCLONEDDS_URI="$guard" "$stage/bin/qtraj" status --cyclonedds-config "$loop" --domain "$domain" --wait 20 --json)" ||
   fail "installed qtraj status found no server: $out"
 python3 -c 'import json,sys; s=json.loads(sys.argv[1]); sys.exit(0 if any(x["server_id"]=="install-test" and x["pid"]==int(sys.argv[2]) for x in s) else 1)' \
   "$out" "$server_pid" || fail "qtraj status does not list the installed server: $out"
@@ -75,7 +78,7 @@ worker="$(pgrep -P "$server_pid" | head -1)"
 grep -q "dds selected interfaces: lo" "$stage/server.log" || fail "the server did not log the interface it bound"
 grep -q "CYCLONEDDS_URI=file://$loop" "$stage/server.log" || fail "the server did not log its Cyclone configuration"
 
-env -u CYCLONEDDS_URI "$stage/bin/qtraj" plan "$src/tests/dds/tasks/quick.json" -o "$stage/quick.json" \
+env CYCLONEDDS_URI="$guard" "$stage/bin/qtraj" plan "$src/tests/dds/tasks/quick.json" -o "$stage/quick.json" \
   --cyclonedds-config "$loop" --domain "$domain" --quiet >"$stage/plan.log" 2>&1 ||
   { cat "$stage/plan.log"; fail "installed qtraj plan"; }
 python3 -c 'import json,sys; t=json.load(open(sys.argv[1])); sys.exit(0 if t["solver"]["status"] in ("OK","ACCEPTABLE") else 1)' "$stage/quick.json" ||
