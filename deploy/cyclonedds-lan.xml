@@ -33,10 +33,11 @@
       <!-- Without multicast (a network that drops it, Wi-Fi access points, another subnet):
            set AllowMulticast to false above and list every host of the domain as a Peer (its
            address or host name; this host included, so that two processes on it find each
-           other). Discovery is then unicast SPDP to each peer's first MaxAutoParticipantIndex
-           port pairs: lower MaxAutoParticipantIndex to the processes a host runs at most (e.g.
-           9), because each participant sends one SPDP message per peer and port every
-           SPDPInterval, so discovery traffic grows with peers x index (docs/deployment.md).
+           other). Discovery is then unicast SPDP to every port a peer's participants may use,
+           peers x (MaxAutoParticipantIndex + 1) addresses, about 0.4 packets/s each: lower
+           MaxAutoParticipantIndex to the processes a host runs at most (e.g. 9). Measured for one
+           idle server and 4 peers: 14 packets/s with 9, 320 packets/s with 200, against 2.4 with
+           multicast (docs/deployment.md, section 7).
       <Peers>
         <Peer address="192.168.1.20"/>
         <Peer address="192.168.1.21"/>
