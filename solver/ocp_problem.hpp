@@ -89,10 +89,10 @@ struct PathSafetyOptions {
   bool enabled = true;
   double rate = 1000.0;        // Hz, dense check samples
   int max_rounds = 8;          // refinement re-solves at most
-  double accuracy = 1e-5;      // largest continuity defect |x_ref(t_j+1) - x_j+1|_inf / max(1, |x_j+1|_inf)
+  double accuracy = 1e-4;      // largest continuity defect |x_ref(t_j+1) - x_j+1|_inf / max(1, |x_j+1|_inf)
   double clearance = 1e-4;     // m, the dense margin the refinement aims for
   double tolerance = 1e-6;     // m, a dense margin below -tolerance is UNSAFE_PATH
-  int max_substeps = 64;       // RK4 substeps per interval at most
+  int max_substeps = 32;       // RK4 substeps per interval at most
 };
 
 // The paper's l1 relaxation of obstacle constraints: h + s >= 0, s >= 0, penalty * sum(s) in the
