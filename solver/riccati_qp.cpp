@@ -4,6 +4,8 @@
 #include <cmath>
 #include <limits>
 
+#include <Eigen/Eigenvalues>
+
 namespace qtraj {
 
 void OcpQp::resize(int N_, int nx_, int nu_, const std::vector<int>& ng) {
@@ -163,6 +165,32 @@ bool RiccatiIpm::factorize(const OcpQp& qp, double reg) {
       return false;
   }
   return true;
+}
+
+void RiccatiIpm::feedback_gains(const OcpQp& qp, std::vector<Eigen::MatrixXd>& K) const {
+  // Tail problem from stage j with x_j given: u_i = k_i + K_i x_i + Kb_i nu, nu the terminal
+  // multipliers. Pm_j = (A + B K)^T Pm_{j+1}, Pm_N = E^T maps x_j to E x_N; the terminal rows'
+  // response to nu is D_j = sum_{i >= j} Pm_{i+1}^T B_i Kb_i = -(positive semidefinite). So
+  // nu = -D_j^{-1} Pm_j^T dx_j and K_full = K_j - Kb_j D_j^{-1} Pm_j^T.
+  K.assign(N_, Eigen::MatrixXd::Zero(nu_, nx_));
+  const int nE = static_cast<int>(E_.rows());
+  Eigen::MatrixXd Pm = E_.transpose(), W, Kb, M = Eigen::MatrixXd::Zero(nE, nE);
+  for (int j = N_ - 1; j >= 0; --j) {
+    K[j] = K_[j];
+    if (nE == 0) continue;
+    W = Pm;
+    Kb = -Rchol_[j].solve(qp.B[j].transpose() * W);
+    M.noalias() -= W.transpose() * qp.B[j] * Kb;  // M = -D_j
+    Pm = qp.A[j].transpose() * W;
+    Pm.noalias() += Se_[j].transpose() * Kb;
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(0.5 * (M + M.transpose()));
+    const Eigen::VectorXd& ev = es.eigenvalues();
+    const double cut = 1e-10 * std::max(ev.cwiseAbs().maxCoeff(), 1e-300);
+    Eigen::VectorXd inv(nE);
+    for (int e = 0; e < nE; ++e) inv[e] = ev[e] > cut ? 1.0 / ev[e] : 0.0;
+    const Eigen::MatrixXd Mpinv = es.eigenvectors() * inv.asDiagonal() * es.eigenvectors().transpose();
+    K[j].noalias() += Kb * (Mpinv * Pm.transpose());
+  }
 }
 
 void RiccatiIpm::backward_vectors(const OcpQp& qp, const std::vector<Eigen::VectorXd>& gq,

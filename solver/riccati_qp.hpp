@@ -57,6 +57,14 @@ class RiccatiIpm {
   RiccatiIpm(int N, int nx, int nu);
   // Returns false if the iteration failed (not positive definite, no convergence).
   bool solve(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOptions& opt = {});
+  // Feedback gains of the last solve's factorisation (qp: the QP of that solve). K[j] (nu x nx)
+  // gives du_j = K[j] dx_j, the first-order change of the solution's u_j when x_j changes by
+  // dx_j with the stages before j held: the time-varying LQR gain of the barrier-modified
+  // Riccati recursion (the Hessian plus the barrier weights of the last interior-point iterate,
+  // so a control at its bound has a gain near zero, valid only locally), corrected so that the
+  // terminal equalities (fixed components of x_N, CN) stay satisfied; near the end, where the
+  // remaining controls cannot meet them all, in the least-squares sense (a pseudo-inverse).
+  void feedback_gains(const OcpQp& qp, std::vector<Eigen::MatrixXd>& K) const;
 
  private:
   struct Row {   // a^T [x_j; u_j] >= d

@@ -262,3 +262,75 @@ TEST(RiccatiIpm, ElasticRowMakesAnInconsistentQpSolvable) {
   EXPECT_NEAR(sol.lam_g[1][0], 10.0, 1e-5);
   EXPECT_NEAR(sol.lam_g[1][1], 10.0, 1e-5);
 }
+
+// Feedback gains (RiccatiIpm::feedback_gains): for each stage j, du_j / dx_j of the tail QP from
+// stage j with x_j given, from the dense KKT system of that tail (terminal components fixed and
+// general terminal equalities CN included). Compared where the tail's controls can meet the
+// terminal rows (nu (N - j) >= rows), where the dense system is regular.
+TEST(RiccatiIpm, FeedbackGainsMatchTheDenseTailSensitivity) {
+  const int N = 7, nx = 5, nu = 2;
+  OcpQp qp = random_qp(N, nx, nu, 31, false);
+  const double inf = std::numeric_limits<double>::infinity();
+  qp.xl[0][nx - 1] = qp.xu[0][nx - 1] = 0.05;  // x_0 fixed completely
+  qp.xu[N][2] = inf;
+  qp.G[N / 2].setZero();
+  qp.gl[N / 2][0] = -1e3;
+  std::mt19937 rng(9);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  qp.CN.resize(1, nx);
+  qp.dN.resize(1);
+  for (int c = 0; c < nx; ++c) qp.CN(0, c) = n01(rng);
+  qp.dN[0] = 0.2;
+  RiccatiIpm ipm(N, nx, nu);
+  OcpQpSolution s;
+  ASSERT_TRUE(ipm.solve(qp, s));
+  std::vector<Eigen::MatrixXd> K;
+  ipm.feedback_gains(qp, K);
+  ASSERT_EQ(static_cast<int>(K.size()), N);
+  const int nE = 2 + 1;  // x_N[0], x_N[1] fixed, one CN row
+  int compared = 0;
+  for (int j0 = 0; j0 < N; ++j0) {
+    ASSERT_EQ(K[j0].rows(), nu);
+    ASSERT_EQ(K[j0].cols(), nx);
+    ASSERT_TRUE(K[j0].allFinite());
+    const int n = N - j0;  // stages of the tail
+    if (nu * n < nE) continue;
+    const int nz = (n + 1) * nx + n * nu;
+    auto xi = [&](int j) { return (j - j0) * nx; };
+    auto ui = [&](int j) { return (n + 1) * nx + (j - j0) * nu; };
+    Eigen::MatrixXd H = Eigen::MatrixXd::Zero(nz, nz);
+    for (int j = j0; j <= N; ++j) {
+      H.block(xi(j), xi(j), nx, nx) = qp.Q[j];
+      if (j < N) {
+        H.block(ui(j), ui(j), nu, nu) = qp.R[j];
+        H.block(ui(j), xi(j), nu, nx) = qp.S[j];
+        H.block(xi(j), ui(j), nx, nu) = qp.S[j].transpose();
+      }
+    }
+    const int me = n * nx + nx + nE;  // dynamics, x_j0 given, terminal rows
+    Eigen::MatrixXd A = Eigen::MatrixXd::Zero(me, nz);
+    int r = 0;
+    for (int j = j0; j < N; ++j, r += nx) {
+      A.block(r, xi(j), nx, nx) = qp.A[j];
+      A.block(r, ui(j), nx, nu) = qp.B[j];
+      A.block(r, xi(j + 1), nx, nx) = -Eigen::MatrixXd::Identity(nx, nx);
+    }
+    const int r_x0 = r;
+    for (int i = 0; i < nx; ++i, ++r) A(r, xi(j0) + i) = 1.0;
+    for (int i = 0; i < 2; ++i, ++r) A(r, xi(N) + i) = 1.0;
+    for (int c = 0; c < nx; ++c) A(r, xi(N) + c) = qp.CN(0, c);
+    Eigen::MatrixXd M = Eigen::MatrixXd::Zero(nz + me, nz + me);
+    M.topLeftCorner(nz, nz) = H;
+    M.topRightCorner(nz, me) = A.transpose();
+    M.bottomLeftCorner(me, nz) = A;
+    // The tail's solution is affine in x_j0: its derivative solves M dz = [0; e_i in the x_j0 rows].
+    Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(nz + me, nx);
+    for (int i = 0; i < nx; ++i) rhs(nz + r_x0 + i, i) = 1.0;
+    const Eigen::MatrixXd dz = M.fullPivLu().solve(rhs);
+    const Eigen::MatrixXd dense = dz.block(ui(j0), 0, nu, nx);
+    EXPECT_LT((K[j0] - dense).cwiseAbs().maxCoeff(), 1e-7 * (1.0 + dense.cwiseAbs().maxCoeff()))
+        << "stage " << j0 << "\nK =\n" << K[j0] << "\ndense =\n" << dense;
+    ++compared;
+  }
+  EXPECT_GE(compared, 5);
+}
