@@ -337,6 +337,8 @@ static Solution solve_nlp(const OcpProblem& problem, const SolveCallbacks& callb
     sol.lambda = lam;
     sol.z_lower = zl;
     sol.z_upper = zu;
+    if (sol.status == SolveStatus::kOk || sol.status == SolveStatus::kAcceptable)
+      SqpSolver(problem, *integ).feedback_gains_at(sol);  // one Gauss-Newton QP at the solution
     std::ostringstream msg;
     msg << "Ipopt: " << static_cast<int>(app_status);
     if (nlp->evaluation_failed()) msg << " (an integration failed during the solve)";

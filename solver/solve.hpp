@@ -8,6 +8,7 @@
 #include <atomic>
 #include <functional>
 #include <string>
+#include <vector>
 
 #include <Eigen/Core>
 
@@ -46,6 +47,12 @@ struct Solution {
   Eigen::VectorXd free_parameters;    // values of OcpProblem::free_parameters
   Eigen::VectorXd model_parameters;   // full model parameters with the free values substituted
   double horizon = 0.0;               // T
+  // Feedback gains, J matrices nu x nx: u(t) = u_j + K_j (x(t_j) - x_j) on interval j (the
+  // state part of the QP's augmented state only). From the last QP's barrier-modified Riccati
+  // recursion (RiccatiIpm::feedback_gains: terminal equalities kept; a control at its bound has
+  // a gain near zero, meaningful only locally). The SQP returns those of its last QP; an Ipopt
+  // solution gets those of the Gauss-Newton QP at the solution. Empty when the solve failed.
+  std::vector<Eigen::MatrixXd> feedback_K;
   // Multipliers of the last NLP solve (for warm starts).
   Eigen::VectorXd lambda, z_lower, z_upper;
   // The independent check of the path between the nodes (dense margins, continuity defect),

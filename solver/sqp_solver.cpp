@@ -282,6 +282,31 @@ void SqpSolver::build_qp(const Eigen::VectorXd& w, HessianApproximation mode) {
   }
 }
 
+void SqpSolver::store_gains(Solution& sol) const {
+  std::vector<Eigen::MatrixXd> K;
+  ipm_->feedback_gains(qp_, K);
+  sol.feedback_K.resize(J_);
+  for (int j = 0; j < J_; ++j) sol.feedback_K[j] = K[j].leftCols(nx_);
+}
+
+bool SqpSolver::feedback_gains_at(Solution& sol) {
+  sol.feedback_K.clear();
+  if (sol.x.rows() != J_ + 1 || sol.x.cols() != nx_ || sol.u.rows() != J_ || sol.u.cols() != nu_ ||
+      sol.free_parameters.size() != np_)
+    return false;
+  Eigen::VectorXd w(n_);
+  for (int j = 0; j <= J_; ++j) w.segment(x_index(j), nx_) = sol.x.row(j).transpose();
+  for (int j = 0; j < J_; ++j) w.segment(u_index(j), nu_) = sol.u.row(j).transpose();
+  if (np_ > 0) w.segment(p_index(), np_) = sol.free_parameters;
+  double f = 0.0, viol = 0.0;
+  if (!evaluate(w, true, &f, &viol)) return false;
+  build_qp(w, HessianApproximation::kGaussNewton);
+  OcpQpSolution qps;
+  if (!ipm_->solve(qp_, qps, RiccatiIpmOptions{}) && qps.x.empty()) return false;
+  store_gains(sol);
+  return true;
+}
+
 Solution SqpSolver::solve(const SolveCallbacks& callbacks,
                           std::chrono::steady_clock::time_point start) {
   Solution sol;
@@ -530,6 +555,7 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
   sol.constraint_violation = viol;  // bounds hold by construction (steps stay inside them)
   sol.lambda.resize(J_ * nx_);
   for (int j = 0; j < J_; ++j) sol.lambda.segment(j * nx_, nx_) = pi_[j];
+  if (!qps_.x.empty()) store_gains(sol);  // the last QP's factorisation
   sol.message = std::string("SQP (") +
                 (exact ? "exact Hessian" : mode == HessianApproximation::kBfgs ? "block BFGS" : "Gauss-Newton") +
                 ", Riccati interior-point QP)" + (note.empty() ? "" : ": " + note) +

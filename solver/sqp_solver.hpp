@@ -36,6 +36,10 @@ class SqpSolver {
   SqpSolver(const OcpProblem& problem, ShootingIntegrator& integrator);
   // Runs up to problem.solver.max_iter SQP iterations from the problem's guess.
   Solution solve(const SolveCallbacks& callbacks, std::chrono::steady_clock::time_point start);
+  // Feedback gains for a solution found by another method (Ipopt): one Gauss-Newton QP at the
+  // solution, solved by the Riccati interior-point method, its gains (Solution::feedback_K).
+  // Returns false (gains left empty) if the evaluation or the QP fails.
+  bool feedback_gains_at(Solution& sol);
 
  private:
   bool evaluate(const Eigen::VectorXd& w, bool derivatives, double* f, double* violation);
@@ -43,6 +47,7 @@ class SqpSolver {
   void build_qp(const Eigen::VectorXd& w, HessianApproximation mode);
   void bfgs_update(int j, const Eigen::VectorXd& s, const Eigen::VectorXd& y);
   bool hessian_blocks(const Eigen::VectorXd& w);
+  void store_gains(Solution& sol) const;
 
   const OcpProblem& ocp_;
   ShootingIntegrator& integ_;

@@ -211,6 +211,16 @@ nlohmann::json trajectory_to_json(const Task& task, const Solution& s) {
   }
   out["nodes"] = nodes;
   out["samples"] = samples;
+  // Feedback gains per interval: u = u_j + K_j (x - x_j) (Solution::feedback_K).
+  if (usable && static_cast<int>(s.feedback_K.size()) == J) {
+    json K = json::array();
+    bool ok = true;
+    for (const auto& Kj : s.feedback_K) {
+      ok = ok && Kj.rows() == nu && Kj.cols() == nx && Kj.allFinite();
+      K.push_back(rows(Kj));
+    }
+    if (ok) out["feedback"] = {{"K", K}};
+  }
   // Obstacles with their smallest margin (p - c)^T A (p - c) - 1 over the nodes, where the NLP
   // enforces them, and over the dense samples, where a trajectory may cut a corner between nodes.
   json obstacles = json::array();
@@ -329,7 +339,7 @@ std::size_t estimate_trajectory_bytes(const Task& task) {
   const double per_node = 1 + m.nx + m.nu + 3 * np;
   // A number prints as at most 24 characters (17 significant digits, sign, exponent) plus a
   // separator; the brackets of each row, the names, statistics and obstacles are the rest.
-  const double numbers = samples * per_sample + (J + 1) * per_node;
+  const double numbers = samples * per_sample + (J + 1) * per_node + J * m.nu * m.nx;  // + feedback.K
   const double rows = (samples + J + 1) * (3 + np) * 2;
   const double fixed = 16384 + 256.0 * static_cast<double>(p.obstacles.size() + m.parameters.size());
   const double bytes = 25 * numbers + rows + fixed;
