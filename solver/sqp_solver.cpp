@@ -282,6 +282,32 @@ void SqpSolver::build_qp(const Eigen::VectorXd& w, HessianApproximation mode) {
   }
 }
 
+void SqpSolver::kkt_residuals(double* stationarity, double* complementarity) const {
+  // Per stage [Q S^T; S R] [dx~; du] over the augmented state; the free parameters' rows are
+  // summed over the stages (p is one variable carried as a state).
+  double st = 0.0, cp = 0.0;
+  Eigen::VectorXd rp = Eigen::VectorXd::Zero(np_), rx(nxt_), ru(nu_);
+  for (int j = 0; j <= J_; ++j) {
+    rx.noalias() = qp_.Q[j] * qps_.x[j];
+    if (j < J_) {
+      rx.noalias() += qp_.S[j].transpose() * qps_.u[j];
+      ru.noalias() = qp_.S[j] * qps_.x[j];
+      ru.noalias() += qp_.R[j] * qps_.u[j];
+      st = std::max(st, ru.cwiseAbs().maxCoeff());
+      cp = std::max(cp, (qps_.lam_ul[j] - qps_.lam_uu[j]).cwiseProduct(qps_.u[j]).cwiseAbs().maxCoeff());
+    }
+    for (int i = 0; i < nx_; ++i)  // a fixed component's multiplier takes any residual
+      if (!(qp_.xl[j][i] == qp_.xu[j][i])) st = std::max(st, std::abs(rx[i]));
+    if (np_ > 0) rp += rx.tail(np_);
+    cp = std::max(cp, (qps_.lam_xl[j] - qps_.lam_xu[j]).cwiseProduct(qps_.x[j]).cwiseAbs().maxCoeff());
+    if (qp_.G[j].rows() > 0)
+      cp = std::max(cp, qps_.lam_g[j].cwiseProduct(qp_.G[j] * qps_.x[j]).cwiseAbs().maxCoeff());
+  }
+  if (np_ > 0) st = std::max(st, rp.cwiseAbs().maxCoeff());
+  *stationarity = st;
+  *complementarity = cp;
+}
+
 void SqpSolver::store_gains(Solution& sol) const {
   std::vector<Eigen::MatrixXd> K;
   ipm_->feedback_gains(qp_, K);
@@ -432,8 +458,21 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
     // Converged: feasible, and the step changes neither the iterate nor (to first order) the
     // objective any more.
     const double gdw = std::abs(grad_.dot(dw));
+    // Or the KKT conditions hold at w with the QP's multipliers: the QP's stationarity
+    // H dw + grad + A^T pi - lam = 0 makes the NLP's Lagrangian gradient at w equal to -H dw, and
+    // its complementarity lam (w + dw - bound) = 0 leaves lam dw. A Hessian with little curvature
+    // in some directions (Gauss-Newton with small control weights and no constraint curvature)
+    // keeps the step long in them though w is optimal: the step test alone never fires there.
+    double stat = 0.0, comp = 0.0;
+    kkt_residuals(&stat, &comp);
+    const double gscale = std::max(1.0, grad_.cwiseAbs().maxCoeff());
+    const bool kkt = stat <= opt.tol * gscale && comp <= opt.tol * std::max(1.0, std::abs(f));
+    static const bool trace_kkt = std::getenv("QTRAJ_SQP_TRACE") != nullptr;
+    if (trace_kkt)
+      std::fprintf(stderr, "it %d viol %.3e rel_step %.3e |g dw| %.3e stationarity %.3e complementarity %.3e\n",
+                   it, viol, rel_step, gdw, stat, comp);
     if (viol <= opt.constr_viol_tol &&
-        (rel_step <= 1e2 * opt.tol ||
+        (rel_step <= 1e2 * opt.tol || kkt ||
          (rel_step <= 1e-4 && gdw <= opt.tol * std::max(std::abs(f), 1e-300)))) {
       converged = true;
       break;

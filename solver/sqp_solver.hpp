@@ -48,6 +48,9 @@ class SqpSolver {
   void bfgs_update(int j, const Eigen::VectorXd& s, const Eigen::VectorXd& y);
   bool hessian_blocks(const Eigen::VectorXd& w);
   void store_gains(Solution& sol) const;
+  // KKT residuals of the current iterate with the last QP's multipliers (|H dw|_inf and
+  // max |lam dw| over bounds and rows), from the QP's own stationarity and complementarity.
+  void kkt_residuals(double* stationarity, double* complementarity) const;
 
   const OcpProblem& ocp_;
   ShootingIntegrator& integ_;
