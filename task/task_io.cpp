@@ -1029,8 +1029,20 @@ class TaskParser {
     if (const json* m = find(*v, "max_rounds")) r.max_rounds = static_cast<int>(integer(*m, child(f, "max_rounds"), 1, 20));
   }
 
+  // A task that names no method gets the SQP with the Gauss-Newton Hessian, the fastest method
+  // that solves every example and test task (docs/task-format.md "solver", bench/bench_methods),
+  // unless it asks for something only Ipopt does: obstacle_relaxation, an Ipopt option
+  // (limited_memory_max_history, mu_strategy, print_level) or the limited-memory Hessian.
   void parse_solver() {
+    auto& s = ocp().solver;
     const json* v = find(j_, "solver");
+    bool ipopt_only = ocp().relaxation.enabled;
+    if (v && v->is_object())
+      for (const char* k : {"limited_memory_max_history", "mu_strategy", "print_level"})
+        ipopt_only = ipopt_only || v->contains(k);
+    if (v && v->is_object() && v->contains("hessian") && (*v)["hessian"] == "limited-memory") ipopt_only = true;
+    s.method = ipopt_only ? NlpMethod::kIpopt : NlpMethod::kSqp;
+    s.hessian = ipopt_only ? HessianApproximation::kLimitedMemory : HessianApproximation::kGaussNewton;
     if (!v) return;
     require_object(*v, "solver");
     static const std::vector<std::string> allowed{
@@ -1045,7 +1057,6 @@ class TaskParser {
         fail(f, "unknown solver option (allowed: " + join(allowed) +
                     "; other Ipopt options are not passed through)");
     }
-    auto& s = ocp().solver;
     if (const json* t = find(*v, "tol")) s.tol = positive(*t, "solver.tol");
     if (const json* t = find(*v, "constr_viol_tol")) s.constr_viol_tol = positive(*t, "solver.constr_viol_tol");
     if (const json* t = find(*v, "acceptable_tol")) s.acceptable_tol = positive(*t, "solver.acceptable_tol");
@@ -1053,8 +1064,10 @@ class TaskParser {
     if (const json* t = find(*v, "method")) {
       const std::string m = choice(*t, "solver.method", {"ipopt", "sqp"});
       s.method = m == "sqp" ? NlpMethod::kSqp : NlpMethod::kIpopt;
-      // The SQP's natural Hessian is Gauss-Newton; an explicit "hessian" below overrides it.
-      if (s.method == NlpMethod::kSqp) s.hessian = HessianApproximation::kGaussNewton;
+      // Each method's natural Hessian (SQP: Gauss-Newton, Ipopt: L-BFGS); an explicit "hessian"
+      // below overrides it.
+      s.hessian = s.method == NlpMethod::kSqp ? HessianApproximation::kGaussNewton
+                                              : HessianApproximation::kLimitedMemory;
     }
     if (const json* t = find(*v, "hessian")) {
       const std::string h =

@@ -362,7 +362,41 @@ TEST(TaskFormatErrors, ForbiddenSolverOption) {
   EXPECT_NE(msg.find("MUMPS"), std::string::npos) << msg;
   EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"solver": {"bound_push": 0.1}})"))), "solver.bound_push");
   EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"solver": {"print_level": 13}})"))), "solver.print_level");
-  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"solver": {"hessian": "bfgs"}})"))), "solver.hessian");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"solver": {"method": "ipopt", "hessian": "bfgs"}})"))),
+            "solver.hessian");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"solver": {"method": "sqp", "hessian": "limited-memory"}})"))),
+            "solver.hessian");
+}
+
+// The default method (docs/task-format.md "solver"): the SQP with Gauss-Newton, unless the task
+// asks for something only Ipopt does.
+TEST(TaskFormat, DefaultMethod) {
+  auto solver_of = [](const char* patch) {
+    return parse_task_text(with(minimal(), json::parse(patch)).dump(), ".").problem.solver;
+  };
+  SolverOptions s = solver_of("{}");
+  EXPECT_EQ(s.method, NlpMethod::kSqp);
+  EXPECT_EQ(s.hessian, HessianApproximation::kGaussNewton);
+  s = solver_of(R"({"solver": {"tol": 1e-6}})");
+  EXPECT_EQ(s.method, NlpMethod::kSqp);
+  s = solver_of(R"({"solver": {"hessian": "bfgs"}})");
+  EXPECT_EQ(s.method, NlpMethod::kSqp);
+  EXPECT_EQ(s.hessian, HessianApproximation::kBfgs);
+  s = solver_of(R"({"solver": {"method": "ipopt"}})");
+  EXPECT_EQ(s.method, NlpMethod::kIpopt);
+  EXPECT_EQ(s.hessian, HessianApproximation::kLimitedMemory);
+  for (const char* ipopt_only : {R"({"solver": {"hessian": "limited-memory"}})",
+                                 R"({"solver": {"mu_strategy": "monotone"}})",
+                                 R"({"solver": {"print_level": 5}})",
+                                 R"({"solver": {"limited_memory_max_history": 10}})",
+                                 R"({"obstacle_relaxation": {"penalty": 5}})"}) {
+    s = solver_of(ipopt_only);
+    EXPECT_EQ(s.method, NlpMethod::kIpopt) << ipopt_only;
+    EXPECT_EQ(s.hessian, HessianApproximation::kLimitedMemory) << ipopt_only;
+  }
+  s = solver_of(R"({"solver": {"hessian": "exact"}})");
+  EXPECT_EQ(s.method, NlpMethod::kSqp);
+  EXPECT_EQ(s.hessian, HessianApproximation::kExact);
 }
 
 TEST(TaskFormatErrors, InconsistentProblems) {
