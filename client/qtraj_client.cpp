@@ -505,6 +505,7 @@ struct Client::Impl {
     m.control = from_sequence(s.control);
     m.controls = from_sequence(s.controls);
     m.states = from_sequence(s.states);
+    m.feedback_gains = from_sequence(s.feedback_gains);
     p->promise.set_value(std::move(m));
   }
 

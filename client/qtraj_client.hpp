@@ -122,6 +122,9 @@ struct MpcPlan {
   std::vector<double> control;   // u_0, apply from time_s
   std::vector<double> controls;  // J x nu row-major
   std::vector<double> states;    // (J+1) x nx row-major
+  // Feedback gains, J x nu x nx row-major: on interval j apply u_j + K_j (x - x_j), x_j the
+  // state j above (empty: none with this plan).
+  std::vector<double> feedback_gains;
   bool has_plan() const { return !control.empty(); }
 };
 

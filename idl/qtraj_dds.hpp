@@ -23,6 +23,7 @@ inline constexpr size_t kMaxTaskBytes = size_t{4} << 20;        // task_json
 inline constexpr size_t kMaxTrajectoryBytes = size_t{8} << 20;  // trajectory_json
 inline constexpr size_t kMaxMpcControls = 16384;                // MpcReply_.controls entries
 inline constexpr size_t kMaxMpcStates = 65536;                  // MpcReply_.states entries
+inline constexpr size_t kMaxMpcGains = 262144;                  // MpcReply_.feedback_gains entries
 // What the client still sends (so that the server answers INVALID_REQUEST with its limit):
 // beyond this a sample would exceed MaxSampleSize and DDS would drop it without an answer.
 inline constexpr size_t kMaxTransportTaskBytes = size_t{12} << 20;

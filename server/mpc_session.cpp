@@ -127,6 +127,7 @@ MpcStep MpcSession::finish(Solution&& s) {
       lambda_prev_.resize(0);
     }
     step.message = s.message;
+    step.K = s.feedback_K;
   } else if (x_prev_.size() > 0) {
     // No usable iterate: fall back to the shifted previous plan (already in the guess).
     x_prev_ = p.guess.x;

@@ -43,6 +43,7 @@ struct MpcStep {
   Eigen::MatrixXd x, u;    // the plan to use: (J+1) x nx, J x nu (the solution's, or the
                            // shifted previous plan when the solve gave no usable iterate)
   double interval = 0.0;   // T / J, s
+  std::vector<Eigen::MatrixXd> K;  // feedback gains of x, u (Solution::feedback_K); empty: none
   std::string message;
 };
 

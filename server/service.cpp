@@ -128,7 +128,7 @@ std::string_view bytes_of(const double& v) { return {reinterpret_cast<const char
 
 size_t result_bytes(const JobResult& r) {
   return sizeof(JobResult) + r.message.size() + r.task.size() + r.trajectory_json.size() +
-         sizeof(double) * (r.controls.size() + r.states.size());
+         sizeof(double) * (r.controls.size() + r.states.size() + r.feedback_gains.size());
 }
 
 }  // namespace
@@ -362,11 +362,13 @@ struct Service::Impl {
     s.control = view_sequence(u0);
     s.controls = view_sequence(r.controls);
     s.states = view_sequence(r.states);
-    if (r.controls.size() > kMaxMpcControls || r.states.size() > kMaxMpcStates || u0.size() > 64) {
+    s.feedback_gains = view_sequence(r.feedback_gains);
+    if (r.controls.size() > kMaxMpcControls || r.states.size() > kMaxMpcStates || u0.size() > 64 ||
+        r.feedback_gains.size() > kMaxMpcGains) {
       s.status = static_cast<int32_t>(SolveStatus::kInternalError);
       copy_bounded(s.message, "the plan exceeds the reply's sequence bounds");
       static const std::vector<double> none;
-      s.control = s.controls = s.states = view_sequence(none);
+      s.control = s.controls = s.states = s.feedback_gains = view_sequence(none);
     }
     await_route(mpc_reply_writer.get(), matched_mpc, f, kind == JobKind::kMpcUpdate ? 0.5 : 2.0);
     try {

@@ -87,6 +87,14 @@ void add_step(json* h, const MpcStep& step) {
   (*h)["intervals"] = step.u.rows();
   (*h)["states"] = flatten(step.x);
   (*h)["controls"] = flatten(step.u);
+  if (static_cast<Eigen::Index>(step.K.size()) == step.u.rows()) {  // J x nu x nx row-major
+    std::vector<double> K;
+    K.reserve(step.K.size() * static_cast<size_t>(step.u.cols() * step.x.cols()));
+    for (const auto& Kj : step.K)
+      for (double v : flatten(Kj)) K.push_back(v);
+    if (K.size() == step.K.size() * static_cast<size_t>(step.u.cols() * step.x.cols()))
+      (*h)["feedback_gains"] = K;
+  }
   (*h)["message"] = step.message;
 }
 

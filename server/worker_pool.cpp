@@ -544,6 +544,8 @@ JobResult WorkerPool::execute(Slot& s, const Job& job) {
     r.intervals = f.header.value("intervals", 0);
     if (f.header.contains("controls")) r.controls = f.header["controls"].get<std::vector<double>>();
     if (f.header.contains("states")) r.states = f.header["states"].get<std::vector<double>>();
+    if (f.header.contains("feedback_gains"))
+      r.feedback_gains = f.header["feedback_gains"].get<std::vector<double>>();
     if (f.header.contains("check")) r.check = check_figures_from_json(f.header["check"]);
     r.trajectory_json = std::move(f.blob);
     return r;

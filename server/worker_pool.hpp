@@ -76,6 +76,7 @@ struct JobResult {
   double interval_s = 0.0;
   int nx = 0, nu = 0, intervals = 0;
   std::vector<double> controls, states;
+  std::vector<double> feedback_gains;  // J x nu x nx row-major (MpcReply_.feedback_gains)
   int worker = -1;              // slot that ran it, -1 if none
 };
 

@@ -24,3 +24,6 @@ float64[<=64] control
 float64[] controls
 # (J+1) x nx row-major (at most 65536 entries)
 float64[] states
+# feedback gains K_j, J x nu x nx row-major: u = u_j + K_j (x - x_j) on interval j (at most 262144
+# entries; empty without a fresh solution)
+float64[] feedback_gains
