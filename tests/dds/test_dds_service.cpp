@@ -156,6 +156,16 @@ TEST(DdsService, MpcSessionLifecycle) {
   EXPECT_EQ(plan.intervals, 20);
   EXPECT_NEAR(plan.interval_s, 0.4, 1e-12);
   EXPECT_EQ(plan.states.size(), 21u * 16u);
+  // The cold OPEN converges (it stopped at MAX_ITERATIONS before the SQP's KKT test), and the
+  // reply carries the plan's feedback gains, J x nu x nx.
+  EXPECT_EQ(plan.status, SolveStatus::kOk) << plan.message;
+  ASSERT_EQ(plan.feedback_gains.size(), 20u * 4u * 16u);
+  double largest_gain = 0.0;
+  for (double k : plan.feedback_gains) {
+    ASSERT_TRUE(std::isfinite(k));
+    largest_gain = std::max(largest_gain, std::abs(k));
+  }
+  EXPECT_GT(largest_gain, 0.0);
   const double cold = plan.solve_time_s;
   // Feed back the predicted state 0.2 s ahead, as a perfect plant would measure it.
   std::vector<double> solve_times;
@@ -165,6 +175,7 @@ TEST(DdsService, MpcSessionLifecycle) {
     plan = client.mpc_update("uav1", 0.2 * k, x);
     ASSERT_TRUE(plan.has_plan()) << to_string(plan.status) << ": " << plan.message;
     EXPECT_LE(plan.iterations, 1);  // the task's mpc.max_iterations
+    EXPECT_EQ(plan.feedback_gains.size(), 20u * 4u * 16u);
     EXPECT_NEAR(plan.time_s, 0.2 * k, 1e-12);
     for (int i = 0; i < 16; ++i) EXPECT_NEAR(plan.states[i], x[i], 1e-9);  // x_0 = measured
     solve_times.push_back(plan.solve_time_s);
