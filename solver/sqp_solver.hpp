@@ -13,6 +13,12 @@
 // each interval's block started from the Gauss-Newton blocks (ACADO's choice, as in the paper),
 // or the exact Hessian of the Lagrangian (RK4 only), made positive definite block by block.
 // Globalisation: backtracking on the l1 merit function f + mu (|c|_1 + |obstacle violation|_1).
+// Convergence: feasible (constr_viol_tol) and either a negligible step or the KKT conditions at
+// the iterate with the QP's multipliers (stationarity |H dw|_inf <= tol max(1, |grad f|_inf),
+// complementarity |lam dw| <= tol max(1, |f|)). The second test matters for Gauss-Newton with
+// small control weights: the Hessian is nearly flat along the controls, so the QP step stays long
+// (and the line search cuts it) at the optimum; the cold MPC open of
+// tests/dds/tasks/mpc_quadrotor.json never met the step test within 100 iterations.
 // Real-time iteration (MPC): max_iter = 1 from a shifted previous solution.
 // Diagnostics: QTRAJ_SQP_TRACE=1 in the environment prints one line per iteration to stderr
 // (step length, merit weight, objective and violation before and after, QP iterations).
