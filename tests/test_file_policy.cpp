@@ -248,6 +248,8 @@ TEST(OutputEstimate, BoundsTheTrajectoryFileFromAbove) {
     s.x = t.problem.guess.x + 1e-3 * Eigen::MatrixXd::Random(t.problem.guess.x.rows(), t.problem.guess.x.cols());
     s.u = t.problem.guess.u + 1e-3 * Eigen::MatrixXd::Random(t.problem.guess.u.rows(), t.problem.guess.u.cols());
     s.horizon = 2.0;
+    for (int j = 0; j < t.problem.intervals; ++j)  // feedback gains, as every solve returns them
+      s.feedback_K.push_back(Eigen::MatrixXd::Random(t.model->nu, t.model->nx));
     const size_t actual = trajectory_to_json(t, s).dump().size();
     const size_t estimate = estimate_trajectory_bytes(t);
     std::cout << "[ figures ] sample_rate " << rate << " Hz: trajectory " << actual << " bytes, estimate "
