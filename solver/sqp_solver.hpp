@@ -13,6 +13,12 @@
 // each interval's block started from the Gauss-Newton blocks (ACADO's choice, as in the paper),
 // or the exact Hessian of the Lagrangian (RK4 only), made positive definite block by block.
 // Globalisation: backtracking on the l1 merit function f + mu (|c|_1 + |obstacle violation|_1).
+// Convergence: feasible (constr_viol_tol) and either a negligible step or the KKT conditions at
+// the iterate with the QP's multipliers (stationarity |H dw|_inf <= tol max(1, |grad f|_inf),
+// complementarity |lam dw| <= tol max(1, |f|)). The second test matters for Gauss-Newton with
+// small control weights: the Hessian is nearly flat along the controls, so the QP step stays long
+// (and the line search cuts it) at the optimum; the cold MPC open of
+// tests/dds/tasks/mpc_quadrotor.json never met the step test within 100 iterations.
 // Real-time iteration (MPC): max_iter = 1 from a shifted previous solution.
 // Diagnostics: QTRAJ_SQP_TRACE=1 in the environment prints one line per iteration to stderr
 // (step length, merit weight, objective and violation before and after, QP iterations).
@@ -36,6 +42,10 @@ class SqpSolver {
   SqpSolver(const OcpProblem& problem, ShootingIntegrator& integrator);
   // Runs up to problem.solver.max_iter SQP iterations from the problem's guess.
   Solution solve(const SolveCallbacks& callbacks, std::chrono::steady_clock::time_point start);
+  // Feedback gains for a solution found by another method (Ipopt): one Gauss-Newton QP at the
+  // solution, solved by the Riccati interior-point method, its gains (Solution::feedback_K).
+  // Returns false (gains left empty) if the evaluation or the QP fails.
+  bool feedback_gains_at(Solution& sol);
 
  private:
   bool evaluate(const Eigen::VectorXd& w, bool derivatives, double* f, double* violation);
@@ -43,6 +53,10 @@ class SqpSolver {
   void build_qp(const Eigen::VectorXd& w, HessianApproximation mode);
   void bfgs_update(int j, const Eigen::VectorXd& s, const Eigen::VectorXd& y);
   bool hessian_blocks(const Eigen::VectorXd& w);
+  void store_gains(Solution& sol) const;
+  // KKT residuals of the current iterate with the last QP's multipliers (|H dw|_inf and
+  // max |lam dw| over bounds and rows), from the QP's own stationarity and complementarity.
+  void kkt_residuals(double* stationarity, double* complementarity) const;
 
   const OcpProblem& ocp_;
   ShootingIntegrator& integ_;
