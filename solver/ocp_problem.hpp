@@ -69,12 +69,8 @@ struct Ellipsoid {
   }
   // The smallest semi-axis 1 / sqrt(lambda_max(A)), m: (sqrt(q) - 1) r_min, q = (p-c)^T A (p-c),
   // is a lower bound on the distance from p to the ellipsoid (exact for a sphere), the margin in
-  // metres that the checks report.
+  // metres that the checks report (scan_path).
   double min_semi_axis() const;
-  double metric_margin(const Eigen::Vector3d& p, double t) const {
-    const Eigen::Vector3d d = p - center_at(t);
-    return (std::sqrt(std::max(0.0, d.dot(A * d))) - 1.0) * min_semi_axis();
-  }
 };
 
 // Making obstacles hold between nodes, and the re-integration accurate (solve(), docs/task-format.md
