@@ -15,6 +15,7 @@
 #include <atomic>
 #include <cstring>
 #include <stdexcept>
+#include <thread>
 
 #include "server/worker_protocol.hpp"
 
@@ -429,6 +430,33 @@ void WorkerPool::run_slot(int i) {
       r.message = "session_id: the session was lost when its worker process crashed; open it again";
     } else {
       r = execute(s, job);
+      // A plan whose worker was killed from outside (an operator, the OOM killer) is not the
+      // plan's fault as a crash would be: run it once more on the respawned worker, within what
+      // is left of its budget, so that the client gets an answer rather than INTERNAL_ERROR.
+      // MPC jobs are not rerun: their session state died with the worker.
+      bool draining = false;
+      {
+        std::lock_guard<std::mutex> lk(mu_);
+        draining = cancel_all_;
+      }
+      if (job.kind == JobKind::kPlan && r.worker_killed_externally && !draining) {
+        Job again = job;
+        const double used = std::chrono::duration<double>(Clock::now() - job.received).count();
+        bool rerun = true;
+        if (job.time_budget_s > 0) {
+          again.time_budget_s = job.time_budget_s - used;
+          rerun = again.time_budget_s > 0.05;
+        }
+        if (rerun) {
+          log_("worker " + std::to_string(i) + ": running " + job.key.str() +
+               " again on the respawned worker (its worker was killed from outside)");
+          r = execute(s, again);
+          r.reruns = 1;
+          r.message += r.message.empty() ? "" : "; ";
+          r.message += "solved on a respawned worker after the first was killed (SIGKILL) mid-solve";
+          r.queue_time_s = std::chrono::duration<double>(Clock::now() - job.received).count() - r.solve_time_s;
+        }
+      }
     }
     r.worker = i;
     {
@@ -553,11 +581,21 @@ JobResult WorkerPool::execute(Slot& s, const Job& job) {
   // The worker died (crash, or killed by the watchdog) or broke the protocol: answer, respawn.
   int status = 0;
   std::string how = "broke the pipe protocol";
+  bool killed_by_pool = killed_for_time || killed_for_drain;
   if (s.pid > 0) {
-    kill(s.pid, SIGKILL);
-    while (waitpid(s.pid, &status, 0) < 0 && errno == EINTR) {
+    // Did it die on its own (or by someone else's signal)? Give an exiting process a moment to
+    // become a zombie before the pool kills it, so the pool's own SIGKILL is told apart.
+    pid_t w = 0;
+    for (int k = 0; k < 20 && (w = waitpid(s.pid, &status, WNOHANG)) == 0; ++k)
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    if (w == 0) {  // alive: it broke the protocol
+      kill(s.pid, SIGKILL);
+      killed_by_pool = true;
+      while (waitpid(s.pid, &status, 0) < 0 && errno == EINTR) {
+      }
     }
     how = describe_exit(status);
+    r.worker_killed_externally = !killed_by_pool && WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL;
     s.pid = -1;
   }
   kill_process(s);

@@ -78,6 +78,10 @@ struct JobResult {
   std::vector<double> controls, states;
   std::vector<double> feedback_gains;  // J x nu x nx row-major (MpcReply_.feedback_gains)
   int worker = -1;              // slot that ran it, -1 if none
+  // The worker was killed from outside (SIGKILL not sent by the pool: an operator, the OOM
+  // killer) during this job: a plan is then run once more on the respawned worker.
+  bool worker_killed_externally = false;
+  int reruns = 0;               // how many times the plan was run again after such a kill
 };
 
 struct Progress {

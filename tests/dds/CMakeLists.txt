@@ -21,6 +21,18 @@ gtest_discover_tests(test_dds_fleet DISCOVERY_TIMEOUT 60
   PROPERTIES LABELS dds TIMEOUT 180 ENVIRONMENT
   "CYCLONEDDS_URI=file://${QTRAJ_SOURCE_DIR}/deploy/cyclonedds-loopback.xml")
 
+# kill -9 of workers and of a server mid-solve with two servers: lost 0, duplicated 0, the
+# failover time printed (the fault table of the README's Reliability section).
+add_executable(test_dds_failover test_dds_failover.cpp)
+target_link_libraries(test_dds_failover PRIVATE qtraj_client nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)
+target_compile_definitions(test_dds_failover PRIVATE QTRAJ_SOURCE_DIR="${QTRAJ_SOURCE_DIR}"
+  QTRAJ_SERVER_PATH="$<TARGET_FILE:qtraj-server>" QTRAJ_WORKER_PATH="$<TARGET_FILE:qtraj-worker>")
+add_dependencies(test_dds_failover qtraj-server qtraj-worker)
+gtest_discover_tests(test_dds_failover DISCOVERY_TIMEOUT 60
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
+  PROPERTIES LABELS dds TIMEOUT 180 ENVIRONMENT
+  "CYCLONEDDS_URI=file://${QTRAJ_SOURCE_DIR}/deploy/cyclonedds-loopback.xml")
+
 # The contract's mapping pieces without a server (check figures, statuses, key, string helpers).
 add_executable(test_contract_mapping test_contract_mapping.cpp ${QTRAJ_SOURCE_DIR}/server/check_figures.cpp)
 target_link_libraries(test_contract_mapping PRIVATE qtraj_idl nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)
