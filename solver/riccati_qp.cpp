@@ -135,16 +135,30 @@ bool RiccatiIpm::factorize(const OcpQp& qp, double reg) {
   // Basis solutions for the terminal equality multipliers: the homogeneous problem with a unit
   // terminal gradient per equality, all at once as matrix recursions.
   const int nE = static_cast<int>(E_.rows());
+  thread_local Eigen::MatrixXd Pm, W, BtW;  // scratch: allocated once per thread and size
   if (nE > 0) {
-    Eigen::MatrixXd Pm = E_.transpose(), W;
+    // Backward: Pm_j = (A_j + B_j K_j)^T Pm_{j+1} (Pm_N = E^T), the tail's response to the
+    // terminal multipliers, and Kb_j = -Re_j^{-1} B_j^T Pm_{j+1}. With x_0 fixed, the terminal
+    // rows' response D = E Xb_N = sum_j Pm_{j+1}^T B_j Kb_j accumulates here, so the forward
+    // matrix recursion for Xb, Ub is needed only when x_0 has free components (solve_general
+    // applies Kb to the multipliers' vector instead).
+    Pm = E_.transpose();
+    const bool x0_fixed = free0_.empty();
+    if (x0_fixed) D_.setZero(nE, nE);
     for (int j = N_ - 1; j >= 0; --j) {
       W = Pm;
-      Kb_[j].noalias() = -Rchol_[j].solve(qp.B[j].transpose() * W);
+      BtW.noalias() = qp.B[j].transpose() * W;
+      Kb_[j] = BtW;
+      Rchol_[j].solveInPlace(Kb_[j]);
+      Kb_[j] = -Kb_[j];
       Pm.noalias() = qp.A[j].transpose() * W;
       Pm.noalias() += Se_[j].transpose() * Kb_[j];
+      if (x0_fixed) D_.noalias() += BtW.transpose() * Kb_[j];
     }
+  }
+  if (nE > 0 && !free0_.empty()) {  // Pm is Pm_0 here
     Xb_[0].setZero();
-    if (!free0_.empty()) {
+    {
       Eigen::MatrixXd rhs(free0_.size(), nE);
       for (size_t a = 0; a < free0_.size(); ++a) rhs.row(a) = -Pm.row(free0_[a]);
       const Eigen::MatrixXd xf = P0chol_.solve(rhs);
@@ -157,6 +171,8 @@ bool RiccatiIpm::factorize(const OcpQp& qp, double reg) {
       Xb_[j + 1].noalias() += qp.B[j] * Ub_[j];
     }
     D_.noalias() = E_ * Xb_[N_];
+  }
+  if (nE > 0) {
     Dlu_.compute(D_);
     // Dependent terminal rows (e.g. a linearised terminal point that the fixed components
     // already determine) make D singular: fail rather than divide by rounding noise.
@@ -245,8 +261,25 @@ void RiccatiIpm::solve_general(const OcpQp& qp, const std::vector<Eigen::VectorX
     Eigen::VectorXd res = -(E_ * x[N_]);
     if (offsets) res += eN_;
     nu = Dlu_.solve(res);
-    for (int j = 0; j <= N_; ++j) x[j].noalias() += Xb_[j] * nu;
-    for (int j = 0; j < N_; ++j) u[j].noalias() += Ub_[j] * nu;
+    if (free0_.empty()) {
+      // The multipliers' part of the solution by a forward vector recursion from dx_0 = 0:
+      // du_j = Kb_j nu + K_j dx_j, dx_{j+1} = A_j dx_j + B_j du_j.
+      thread_local Eigen::VectorXd dxj, duj, dxn;
+      dxj.setZero(nx_);
+      for (int j = 0; j < N_; ++j) {
+        duj.noalias() = Kb_[j] * nu;
+        duj.noalias() += K_[j] * dxj;
+        x[j] += dxj;
+        u[j] += duj;
+        dxn.noalias() = qp.A[j] * dxj;
+        dxn.noalias() += qp.B[j] * duj;
+        dxj.swap(dxn);
+      }
+      x[N_] += dxj;
+    } else {
+      for (int j = 0; j <= N_; ++j) x[j].noalias() += Xb_[j] * nu;
+      for (int j = 0; j < N_; ++j) u[j].noalias() += Ub_[j] * nu;
+    }
   }
   // Multipliers of the dynamics from the stationarity of the barrier-modified problem in x.
   for (int j = N_; j >= 1; --j) {

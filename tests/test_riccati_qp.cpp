@@ -132,12 +132,19 @@ TEST(RiccatiIpm, InequalityConstrainedQpsSatisfyKkt) {
 // General terminal equalities CN x_N = dN (the SQP's linearised terminal points) beside fixed
 // terminal components: the solution and the multipliers of CN equal those of the dense KKT system
 // of the same equality-constrained QP.
-TEST(RiccatiIpm, GeneralTerminalEqualitiesMatchTheDenseKktSolution) {
+// Both paths of the terminal multipliers' basis: x_0 partly free (forward matrix recursion) and
+// x_0 fixed (the terminal response accumulated in the backward pass).
+static void check_terminal_equalities_against_dense_kkt(bool x0_partly_free) {
   const int N = 7, nx = 5, nu = 2;
   OcpQp qp = random_qp(N, nx, nu, 23, false);
   const double inf = std::numeric_limits<double>::infinity();
-  qp.xl[0][nx - 1] = -inf;  // x_0's last component free and unbounded
-  qp.xu[0][nx - 1] = inf;
+  const int n0 = x0_partly_free ? nx - 1 : nx;  // fixed components of x_0
+  if (x0_partly_free) {
+    qp.xl[0][nx - 1] = -inf;  // x_0's last component free and unbounded
+    qp.xu[0][nx - 1] = inf;
+  } else {
+    qp.xl[0][nx - 1] = qp.xu[0][nx - 1] = 0.5;  // x_0 fixed in full
+  }
   qp.xu[N][2] = inf;
   qp.G[N / 2].setZero();    // the general row made inactive: 0 >= -1e3
   qp.gl[N / 2][0] = -1e3;
@@ -170,7 +177,7 @@ TEST(RiccatiIpm, GeneralTerminalEqualitiesMatchTheDenseKktSolution) {
       g.segment(ui(j), nu) = qp.r[j];
     }
   }
-  const int me = N * nx + (nx - 1) + 2 + 2;  // dynamics, fixed x_0, fixed x_N[0..1], CN
+  const int me = N * nx + n0 + 2 + 2;  // dynamics, fixed x_0, fixed x_N[0..1], CN
   Eigen::MatrixXd A = Eigen::MatrixXd::Zero(me, nz);
   Eigen::VectorXd b = Eigen::VectorXd::Zero(me);
   int r = 0;
@@ -180,7 +187,7 @@ TEST(RiccatiIpm, GeneralTerminalEqualitiesMatchTheDenseKktSolution) {
     A.block(r, xi(j + 1), nx, nx) = -Eigen::MatrixXd::Identity(nx, nx);
     b.segment(r, nx) = -qp.b[j];
   }
-  for (int i = 0; i < nx - 1; ++i, ++r) {
+  for (int i = 0; i < n0; ++i, ++r) {
     A(r, xi(0) + i) = 1.0;
     b[r] = qp.xl[0][i];
   }
@@ -206,6 +213,14 @@ TEST(RiccatiIpm, GeneralTerminalEqualitiesMatchTheDenseKktSolution) {
   EXPECT_LT((qp.CN * s.x[N] - qp.dN).cwiseAbs().maxCoeff(), 1e-9);
   // H z + g + A^T y = 0: y of the CN rows is nu_cn (Lagrangian + nu^T (CN x_N - dN)).
   EXPECT_LT((s.nu_cn - sol.tail(2)).cwiseAbs().maxCoeff(), 1e-6 * (1.0 + sol.tail(2).cwiseAbs().maxCoeff()));
+}
+
+TEST(RiccatiIpm, GeneralTerminalEqualitiesMatchTheDenseKktSolution) {
+  check_terminal_equalities_against_dense_kkt(true);
+}
+
+TEST(RiccatiIpm, TerminalEqualitiesWithAFixedInitialStateMatchTheDenseKktSolution) {
+  check_terminal_equalities_against_dense_kkt(false);
 }
 
 // Elastic rows (OcpQp::gpen > 0): G x + s >= gl, s >= 0, + gpen s in the cost. One stage,
