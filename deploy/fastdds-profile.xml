@@ -21,10 +21,16 @@
      as profile name (as rmw_fastrtps does), e.g. "rt/qtraj/server_status"; the topic profiles of
      the same names carry the history for create_topic_with_profile.
 
-     Not QoS on the wire, but needed with qtraj's large bounded strings (4-8 MiB inline arrays
-     in the generated types): the large-payload topics use DYNAMIC_REUSABLE history memory (no
-     preallocation of a full-size payload per history slot) and asynchronous publication, and
-     data sharing is off everywhere (it would map shared memory sized for the bound). -->
+     Not QoS on the wire: the large-payload topics (task_json up to 4 MiB, trajectory_json up
+     to 8 MiB) use DYNAMIC_REUSABLE history memory (a payload sized for each sample, not for the
+     type's bound) and asynchronous publication, and data sharing is off everywhere. Their
+     writers also send no piggybacked heartbeats and are paced (256 KiB per 10 ms, 25 MiB/s):
+     Fast DDS sends 64 KiB fragments and by default a heartbeat after every socket buffer's
+     worth (about 208 KiB), and a Cyclone 0.10 reader that got a heartbeat in the middle of a
+     fragmented sample acknowledged it early and never delivered it, so without these a request above
+     two fragments (about 130 KB) was lost without an answer; unpaced, a 4 MiB burst overflows
+     the receiver's socket buffer and the repair hits the same problem
+     (tests/interop/fastdds checks a 4 MiB + 1 task through it). -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
     <transport_descriptors>
@@ -53,8 +59,11 @@
         </defaultUnicastLocatorList>
         <builtin>
           <discovery_config>
-            <!-- As Cyclone's loopback configuration: a dead peer is noticed after 2 s. -->
+            <!-- As Cyclone's loopback configuration: a dead peer is noticed after 2 s. Fast DDS
+                 refuses a participant whose lease is shorter than its announcement period
+                 (default 3 s): announce every 0.5 s, four times per lease. -->
             <leaseDuration><sec>2</sec></leaseDuration>
+            <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
           </discovery_config>
           <!-- Unicast metatraffic only and no multicast list: no multicast at all. -->
           <metatrafficUnicastLocatorList>
@@ -94,7 +103,9 @@
         <durability><kind>VOLATILE</kind></durability>
         <data_sharing><kind>OFF</kind></data_sharing>
         <publishMode><kind>ASYNCHRONOUS</kind></publishMode>
+        <disable_heartbeat_piggyback>true</disable_heartbeat_piggyback>
       </qos>
+      <throughputController><bytesPerPeriod>262144</bytesPerPeriod><periodMillisecs>10</periodMillisecs></throughputController>
       <historyMemoryPolicy>DYNAMIC_REUSABLE</historyMemoryPolicy>
     </data_writer>
     <data_reader profile_name="rt/qtraj/plan_request">
@@ -154,7 +165,9 @@
         <durability><kind>VOLATILE</kind></durability>
         <data_sharing><kind>OFF</kind></data_sharing>
         <publishMode><kind>ASYNCHRONOUS</kind></publishMode>
+        <disable_heartbeat_piggyback>true</disable_heartbeat_piggyback>
       </qos>
+      <throughputController><bytesPerPeriod>262144</bytesPerPeriod><periodMillisecs>10</periodMillisecs></throughputController>
       <historyMemoryPolicy>DYNAMIC_REUSABLE</historyMemoryPolicy>
     </data_writer>
     <data_reader profile_name="rt/qtraj/plan_reply">
@@ -176,7 +189,9 @@
         <durability><kind>VOLATILE</kind></durability>
         <data_sharing><kind>OFF</kind></data_sharing>
         <publishMode><kind>ASYNCHRONOUS</kind></publishMode>
+        <disable_heartbeat_piggyback>true</disable_heartbeat_piggyback>
       </qos>
+      <throughputController><bytesPerPeriod>262144</bytesPerPeriod><periodMillisecs>10</periodMillisecs></throughputController>
       <historyMemoryPolicy>DYNAMIC_REUSABLE</historyMemoryPolicy>
     </data_writer>
     <data_reader profile_name="rt/qtraj/mpc_open">

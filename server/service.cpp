@@ -820,6 +820,12 @@ struct Service::Impl {
   // ---- status ----
 
   void publish_status(bool accepting) {
+    const ServerStatus s = status_sample(accepting);
+    const dds_return_t rc = dds_write(status_writer.get(), &s);
+    if (rc != DDS_RETCODE_OK) log_line(std::string("status heartbeat not written: ") + dds_strretcode(rc));
+  }
+
+  ServerStatus status_sample(bool accepting) {
     const WorkerPool::Load l = pool.load();
     ServerStatus s{};
     s.server_key = server_key_of(id);
@@ -840,8 +846,7 @@ struct Service::Impl {
     s.uptime_s = std::chrono::duration<double>(Clock::now() - started).count();
     s.heartbeat_period_s = opt.heartbeat_period_s;
     s.max_time_budget_s = opt.max_time_budget_s;
-    const dds_return_t rc = dds_write(status_writer.get(), &s);
-    if (rc != DDS_RETCODE_OK) log_line(std::string("status heartbeat not written: ") + dds_strretcode(rc));
+    return s;
   }
 
   int run() {
@@ -912,10 +917,11 @@ struct Service::Impl {
     // Let the last replies reach their readers, then leave the status set.
     dds_wait_for_acks(plan_reply_writer.get(), DDS_SECS(2));
     dds_wait_for_acks(mpc_reply_writer.get(), DDS_SECS(2));
-    ServerStatus key{};
-    key.server_key = server_key_of(id);
-    copy_bounded(key.server_id, id);
-    const dds_return_t rc = dds_dispose(status_writer.get(), &key);  // key-only: server_key
+    // The dispose carries the whole last heartbeat (not accepting), not only the key: Cyclone
+    // 0.10 sends a key-only dispose without a key hash, and Fast DDS 2.9 then puts it on an
+    // instance of its own instead of this server's (tests/interop/fastdds).
+    const ServerStatus final_status = status_sample(false);
+    const dds_return_t rc = dds_writedispose(status_writer.get(), &final_status);
     if (rc != DDS_RETCODE_OK) log_line(std::string("status dispose: ") + dds_strretcode(rc));
     dds_wait_for_acks(status_writer.get(), DDS_SECS(1));
     log_line("server " + id + " drained; " + std::to_string(received.load()) +

@@ -29,3 +29,16 @@ endif()
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/plot/CMakeLists.txt)
   add_subdirectory(plot)
 endif()
+
+# Fast DDS 2.9 interoperability (tests/interop/fastdds): only with Fast DDS, Fast CDR and fastddsgen.
+if(QTRAJ_WITH_DDS AND TARGET qtraj AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/interop/fastdds/CMakeLists.txt)
+  find_package(fastcdr QUIET)
+  find_package(fastrtps QUIET)
+  find_program(QTRAJ_FASTDDSGEN fastddsgen)
+  if(fastcdr_FOUND AND fastrtps_FOUND AND QTRAJ_FASTDDSGEN)
+    add_subdirectory(interop/fastdds)
+  else()
+    message(STATUS "Fast DDS interop test (tests/interop/fastdds) not built: it needs libfastrtps-dev, "
+      "libfastcdr-dev and fastddsgen (scripts/setup.sh installs them)")
+  endif()
+endif()

@@ -370,8 +370,8 @@ TEST(DdsService, HeartbeatKeyedByShortKeyAndDisposedOnStop) {
         EXPECT_EQ(s.protocol_version, 2);
         alive = true;
       }
-      // The dispose (key-only, as another vendor's would be) marks the instance: an invalid
-      // sample, or the last unread heartbeat with the instance state DISPOSED.
+      // The dispose (the last heartbeat, written with dispose so that Fast DDS maps it to the
+      // instance too) marks the instance: the instance state DISPOSED.
       if (infos[i].instance_state == DDS_IST_NOT_ALIVE_DISPOSED) disposed = true;
     }
     if (n > 0) dds_return_loan(r.get(), samples, n);
