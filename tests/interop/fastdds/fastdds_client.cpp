@@ -2,20 +2,23 @@
 // the unchanged idl/qtraj.idl, QoS and a loopback-only transport from deploy/fastdds-profile.xml.
 // No qtraj or Cyclone code is linked: the wire contract (idl/qtraj.idl, docs/service.md) is all
 // it knows. It
-//   1. reads a server heartbeat (ServerStatus_), checks protocol_version 2 and that server_key is
-//      FNV-1a 64 of server_id (the contract's key, so Fast DDS and Cyclone agree on the instance);
+//   1. reads a server heartbeat (ServerStatus_), checks protocol_version 2, that server_key is
+//      FNV-1a 64 of server_id and that Fast DDS's instance handle is that key itself (8 bytes: no
+//      MD5, so Fast DDS and Cyclone agree on the instance);
 //   2. creates the PlanReply_ reader with default resource limits and prints what it costs
 //      (RSS and heap in use, before and after one reply);
 //   3. sends one PlanRequest_ with the task file's text, waits for its PlanReply_ (from the
 //      heartbeat's participant) and writes trajectory_json to OUT as received;
-//   4. with --bad-requests: a task that is not JSON and a task over the server's 4 MiB limit,
-//      each of which must be answered INVALID_REQUEST with a message naming task_json;
+//   4. with --bad-requests: a task that is not JSON and a task over the server's 4 MiB limit
+//      (--oversized-bytes, default 4 MiB + 1), each of which must be answered INVALID_REQUEST with
+//      a message and no trajectory (the second's message starting "task_json: ");
 //   5. with --wait-dispose S: prints "waiting for dispose" and waits up to S s for the server's
 //      instance to become NOT_ALIVE_DISPOSED (the caller stops the server with SIGTERM).
 // Exit 0 when every check held, 1 when one failed, 2 on bad usage.
 //
 //   qtraj-fastdds-client --profile deploy/fastdds-profile.xml --domain D --task T.json -o OUT.json
-//       [--reply-memory profile|preallocated] [--bad-requests] [--wait-dispose S] [--timeout S]
+//       [--reply-memory profile|preallocated] [--bad-requests] [--oversized-bytes N]
+//       [--wait-dispose S] [--timeout S]
 #include <malloc.h>
 #include <unistd.h>
 
@@ -385,7 +388,7 @@ int usage(const char* why) {
   std::fprintf(stderr,
                "qtraj-fastdds-client: %s\nusage: qtraj-fastdds-client --profile FASTDDS.xml --domain D "
                "--task TASK.json -o OUT.json [--reply-memory profile|preallocated] [--bad-requests] "
-               "[--wait-dispose S] [--timeout S]\n",
+               "[--oversized-bytes N] [--wait-dispose S] [--timeout S]\n",
                why);
   return 2;
 }
@@ -397,21 +400,17 @@ int main(int argc, char** argv) {
   Options o;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
-    auto value = [&](const char* name) -> const char* {
-      if (i + 1 >= argc) return nullptr;
-      (void)name;
-      return argv[++i];
-    };
+    auto value = [&]() -> const char* { return i + 1 < argc ? argv[++i] : nullptr; };
     const char* v = nullptr;
     if (a == "--bad-requests") o.bad_requests = true;
-    else if ((a == "--profile") && (v = value("--profile"))) o.profile = v;
-    else if ((a == "--task") && (v = value("--task"))) o.task_path = v;
-    else if ((a == "-o" || a == "--output") && (v = value("-o"))) o.output_path = v;
-    else if ((a == "--domain") && (v = value("--domain"))) o.domain = std::atoi(v);
-    else if ((a == "--timeout") && (v = value("--timeout"))) o.timeout_s = std::atof(v);
-    else if ((a == "--wait-dispose") && (v = value("--wait-dispose"))) o.wait_dispose_s = std::atof(v);
-    else if ((a == "--oversized-bytes") && (v = value("--oversized-bytes"))) o.oversized_bytes = std::strtoull(v, nullptr, 10);
-    else if ((a == "--reply-memory") && (v = value("--reply-memory"))) o.reply_memory = v;
+    else if ((a == "--profile") && (v = value())) o.profile = v;
+    else if ((a == "--task") && (v = value())) o.task_path = v;
+    else if ((a == "-o" || a == "--output") && (v = value())) o.output_path = v;
+    else if ((a == "--domain") && (v = value())) o.domain = std::atoi(v);
+    else if ((a == "--timeout") && (v = value())) o.timeout_s = std::atof(v);
+    else if ((a == "--wait-dispose") && (v = value())) o.wait_dispose_s = std::atof(v);
+    else if ((a == "--oversized-bytes") && (v = value())) o.oversized_bytes = std::strtoull(v, nullptr, 10);
+    else if ((a == "--reply-memory") && (v = value())) o.reply_memory = v;
     else return usage(("unknown or incomplete argument " + a).c_str());
   }
   if (o.profile.empty() || o.task_path.empty() || o.output_path.empty())

@@ -7,9 +7,10 @@
 #   qtraj-fastdds-client       Fast DDS, deploy/fastdds-profile.xml as it is (DYNAMIC_REUSABLE),
 #                              plus two requests the server must refuse (not JSON; over 4 MiB),
 #                              then the server is stopped (SIGTERM) and its dispose must reach it
-# and asserts: a protocol-2 heartbeat was read (server_key = FNV-1a 64 of server_id), the three
-# trajectories have the same status and iterations and the same nodes (relative 1e-12; printed
-# when bit-identical), the refusals are INVALID_REQUEST naming task_json, the dispose arrives as
+# and asserts: a protocol-2 heartbeat was read (server_key = FNV-1a 64 of server_id, and Fast
+# DDS's instance handle), the three trajectories have the same status and iterations and the same
+# nodes (relative 1e-12; printed when bit-identical), both refusals are INVALID_REQUEST (the
+# oversized one "task_json: ..."), the dispose arrives as
 # NOT_ALIVE_DISPOSED on the heartbeat's instance, and a PlanReply_ reader with default resource
 # limits, after one reply, stays under 50 MB (heap in use and RSS). Prints the figures.
 #
