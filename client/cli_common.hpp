@@ -39,6 +39,15 @@ inline void use_cyclonedds_config(const std::string& config) {
   setenv("CYCLONEDDS_URI", uri.c_str(), 1);
 }
 
+// --partition NAME (default: $QTRAJ_PARTITION): the DDS partition of the client, one that the
+// server serves (qtraj-server --partitions); unset: the default partition.
+inline void add_partition_option(CLI::App* cmd, std::string& partition) {
+  cmd->add_option("--partition", partition,
+                  "DDS partition, e.g. the vehicle's fleet (a server's --partitions; default: $QTRAJ_PARTITION, "
+                  "else the default partition)")
+      ->envname("QTRAJ_PARTITION");
+}
+
 // Summary lines from a trajectory file's constraint reports (docs/task-format.md, trajectory
 // file): each terminal point's distance to its target, the obstacles' smallest margins.
 inline void print_constraint_summary(std::ostream& o, const nlohmann::json& traj) {

@@ -28,6 +28,7 @@ namespace {
 struct MpcCliOptions {
   std::string task_path, output_path = "mpc_run.json", session = "vehicle", server;
   int domain = -1, max_iterations = 0;
+  std::string partition;
   double duration = 0.0, period = 0.0, timeout = 1.0;
   bool quiet = false, no_progress = false;
 };
@@ -161,6 +162,7 @@ int run_mpc(const MpcCliOptions& o) {
   try {
     ClientOptions co;
     co.domain = o.domain;
+    co.partition = o.partition;
     Client client(co);
     MpcOpenOptions oo;
     oo.max_iterations = o.max_iterations;
@@ -312,6 +314,7 @@ void add_mpc_command(CLI::App& app, int& exit_code) {
   cmd->add_option("-o,--output", o->output_path, "run file to write (JSON)");
   cmd->add_option("--domain", o->domain, "DDS domain id (default: Cyclone's; CYCLONEDDS_URI applies)")
       ->check(CLI::Range(0, 232));
+  add_partition_option(cmd, o->partition);
   cmd->add_option("--duration", o->duration, "s of closed loop (default: mpc.duration)")->check(CLI::PositiveNumber);
   cmd->add_option("--period", o->period, "s between updates (default: mpc.control_period)")->check(CLI::PositiveNumber);
   cmd->add_option("--max-iterations", o->max_iterations, "NLP iterations per update (default: mpc.max_iterations)")

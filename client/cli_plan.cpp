@@ -21,6 +21,7 @@ namespace {
 struct PlanCliOptions {
   std::string task_path, output_path, server;
   int domain = -1;
+  std::string partition;
   double time_budget = 0.0, timeout = 0.0;
   int retries = 1, max_iterations = 0;
   bool quiet = false, no_progress = false;
@@ -63,6 +64,7 @@ int run_plan(const PlanCliOptions& o) {
   try {
     ClientOptions co;
     co.domain = o.domain;
+    co.partition = o.partition;
     Client client(co);
     r = client.plan(text, po);
   } catch (const NoServerError& e) {
@@ -142,6 +144,7 @@ void add_plan_command(CLI::App& app, int& exit_code) {
   cmd->add_option("-o,--output", o->output_path, "trajectory file to write (JSON)")->required();
   cmd->add_option("--domain", o->domain, "DDS domain id (default: Cyclone's; CYCLONEDDS_URI applies)")
       ->check(CLI::Range(0, 232));
+  add_partition_option(cmd, o->partition);
   cmd->add_option("--time-budget", o->time_budget, "s; the server stops there and returns TIME_LIMIT with the best iterate")
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--timeout", o->timeout, "s to wait for a reply per attempt (default: budget + 30 s, or 600 s)")

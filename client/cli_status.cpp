@@ -14,6 +14,7 @@ namespace {
 
 struct StatusOptions {
   int domain = -1;
+  std::string partition;
   double wait = 2.0;
   bool json = false;
 };
@@ -23,6 +24,7 @@ int run_status(const StatusOptions& o) {
   try {
     ClientOptions co;
     co.domain = o.domain;
+    co.partition = o.partition;
     Client client(co);
     if (client.wait_for_servers(1, o.wait) > 0)  // then a moment for the others to arrive
       std::this_thread::sleep_for(std::chrono::milliseconds(300));
@@ -47,7 +49,7 @@ int run_status(const StatusOptions& o) {
   }
   if (servers.empty()) {
     std::cout << "no qtraj server on domain " << (o.domain < 0 ? std::string("(default)") : std::to_string(o.domain))
-              << " within " << o.wait << " s (check --domain, --cyclonedds-config or CYCLONEDDS_URI, and the "
+              << (o.partition.empty() ? std::string() : " in partition " + o.partition) << " within " << o.wait << " s (check --domain, --cyclonedds-config or CYCLONEDDS_URI, and the "
                  "interface Cyclone binds: docs/deployment.md, Troubleshooting)\n";
     return kExitNotSolved;
   }
@@ -72,6 +74,7 @@ void add_status_command(CLI::App& app, int& exit_code) {
                                                "Exit codes: 0 servers found, 1 none, 3 error.");
   cmd->add_option("--domain", o->domain, "DDS domain id (default: Cyclone's; CYCLONEDDS_URI applies)")
       ->check(CLI::Range(0, 232));
+  add_partition_option(cmd, o->partition);
   cmd->add_option("--wait", o->wait, "s to wait for heartbeats")->check(CLI::PositiveNumber);
   cmd->add_flag("--json", o->json, "print JSON");
   cmd->callback([o, &exit_code] { exit_code = run_status(*o); });

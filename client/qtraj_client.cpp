@@ -73,6 +73,7 @@ struct Client::Impl {
 
   Entity participant;
   std::unique_ptr<Topics> topics;
+  Entity publisher, subscriber;  // in opt.partition (none for the default partition)
   Entity plan_w, cancel_w, open_w, mpc_w;
   Entity plan_r, feedback_r, mpc_r, status_r;
   Entity waitset, guard;
@@ -119,18 +120,31 @@ struct Client::Impl {
   std::atomic<uint64_t> dropped{0}, foreign{0};
 
   explicit Impl(ClientOptions o) : opt(std::move(o)) {
+    if (!opt.partition.empty())
+      if (std::string e = partition_name_error(opt.partition); !e.empty()) throw std::invalid_argument(e);
     participant = make_participant(opt.domain);
     topics = std::make_unique<Topics>(participant.get());
     const dds_entity_t pp = participant.get();
-    // Readers first, so that replies have a matched reader before any request is sent.
-    plan_r = make_reader(pp, topics->plan_reply.get(), QosKind::kRequestReply);
-    feedback_r = make_reader(pp, topics->plan_feedback.get(), QosKind::kFeedback);
-    mpc_r = make_reader(pp, topics->mpc_reply.get(), QosKind::kRequestReply);
-    status_r = make_reader(pp, topics->server_status.get(), QosKind::kStatus);
-    plan_w = make_writer(pp, topics->plan_request.get(), QosKind::kRequestReply);
-    cancel_w = make_writer(pp, topics->plan_cancel.get(), QosKind::kRequestReply);
-    open_w = make_writer(pp, topics->mpc_open.get(), QosKind::kRequestReply);
-    mpc_w = make_writer(pp, topics->mpc_request.get(), QosKind::kRequestReply);
+    publisher = make_publisher(pp, opt.partition);
+    subscriber = make_subscriber(pp, opt.partition);
+    const dds_entity_t pub = publisher ? publisher.get() : pp;
+    const dds_entity_t sub = subscriber ? subscriber.get() : pp;
+    try {
+      // Readers first, so that replies have a matched reader before any request is sent.
+      plan_r = make_reader(sub, topics->plan_reply.get(), QosKind::kRequestReply);
+      feedback_r = make_reader(sub, topics->plan_feedback.get(), QosKind::kFeedback);
+      mpc_r = make_reader(sub, topics->mpc_reply.get(), QosKind::kRequestReply);
+      status_r = make_reader(sub, topics->server_status.get(), QosKind::kStatus);
+      plan_w = make_writer(pub, topics->plan_request.get(), QosKind::kRequestReply);
+      cancel_w = make_writer(pub, topics->plan_cancel.get(), QosKind::kRequestReply);
+      open_w = make_writer(pub, topics->mpc_open.get(), QosKind::kRequestReply);
+      mpc_w = make_writer(pub, topics->mpc_request.get(), QosKind::kRequestReply);
+    } catch (const DdsError& e) {
+      if (e.code != DDS_RETCODE_NOT_ALLOWED_BY_SECURITY) throw;
+      throw std::runtime_error(std::string(e.what()) + " (DDS Security: this identity's grant does not allow qtraj's topics " +
+                               (opt.partition.empty() ? std::string("in the default partition") : "in partition " + opt.partition) +
+                               "; see deploy/security/README.md)");
+    }
     waitset = Entity(dds_create_waitset(pp), "dds_create_waitset");
     guard = Entity(dds_create_guardcondition(pp), "dds_create_guardcondition");
     check(dds_waitset_attach(waitset.get(), guard.get(), 0), "dds_waitset_attach");
@@ -151,6 +165,10 @@ struct Client::Impl {
       p->promise.set_exception(std::make_exception_ptr(std::runtime_error("the client was destroyed")));
     for (auto& [s, p] : mpcs)
       p->promise.set_exception(std::make_exception_ptr(std::runtime_error("the client was destroyed")));
+  }
+
+  std::string in_partition() const {
+    return opt.partition.empty() ? std::string(" (default partition)") : " in partition " + opt.partition;
   }
 
   // ---- servers ----
@@ -285,7 +303,7 @@ struct Client::Impl {
       server = choose(p->tried, false, discovery_wait);
     }
     if (server.empty())
-      return p->tried.empty() ? "no live qtraj server on the domain" : "no other live server to retry on";
+      return p->tried.empty() ? "no live qtraj server on the domain" + in_partition() : "no other live server to retry on";
     if (!ensure_route(server, kPlanRoute)) {
       p->tried.push_back(server);
       return "no DDS match with server " + server + " within " + std::to_string(opt.match_timeout_s) + " s";
@@ -756,7 +774,7 @@ MpcPlan Client::mpc_open(const std::string& session_id, const std::string& task_
   if (state.size() > 64) throw std::invalid_argument("state: more than 64 entries");
   std::string server = options.server_id;
   if (server.empty()) server = impl_->choose({}, true, impl_->opt.discovery_timeout_s);
-  if (server.empty()) throw NoServerError("no live qtraj server on the domain");
+  if (server.empty()) throw NoServerError("no live qtraj server on the domain" + impl_->in_partition());
   if (!options.server_id.empty()) impl_->wait_for_participant(server, impl_->opt.discovery_timeout_s);
   if (!impl_->ensure_route(server, kMpcRoute))
     throw TimeoutError("no DDS match with server " + server);

@@ -53,6 +53,11 @@ struct ClientOptions {
   int domain = -1;                   // DDS domain id; -1: Cyclone's default (CYCLONEDDS_URI)
   double discovery_timeout_s = 5.0;  // wait this long for a first server before NoServerError
   double match_timeout_s = 5.0;      // wait this long for DDS matching with a chosen server
+  // The DDS partition of every request, reply, progress and heartbeat of this client
+  // (docs/service.md, "Partitions"): "" the default partition (servers without --partitions);
+  // else a partition a server serves (qtraj-server --partitions), e.g. the vehicle's fleet. An
+  // exact name: no wildcards (std::invalid_argument).
+  std::string partition;
 };
 
 struct PlanProgress {

@@ -58,6 +58,35 @@ void set_qos(dds_qos_t* q, QosKind kind) {
 }
 }  // namespace
 
+std::string partition_name_error(const std::string& name) {
+  if (name.empty()) return "a partition name may not be empty (no --partition: the default partition)";
+  if (name.size() > kMaxPartitionName)
+    return "partition '" + name.substr(0, kMaxPartitionName) + "...': longer than " +
+           std::to_string(kMaxPartitionName) + " characters";
+  for (unsigned char c : name) {
+    if (c < 0x21 || c > 0x7e)
+      return "partition '" + name + "': only printable ASCII characters, no spaces";
+    if (std::strchr("*?[]\\,", c))
+      return "partition '" + name + "': may not contain " + std::string(1, static_cast<char>(c)) +
+             " (DDS wildcards * ? [ ] \\ and the list separator , are not allowed: a partition is an exact name)";
+  }
+  return "";
+}
+
+namespace {
+Entity make_group(dds_entity_t pp, const std::string& partition, bool publisher) {
+  if (partition.empty()) return Entity();
+  if (std::string e = partition_name_error(partition); !e.empty()) throw std::invalid_argument(e);
+  Qos q;
+  dds_qset_partition1(q.get(), partition.c_str());
+  return publisher ? Entity(dds_create_publisher(pp, q.get(), nullptr), "dds_create_publisher")
+                   : Entity(dds_create_subscriber(pp, q.get(), nullptr), "dds_create_subscriber");
+}
+}  // namespace
+
+Entity make_publisher(dds_entity_t pp, const std::string& partition) { return make_group(pp, partition, true); }
+Entity make_subscriber(dds_entity_t pp, const std::string& partition) { return make_group(pp, partition, false); }
+
 Entity make_writer(dds_entity_t pp, dds_entity_t topic, QosKind kind) {
   Qos q;
   set_qos(q.get(), kind);

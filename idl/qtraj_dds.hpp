@@ -120,9 +120,24 @@ struct Topics {
   Entity mpc_open, mpc_request, mpc_reply, server_status;
 };
 
+// Partitions (docs/service.md, "Partitions"): a server may serve several DDS partitions of one
+// domain, a client uses one. The partition is QoS of a publisher and a subscriber, not part of
+// the IDL. A name here is an exact partition, never a pattern: 1 to 64 printable characters
+// without DDS's wildcards * ? [ ] \ (a reader in "*" would match every fleet's partition) and
+// without ',' (the command lines' list separator).
+inline constexpr size_t kMaxPartitionName = 64;
+// Empty when `name` is a valid partition name, else what is wrong with it.
+std::string partition_name_error(const std::string& name);
+// A publisher (the parent of writers) or subscriber (of readers) in `partition`; for "" (the
+// default partition) none: an empty Entity, and the writers and readers are made on the
+// participant as without partitions. Throws std::invalid_argument for an invalid name.
+Entity make_publisher(dds_entity_t participant, const std::string& partition);
+Entity make_subscriber(dds_entity_t participant, const std::string& partition);
+
 enum class QosKind { kRequestReply, kFeedback, kStatus };
-Entity make_writer(dds_entity_t participant, dds_entity_t topic, QosKind kind);
-Entity make_reader(dds_entity_t participant, dds_entity_t topic, QosKind kind);
+// `parent`: a participant, or a publisher (writer) / subscriber (reader).
+Entity make_writer(dds_entity_t parent, dds_entity_t topic, QosKind kind);
+Entity make_reader(dds_entity_t parent, dds_entity_t topic, QosKind kind);
 
 // Copies s into a bounded IDL string (a char array); false when s does not fit (nothing copied
 // past the bound, the result is always terminated).

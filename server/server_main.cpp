@@ -163,7 +163,19 @@ int main(int argc, char** argv) {
   app.add_option("--max-file-bytes", max_file_bytes, "largest file a task may name (bytes)")
       ->check(CLI::Range(std::uintmax_t{1}, std::uintmax_t{1} << 32));
   app.add_flag("--log-mpc-updates", so.log_mpc_updates, "log one line per MPC update");
+  app.add_option("--partitions", so.partitions,
+                 "serve these DDS partitions (comma-separated, e.g. fleet_a,fleet_b) instead of the default "
+                 "partition; each request is answered in its own, and a task's fleet.name must be its partition")
+      ->delimiter(',');
+  app.add_flag("--default-partition", so.default_partition,
+               "with --partitions: serve the default partition (clients without --partition) too");
   CLI11_PARSE(app, argc, argv);
+  try {
+    served_partitions(so);
+  } catch (const std::invalid_argument& e) {
+    std::cerr << "qtraj-server: " << e.what() << "\n";
+    return 2;
+  }
 
   if (!cyclone_config.empty()) {
     if (cyclone_config.find("://") == std::string::npos && cyclone_config[0] != '<' &&

@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cinttypes>
 #include <cmath>
@@ -15,6 +16,7 @@
 #include <mutex>
 #include <random>
 #include <set>
+#include <stdexcept>
 #include <string_view>
 #include <type_traits>
 
@@ -76,6 +78,17 @@ struct Inflight {
   FleetTag fleet;                       // plans and MPC OPENs with a fleet section
   std::vector<std::string> considered;  // the fleet's other vehicles it was planned around
   uint64_t fingerprint = 0;  // of the request's content: a repeated id must repeat the request
+  size_t lane = 0;           // the partition it came in; its answers go out there
+};
+
+// The readers and writers of one served DDS partition (docs/service.md, "Partitions"). A request
+// is answered, and its progress published, in the partition it was read in.
+struct Lane {
+  std::string partition;  // "": the default partition
+  Entity publisher, subscriber;  // none for the default partition (made on the participant)
+  Entity plan_request_reader, cancel_reader, mpc_open_reader, mpc_request_reader;
+  Entity plan_reply_writer, feedback_writer, mpc_reply_writer, status_writer;
+  std::set<std::string> matched_plan, matched_mpc;  // participants matched (under Impl::mu)
 };
 
 std::string guid_str(const dds_guid_t& g) {
@@ -125,6 +138,7 @@ std::string_view bytes_of(const dds_sequence_double& s) {
   return {reinterpret_cast<const char*>(s._buffer), s._length * sizeof(double)};
 }
 std::string_view bytes_of(const double& v) { return {reinterpret_cast<const char*>(&v), sizeof v}; }
+std::string_view bytes_of(const uint64_t& v) { return {reinterpret_cast<const char*>(&v), sizeof v}; }
 
 size_t result_bytes(const JobResult& r) {
   return sizeof(JobResult) + r.message.size() + r.task.size() + r.trajectory_json.size() +
@@ -141,8 +155,8 @@ struct Service::Impl {
 
   Entity participant;
   std::unique_ptr<Topics> topics;
-  Entity plan_request_reader, cancel_reader, mpc_open_reader, mpc_request_reader;
-  Entity plan_reply_writer, feedback_writer, mpc_reply_writer, status_writer;
+  std::vector<std::unique_ptr<Lane>> lanes;  // fixed after construction
+  bool partitioned = false;                  // some lane is a named partition
   Entity waitset, guard;
 
   std::atomic<int> drain_requests{0};
@@ -154,7 +168,6 @@ struct Service::Impl {
   std::deque<RequestKey> cache_order;
   size_t cache_bytes = 0;
   std::map<dds_instance_handle_t, dds_guid_t> publication_participant;
-  std::set<std::string> matched_plan, matched_mpc;
   FleetRegistry fleet;
   std::map<std::string, FleetTag> session_fleet;  // MPC session -> its fleet tag (under mu)
   // Ownership (docs/service.md, "Ownership"): a client id belongs to the DDS participant that
@@ -175,29 +188,66 @@ struct Service::Impl {
       id = opt.server_id;
     }
     if (id.size() > 64) id.resize(64);
+    const std::vector<std::string> served = served_partitions(opt);  // throws on a bad list
     participant = make_participant(opt.domain);
     topics = std::make_unique<Topics>(participant.get());
     const dds_entity_t pp = participant.get();
-    plan_request_reader = make_reader(pp, topics->plan_request.get(), QosKind::kRequestReply);
-    cancel_reader = make_reader(pp, topics->plan_cancel.get(), QosKind::kRequestReply);
-    mpc_open_reader = make_reader(pp, topics->mpc_open.get(), QosKind::kRequestReply);
-    mpc_request_reader = make_reader(pp, topics->mpc_request.get(), QosKind::kRequestReply);
-    plan_reply_writer = make_writer(pp, topics->plan_reply.get(), QosKind::kRequestReply);
-    feedback_writer = make_writer(pp, topics->plan_feedback.get(), QosKind::kFeedback);
-    mpc_reply_writer = make_writer(pp, topics->mpc_reply.get(), QosKind::kRequestReply);
-    status_writer = make_writer(pp, topics->server_status.get(), QosKind::kStatus);
     waitset = Entity(dds_create_waitset(pp), "dds_create_waitset");
     guard = Entity(dds_create_guardcondition(pp), "dds_create_guardcondition");
     check(dds_waitset_attach(waitset.get(), guard.get(), 0), "dds_waitset_attach");
-    for (dds_entity_t r : {plan_request_reader.get(), cancel_reader.get(), mpc_open_reader.get(),
-                           mpc_request_reader.get()}) {
-      // Matched writers too: the writer -> participant map is filled at discovery, so a
-      // sample whose writer is deleted right after writing (a client that cancels and exits)
-      // still has a known participant.
-      check(dds_set_status_mask(r, DDS_DATA_AVAILABLE_STATUS | DDS_SUBSCRIPTION_MATCHED_STATUS),
-            "dds_set_status_mask");
-      check(dds_waitset_attach(waitset.get(), r, r), "dds_waitset_attach");
+    for (const std::string& name : served) {
+      auto lane = std::make_unique<Lane>();
+      Lane& l = *lane;
+      l.partition = name;
+      partitioned = partitioned || !name.empty();
+      l.publisher = make_publisher(pp, name);
+      l.subscriber = make_subscriber(pp, name);
+      const dds_entity_t pub = l.publisher ? l.publisher.get() : pp;
+      const dds_entity_t sub = l.subscriber ? l.subscriber.get() : pp;
+      l.plan_request_reader = make_reader(sub, topics->plan_request.get(), QosKind::kRequestReply);
+      l.cancel_reader = make_reader(sub, topics->plan_cancel.get(), QosKind::kRequestReply);
+      l.mpc_open_reader = make_reader(sub, topics->mpc_open.get(), QosKind::kRequestReply);
+      l.mpc_request_reader = make_reader(sub, topics->mpc_request.get(), QosKind::kRequestReply);
+      l.plan_reply_writer = make_writer(pub, topics->plan_reply.get(), QosKind::kRequestReply);
+      l.feedback_writer = make_writer(pub, topics->plan_feedback.get(), QosKind::kFeedback);
+      l.mpc_reply_writer = make_writer(pub, topics->mpc_reply.get(), QosKind::kRequestReply);
+      l.status_writer = make_writer(pub, topics->server_status.get(), QosKind::kStatus);
+      for (dds_entity_t r : {l.plan_request_reader.get(), l.cancel_reader.get(), l.mpc_open_reader.get(),
+                             l.mpc_request_reader.get()}) {
+        // Matched writers too: the writer -> participant map is filled at discovery, so a
+        // sample whose writer is deleted right after writing (a client that cancels and exits)
+        // still has a known participant.
+        check(dds_set_status_mask(r, DDS_DATA_AVAILABLE_STATUS | DDS_SUBSCRIPTION_MATCHED_STATUS),
+              "dds_set_status_mask");
+        check(dds_waitset_attach(waitset.get(), r, r), "dds_waitset_attach");
+      }
+      lanes.push_back(std::move(lane));
     }
+  }
+
+  // " partition=NAME" for log lines of a partitioned server (nothing otherwise: today's lines).
+  std::string where(size_t lane) const {
+    if (!partitioned) return "";
+    const std::string& p = lanes[lane]->partition;
+    return " partition=" + (p.empty() ? std::string("(default)") : p);
+  }
+
+  // A request's fleet is bound to its partition: in partition P a task's fleet.name must be P
+  // (so the fleet a vehicle plans around, and is recorded in, is the one its security grant
+  // admits it to); in the default partition of a partitioned server it may not name a served
+  // partition. Empty when the tag is fine.
+  std::string fleet_partition_error(const FleetTag& tag, size_t lane) const {
+    if (!tag.valid || !partitioned) return "";
+    const std::string& p = lanes[lane]->partition;
+    if (!p.empty() && tag.fleet != p)
+      return "fleet.name: '" + tag.fleet + "' is not this request's DDS partition '" + p +
+             "'; in partition " + p + " a task plans in fleet '" + p + "' (or has no fleet section)";
+    if (p.empty())
+      for (const auto& l : lanes)
+        if (!l->partition.empty() && tag.fleet == l->partition)
+          return "fleet.name: '" + tag.fleet + "' is the fleet of DDS partition '" + tag.fleet +
+                 "'; only requests in that partition may plan in it (qtraj --partition " + tag.fleet + ")";
+    return "";
   }
 
   // ---- routing helpers ----
@@ -312,9 +362,10 @@ struct Service::Impl {
     s.obstacle_margin_nodes_m = view_sequence(c.margin_nodes_m);
     s.obstacle_margin_dense_m = view_sequence(c.margin_dense_m);
     s.dense_check_rate_hz = c.rate_hz;
-    await_route(plan_reply_writer.get(), matched_plan, f, 2.0);
+    Lane& l = *lanes[f.lane];
+    await_route(l.plan_reply_writer.get(), l.matched_plan, f, 2.0);
     try {
-      write_checked(plan_reply_writer.get(), &s, "dds_write(plan_reply)");
+      write_checked(l.plan_reply_writer.get(), &s, "dds_write(plan_reply)");
     } catch (const DdsError& e) {
       log_line(std::string("reply to ") + key.str() + " lost: " + e.what());
     }
@@ -370,9 +421,10 @@ struct Service::Impl {
       static const std::vector<double> none;
       s.control = s.controls = s.states = s.feedback_gains = view_sequence(none);
     }
-    await_route(mpc_reply_writer.get(), matched_mpc, f, kind == JobKind::kMpcUpdate ? 0.5 : 2.0);
+    Lane& l = *lanes[f.lane];
+    await_route(l.mpc_reply_writer.get(), l.matched_mpc, f, kind == JobKind::kMpcUpdate ? 0.5 : 2.0);
     try {
-      write_checked(mpc_reply_writer.get(), &s, "dds_write(mpc_reply)");
+      write_checked(l.mpc_reply_writer.get(), &s, "dds_write(mpc_reply)");
     } catch (const DdsError& e) {
       log_line(std::string("reply to ") + key.str() + " lost: " + e.what());
     }
@@ -418,7 +470,7 @@ struct Service::Impl {
     r.message = message;
     send_reply(key, kind, session_id, time_s, r, f);
     remember(key, kind, session_id, time_s, r, f.fingerprint);
-    log_line(std::string(to_string(kind)) + " id=" + key.str() + " " + what + " status=" +
+    log_line(std::string(to_string(kind)) + " id=" + key.str() + where(f.lane) + " " + what + " status=" +
              qtraj::to_string(st) + " (" + message + ")");
   }
 
@@ -456,9 +508,12 @@ struct Service::Impl {
     return true;
   }
 
-  Inflight route_of(dds_entity_t reader, const dds_sample_info_t& info, JobKind kind,
+  // The request's sender and partition. The partition is part of the fingerprint: an id repeated
+  // in another partition is another request (never answered there from the cache).
+  Inflight route_of(size_t lane, dds_entity_t reader, const dds_sample_info_t& info, JobKind kind,
                     const std::string& session_id, uint64_t fp) {
-    Inflight f{kind, session_id, {}, false, {}, {}, fp};
+    if (fp != 0 && !lanes[lane]->partition.empty()) fp = fingerprint({bytes_of(fp), lanes[lane]->partition});
+    Inflight f{kind, session_id, {}, false, {}, {}, fp, lane};
     f.have_participant = participant_of(reader, info.publication_handle, &f.participant);
     return f;
   }
@@ -497,7 +552,7 @@ struct Service::Impl {
     if (a == WorkerPool::Admit::kNoSession || a == WorkerPool::Admit::kLostSession ||
         (kind == JobKind::kMpcOpen && a == WorkerPool::Admit::kBusy)) {
       std::lock_guard<std::mutex> lk(mu);
-      open_sessions.erase(session_key(key.client, sid));
+      open_sessions.erase(session_key(key.client, sid, f.lane));
     }
     switch (a) {
       case WorkerPool::Admit::kBusy:
@@ -533,14 +588,14 @@ struct Service::Impl {
            std::to_string(kMaxTaskBytes) + " bytes (4 MiB)";
   }
 
-  void on_plan(const PlanRequest& s, const dds_sample_info_t& info) {
+  void on_plan(const PlanRequest& s, const dds_sample_info_t& info, size_t lane) {
     if (from_bounded(s.server_id) != id) {
       ++ignored;
       return;
     }
     ++received;
     const RequestKey key{s.request_id.client_id, s.request_id.sequence_number};
-    const Inflight f = route_of(plan_request_reader.get(), info, JobKind::kPlan, "",
+    const Inflight f = route_of(lane, lanes[lane]->plan_request_reader.get(), info, JobKind::kPlan, "",
                                 fingerprint({"plan", text_of(s.task_json), text_of(s.base_dir)}));
     if (!owner_ok(key, f, "plan")) return;
     if (repeat(key, f)) return;
@@ -571,13 +626,14 @@ struct Service::Impl {
     const std::string fleet_error =
         fleet.prepare(&job.task_text, fleet_now(), std::nan(""), &fi.fleet, &fi.considered);
     if (!fleet_error.empty()) return reject(fleet_error);
+    if (std::string e = fleet_partition_error(fi.fleet, lane); !e.empty()) return reject(e);
     admit(std::move(job), fi);
   }
 
-  void on_cancel(const CancelRequest& s, const dds_sample_info_t& info) {
+  void on_cancel(const CancelRequest& s, const dds_sample_info_t& info, size_t lane) {
     if (from_bounded(s.server_id) != id) return;
     const RequestKey key{s.request_id.client_id, s.request_id.sequence_number};
-    const Inflight f = route_of(cancel_reader.get(), info, JobKind::kPlan, "", 0);
+    const Inflight f = route_of(lane, lanes[lane]->cancel_reader.get(), info, JobKind::kPlan, "", 0);
     if (!owner_ok(key, f, "cancel")) return;
     {
       std::lock_guard<std::mutex> lk(mu);
@@ -591,13 +647,16 @@ struct Service::Impl {
     log_line("cancel id=" + key.str() + (found ? " delivered" : " for no queued or running plan"));
   }
 
-  static std::string session_key(uint64_t client, const std::string& sid) {
+  // "<client hex>/<session_id>"; in a named partition "<client hex>/<partition>/<session_id>", so
+  // a session is bound to the partition it was opened in (an update in another one finds none).
+  std::string session_key(uint64_t client, const std::string& sid, size_t lane) const {
     char b[24];
     std::snprintf(b, sizeof b, "%016" PRIx64 "/", client);
-    return b + sid;
+    const std::string& p = lanes[lane]->partition;
+    return b + (p.empty() ? sid : p + "/" + sid);
   }
 
-  void on_mpc_open(const MpcOpenRequest& s, const dds_sample_info_t& info) {
+  void on_mpc_open(const MpcOpenRequest& s, const dds_sample_info_t& info, size_t lane) {
     if (from_bounded(s.server_id) != id) {
       ++ignored;
       return;
@@ -605,7 +664,7 @@ struct Service::Impl {
     ++received;
     const RequestKey key{s.request_id.client_id, s.request_id.sequence_number};
     const std::string sid = from_bounded(s.session_id);
-    const Inflight f = route_of(mpc_open_reader.get(), info, JobKind::kMpcOpen, sid,
+    const Inflight f = route_of(lane, lanes[lane]->mpc_open_reader.get(), info, JobKind::kMpcOpen, sid,
                                 fingerprint({"open", sid, text_of(s.task_json), text_of(s.base_dir), bytes_of(s.state)}));
     if (!owner_ok(key, f, "mpc-open")) return;
     if (repeat(key, f)) return;
@@ -630,7 +689,7 @@ struct Service::Impl {
     job.kind = JobKind::kMpcOpen;
     job.key = key;
     job.session_id = sid;
-    job.session = session_key(key.client, sid);
+    job.session = session_key(key.client, sid, lane);
     {
       std::lock_guard<std::mutex> lk(mu);
       open_sessions[job.session] = key.client;
@@ -645,11 +704,16 @@ struct Service::Impl {
     Inflight fi = f;
     const std::string fleet_error =
         fleet.prepare(&job.task_text, fleet_now(), s.time_s, &fi.fleet, &fi.considered);
+    if (!fleet_error.empty() || !fleet_partition_error(fi.fleet, lane).empty()) {
+      std::lock_guard<std::mutex> lk(mu);
+      open_sessions.erase(job.session);
+    }
     if (!fleet_error.empty()) return reject(fleet_error);
+    if (std::string e = fleet_partition_error(fi.fleet, lane); !e.empty()) return reject(e);
     admit(std::move(job), fi);
   }
 
-  void on_mpc_request(const MpcRequest& s, const dds_sample_info_t& info) {
+  void on_mpc_request(const MpcRequest& s, const dds_sample_info_t& info, size_t lane) {
     if (from_bounded(s.server_id) != id) {
       ++ignored;
       return;
@@ -659,7 +723,7 @@ struct Service::Impl {
     const std::string sid = from_bounded(s.session_id);
     const bool close = s.kind == qtraj_msg_dds__MpcRequest_Constants_CLOSE;
     const JobKind kind = close ? JobKind::kMpcClose : JobKind::kMpcUpdate;
-    const Inflight f = route_of(mpc_request_reader.get(), info, kind, sid,
+    const Inflight f = route_of(lane, lanes[lane]->mpc_request_reader.get(), info, kind, sid,
                                 fingerprint({close ? "close" : "update", sid, bytes_of(s.time_s), bytes_of(s.state)}));
     if (!owner_ok(key, f, close ? "mpc-close" : "mpc-update")) return;
     if (repeat(key, f)) return;
@@ -682,7 +746,7 @@ struct Service::Impl {
     job.kind = kind;
     job.key = key;
     job.session_id = sid;
-    job.session = session_key(key.client, sid);
+    job.session = session_key(key.client, sid, lane);
     job.time_s = s.time_s;
     job.state = from_sequence(s.state);
     job.max_iterations = s.max_iterations;
@@ -728,12 +792,14 @@ struct Service::Impl {
                   std::to_string(bound) + " bytes); lower output.sample_rate";
       std::string().swap(r.trajectory_json);
     }
-    Inflight f{job.kind, job.session_id, {}, false, {}, {}, 0};
+    Inflight f{job.kind, job.session_id, {}, false, {}, {}, 0, 0};
+    bool routed = false;
     {
       std::lock_guard<std::mutex> lk(mu);
       auto it = inflight.find(job.key);
       if (it != inflight.end()) {
         f = it->second;
+        routed = true;
         inflight.erase(it);
       }
     }
@@ -744,11 +810,14 @@ struct Service::Impl {
       open_sessions.erase(job.session);
     }
     share_with_fleet(job, f, r);
-    send_reply(job.key, job.kind, job.session_id, job.time_s, r, f);
+    // Without its request's partition a reply could reach another fleet: kept for a retry only.
+    if (routed || !partitioned) send_reply(job.key, job.kind, job.session_id, job.time_s, r, f);
+    else log_line("id=" + job.key.str() + ": the request's partition is unknown; reply kept for a retry, not sent");
     remember(job.key, job.kind, job.session_id, job.time_s, r, f.fingerprint);
     if (job.kind == JobKind::kMpcUpdate && !opt.log_mpc_updates && r.status != SolveStatus::kInternalError)
       return;
     std::string line = std::string(to_string(job.kind)) + " id=" + job.key.str();
+    line += where(f.lane);
     if (!job.session_id.empty()) line += " session=" + job.session_id;
     line += " task=" + (r.task.empty() ? std::string("-") : r.task) +
             " status=" + qtraj::to_string(r.status) + " iterations=" + std::to_string(r.iterations) +
@@ -813,7 +882,14 @@ struct Service::Impl {
     s.primal_infeasibility = p.inf_pr;
     s.dual_infeasibility = p.inf_du;
     s.elapsed_s = p.elapsed_s;
-    const dds_return_t rc = dds_write(feedback_writer.get(), &s);
+    size_t lane = 0;
+    {
+      std::lock_guard<std::mutex> lk(mu);
+      auto it = inflight.find(job.key);
+      if (it == inflight.end()) return;  // answered already
+      lane = it->second.lane;
+    }
+    const dds_return_t rc = dds_write(lanes[lane]->feedback_writer.get(), &s);
     if (rc != DDS_RETCODE_OK) log_line(std::string("feedback for ") + job.key.str() + " dropped: " + dds_strretcode(rc));
   }
 
@@ -840,16 +916,22 @@ struct Service::Impl {
     s.uptime_s = std::chrono::duration<double>(Clock::now() - started).count();
     s.heartbeat_period_s = opt.heartbeat_period_s;
     s.max_time_budget_s = opt.max_time_budget_s;
-    const dds_return_t rc = dds_write(status_writer.get(), &s);
-    if (rc != DDS_RETCODE_OK) log_line(std::string("status heartbeat not written: ") + dds_strretcode(rc));
+    for (size_t k = 0; k < lanes.size(); ++k) {  // the same heartbeat in every served partition
+      const dds_return_t rc = dds_write(lanes[k]->status_writer.get(), &s);
+      if (rc != DDS_RETCODE_OK)
+        log_line("status heartbeat not written" + where(k) + ": " + dds_strretcode(rc));
+    }
   }
 
   int run() {
     pool.start([this](const Job& j, JobResult&& r) { on_done(j, std::move(r)); },
                [this](const Job& j, const Progress& p) { on_progress(j, p); });
     const WorkerPool::Load l0 = pool.load();
+    std::string parts;
+    for (const auto& l : lanes) parts += (parts.empty() ? "" : ", ") + (l->partition.empty() ? "(default)" : l->partition);
     log_line("server " + id + " serving on domain " +
-             (opt.domain < 0 ? std::string("default") : std::to_string(opt.domain)) + " with " +
+             (opt.domain < 0 ? std::string("default") : std::to_string(opt.domain)) +
+             (partitioned ? " in partitions " + parts : std::string()) + " with " +
              std::to_string(l0.workers) + " worker processes, queue " +
              std::to_string(l0.queue_capacity));
     publish_status(true);
@@ -867,17 +949,21 @@ struct Service::Impl {
       bool trig = false;
       check(dds_read_guardcondition(guard.get(), &trig), "dds_read_guardcondition");
       if (trig) check(dds_take_guardcondition(guard.get(), &trig), "dds_take_guardcondition");
-      take_all<PlanRequest>(plan_request_reader.get(), 1,
-                            [this](const PlanRequest& s, const dds_sample_info_t& i) { on_plan(s, i); });
-      take_all<MpcOpenRequest>(mpc_open_reader.get(), 1,
-                               [this](const MpcOpenRequest& s, const dds_sample_info_t& i) { on_mpc_open(s, i); });
-      take_all<MpcRequest>(mpc_request_reader.get(), 32,
-                           [this](const MpcRequest& s, const dds_sample_info_t& i) { on_mpc_request(s, i); });
-      take_all<CancelRequest>(cancel_reader.get(), 32,
-                              [this](const CancelRequest& s, const dds_sample_info_t& i) { on_cancel(s, i); });
-      for (dds_entity_t r : {plan_request_reader.get(), cancel_reader.get(), mpc_open_reader.get(),
-                             mpc_request_reader.get()})
-        learn_publications(r);
+      for (size_t k = 0; k < lanes.size(); ++k) {
+        const Lane& l = *lanes[k];
+        take_all<PlanRequest>(l.plan_request_reader.get(), 1,
+                              [this, k](const PlanRequest& s, const dds_sample_info_t& i) { on_plan(s, i, k); });
+        take_all<MpcOpenRequest>(l.mpc_open_reader.get(), 1, [this, k](const MpcOpenRequest& s, const dds_sample_info_t& i) {
+          on_mpc_open(s, i, k);
+        });
+        take_all<MpcRequest>(l.mpc_request_reader.get(), 32,
+                             [this, k](const MpcRequest& s, const dds_sample_info_t& i) { on_mpc_request(s, i, k); });
+        take_all<CancelRequest>(l.cancel_reader.get(), 32,
+                                [this, k](const CancelRequest& s, const dds_sample_info_t& i) { on_cancel(s, i, k); });
+        for (dds_entity_t r : {l.plan_request_reader.get(), l.cancel_reader.get(), l.mpc_open_reader.get(),
+                               l.mpc_request_reader.get()})
+          learn_publications(r);
+      }
 
       const int drains = drain_requests.load();
       if (drains > 0 && !draining) {
@@ -910,19 +996,41 @@ struct Service::Impl {
     }
     pool.stop();
     // Let the last replies reach their readers, then leave the status set.
-    dds_wait_for_acks(plan_reply_writer.get(), DDS_SECS(2));
-    dds_wait_for_acks(mpc_reply_writer.get(), DDS_SECS(2));
+    for (const auto& l : lanes) {
+      dds_wait_for_acks(l->plan_reply_writer.get(), DDS_SECS(2));
+      dds_wait_for_acks(l->mpc_reply_writer.get(), DDS_SECS(2));
+    }
     ServerStatus key{};
     key.server_key = server_key_of(id);
     copy_bounded(key.server_id, id);
-    const dds_return_t rc = dds_dispose(status_writer.get(), &key);  // key-only: server_key
-    if (rc != DDS_RETCODE_OK) log_line(std::string("status dispose: ") + dds_strretcode(rc));
-    dds_wait_for_acks(status_writer.get(), DDS_SECS(1));
+    for (const auto& l : lanes) {
+      const dds_return_t rc = dds_dispose(l->status_writer.get(), &key);  // key-only: server_key
+      if (rc != DDS_RETCODE_OK) log_line(std::string("status dispose: ") + dds_strretcode(rc));
+    }
+    for (const auto& l : lanes) dds_wait_for_acks(l->status_writer.get(), DDS_SECS(1));
     log_line("server " + id + " drained; " + std::to_string(received.load()) +
              " request(s) received; exiting");
     return 0;
   }
 };
+
+std::vector<std::string> served_partitions(const ServiceOptions& opt) {
+  if (opt.partitions.empty()) {
+    if (opt.default_partition)
+      throw std::invalid_argument("default-partition: only with partitions (without them the default partition is served)");
+    return {""};
+  }
+  if (opt.partitions.size() > 64) throw std::invalid_argument("partitions: at most 64");
+  std::vector<std::string> out;
+  for (const std::string& p : opt.partitions) {
+    if (std::string e = partition_name_error(p); !e.empty()) throw std::invalid_argument("partitions: " + e);
+    if (std::find(out.begin(), out.end(), p) != out.end())
+      throw std::invalid_argument("partitions: '" + p + "' is listed twice");
+    out.push_back(p);
+  }
+  if (opt.default_partition) out.push_back("");
+  return out;
+}
 
 size_t plan_reply_bound(const ServiceOptions& opt) {
   // 8 MiB unless configured, and never beyond what the IDL field holds.

@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "server/worker_pool.hpp"
 
@@ -30,7 +31,17 @@ struct ServiceOptions {
   std::size_t reply_cache_bytes = 128u << 20;  // and at most this many bytes of them
   std::size_t max_reply_bytes = 0;     // a plan's trajectory text; 0: 8 MiB (at most the IDL's bound)
   bool log_mpc_updates = false;        // one log line per MPC update (noisy at fleet rates)
+  // DDS partitions served (docs/service.md, "Partitions"): none, the default partition only (as
+  // without partitions); else each listed one, and the default partition too only with
+  // default_partition. A request is answered in the partition it came in.
+  std::vector<std::string> partitions;
+  bool default_partition = false;
 };
+
+// The partitions a server with these options serves ("" is the default partition), in order.
+// Throws std::invalid_argument for an invalid or repeated name, or default_partition without
+// partitions.
+std::vector<std::string> served_partitions(const ServiceOptions& opt);
 
 class Service {
  public:

@@ -4,9 +4,15 @@
 #
 #   qtraj-pki.sh init DIR [--days N] [--domains MIN-MAX]   CA + governance (once per fleet operator)
 #   qtraj-pki.sh server DIR NAME --domain N [--domain M ...] [--days N]
-#   qtraj-pki.sh client DIR NAME --domain N [--domain M ...] [--days N]
+#                       [--partition P ...] [--default-partition]
+#   qtraj-pki.sh client DIR NAME --domain N [--domain M ...] [--days N] [--partition P ...]
 #                                      a vehicle or a ground station: key, certificate, permissions
-#   qtraj-pki.sh show DIR                the identities, their domains and expiry
+#   qtraj-pki.sh show DIR                the identities, their domains, partitions and expiry
+#
+# --partition P limits the grant's topics to DDS partition P (repeat for several): a vehicle of
+# fleet A gets --partition fleet_a and can then neither read nor write qtraj's topics outside it;
+# the server gets every partition it serves (qtraj-server --partitions), and --default-partition
+# if it serves the default partition too. Without --partition: the default partition only.
 #
 # DIR/ca/ca.pem               the CA certificate: identity CA and permissions CA of every participant
 # DIR/ca/ca.key               the CA's private key: keep it offline, it is needed only to add members
@@ -18,7 +24,7 @@
 set -euo pipefail
 
 die() { echo "qtraj-pki: $*" >&2; exit 2; }
-usage() { sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'; exit 2; }
+usage() { sed -n '2,22p' "$0" | sed 's/^# \{0,1\}//'; exit 2; }
 
 # The subject of an identity: openssl form and the DDS Security permissions form.
 subject_openssl() { echo "/C=XX/O=qtraj/OU=$1/CN=$2"; }
@@ -107,17 +113,35 @@ topic_list() {
   for t in "$@"; do echo "            <topic>rt/qtraj/$t</topic>"; done
 }
 
+# <partitions> of a publish or subscribe rule: the names given, "" (an empty element) for the
+# default partition; nothing at all (the default partition only) when none is given.
+partition_list() {
+  [ $# -gt 0 ] || return 0
+  local p
+  echo "          <partitions>"
+  for p in "$@"; do echo "            <partition>$p</partition>"; done
+  echo "          </partitions>"
+}
+
 cmd_identity() {
   local role="$1" dir="$2" name="$3"; shift 3
-  local days=365 domains=()
+  local days=365 domains=() partitions=() default_partition=no
   while [ $# -gt 0 ]; do
     case "$1" in
-      --domain) [[ "$2" =~ ^[0-9]+$ ]] || die "--domain N"; domains+=("$2"); shift 2 ;;
+      --domain) [[ "${2:-}" =~ ^[0-9]+$ ]] || die "--domain N"; domains+=("$2"); shift 2 ;;
       --days) days="$2"; shift 2 ;;
+      --partition) check_name "${2:-}"; partitions+=("$2"); shift 2 ;;
+      --default-partition)
+        [ "$role" = server ] || die "--default-partition: for a server (a client uses one partition)"
+        default_partition=yes; shift ;;
       *) die "$role: unknown option $1" ;;
     esac
   done
   check_name "$name"
+  if [ "$default_partition" = yes ]; then
+    [ ${#partitions[@]} -gt 0 ] || die "--default-partition: only with --partition (without, the grant is the default partition's)"
+    partitions+=("")
+  fi
   [ -e "$dir/ca/ca.key" ] || die "$dir has no CA (run: $0 init $dir)"
   [ ${#domains[@]} -gt 0 ] || die "$role $name: give the domain(s) it may join (--domain N)"
   local id="$dir/identities/$name"
@@ -156,11 +180,13 @@ cmd_identity() {
           <topics>
 $(topic_list "${pub[@]}")
           </topics>
+$(partition_list ${partitions[@]+"${partitions[@]}"})
         </publish>
         <subscribe>
           <topics>
 $(topic_list "${sub[@]}")
           </topics>
+$(partition_list ${partitions[@]+"${partitions[@]}"})
         </subscribe>
       </allow_rule>
       <default>DENY</default>
@@ -169,16 +195,24 @@ $(topic_list "${sub[@]}")
 </dds>
 EOF
   sign_smime "$dir" "$id/permissions.xml" "$id/permissions.p7s"
-  echo "qtraj-pki: $role $name (domains ${domains[*]}, $days days) in $id"
+  local where="" p
+  for p in ${partitions[@]+"${partitions[@]}"}; do where+="${where:+ }${p:-(default)}"; done
+  where="${where:+partitions $where}"
+  where="${where:-default partition}"
+  echo "qtraj-pki: $role $name (domains ${domains[*]}, $where, $days days) in $id"
 }
 
 cmd_show() {
   local dir="$1" id
   for id in "$dir"/identities/*/; do
     [ -e "$id/cert.pem" ] || continue
-    printf '%-24s %-40s domains %-12s until %s\n' "$(basename "$id")" \
+    local parts
+    parts="$(sed -n '/<publish>/,/<\/publish>/s:.*<partition>\(.*\)</partition>.*:\1:p' "$id/permissions.xml" |
+      sed 's:^$:(default):' | paste -sd, -)"
+    printf '%-24s %-40s domains %-12s partitions %-20s until %s\n' "$(basename "$id")" \
       "$(openssl x509 -in "$id/cert.pem" -noout -subject -nameopt RFC2253 | sed 's/^subject=//')" \
       "$(sed -n 's:.*<domains>\(.*\)</domains>.*:\1:p' "$id/permissions.xml" | sed 's:</id><id>:,:g; s:</\?id>::g')" \
+      "${parts:-(default)}" \
       "$(openssl x509 -in "$id/cert.pem" -noout -enddate | sed 's/^notAfter=//')"
   done
 }

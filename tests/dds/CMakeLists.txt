@@ -21,6 +21,17 @@ gtest_discover_tests(test_dds_fleet DISCOVERY_TIMEOUT 60
   PROPERTIES LABELS dds TIMEOUT 180 ENVIRONMENT
   "CYCLONEDDS_URI=file://${QTRAJ_SOURCE_DIR}/deploy/cyclonedds-loopback.xml")
 
+# Per-fleet DDS partitions through one server (docs/service.md, "Partitions").
+add_executable(test_dds_partitions test_dds_partitions.cpp)
+target_link_libraries(test_dds_partitions PRIVATE qtraj_client qtraj_idl GTest::gtest GTest::gtest_main nlohmann_json::nlohmann_json)
+target_compile_definitions(test_dds_partitions PRIVATE QTRAJ_SOURCE_DIR="${QTRAJ_SOURCE_DIR}"
+  QTRAJ_SERVER_PATH="$<TARGET_FILE:qtraj-server>" QTRAJ_WORKER_PATH="$<TARGET_FILE:qtraj-worker>")
+add_dependencies(test_dds_partitions qtraj-server qtraj-worker)
+gtest_discover_tests(test_dds_partitions DISCOVERY_TIMEOUT 60
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
+  PROPERTIES LABELS dds TIMEOUT 120 ENVIRONMENT
+  "CYCLONEDDS_URI=file://${QTRAJ_SOURCE_DIR}/deploy/cyclonedds-loopback.xml")
+
 # The contract's mapping pieces without a server (check figures, statuses, key, string helpers).
 add_executable(test_contract_mapping test_contract_mapping.cpp ${QTRAJ_SOURCE_DIR}/server/check_figures.cpp)
 target_link_libraries(test_contract_mapping PRIVATE qtraj_idl nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)
@@ -55,6 +66,16 @@ if(TARGET qtraj)
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/dds_security_test.sh ${QTRAJ_SOURCE_DIR}
       $<TARGET_FILE:qtraj> $<TARGET_FILE:qtraj-server> $<TARGET_FILE:qtraj-worker>)
   set_tests_properties(dds_security PROPERTIES LABELS dds TIMEOUT 120)
+endif()
+
+# Per-fleet partitions under DDS Security: grants limited to one fleet's partition (deploy/security/).
+add_executable(dds_sniff dds_sniff.cpp)
+target_link_libraries(dds_sniff PRIVATE qtraj_idl)
+if(TARGET qtraj)
+  add_test(NAME dds_partitions_security
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/dds_partitions_security_test.sh ${QTRAJ_SOURCE_DIR}
+      $<TARGET_FILE:qtraj> $<TARGET_FILE:qtraj-server> $<TARGET_FILE:qtraj-worker> $<TARGET_FILE:dds_sniff>)
+  set_tests_properties(dds_partitions_security PROPERTIES LABELS dds TIMEOUT 150)
 endif()
 
 # Timing under loss (bench/mpc_loss_sweep.sh): MPC updates through 0/5/20/40 % packet loss and
