@@ -128,7 +128,7 @@ json fleet_tag(const std::string& fleet, const std::string& vehicle) {
 }
 
 TEST(DdsPartitions, EachFleetReadsOnlyItsOwnReplies) {
-  const int d = test::domain_for(92);
+  const int d = test::domain_for(91);
   ServerProcess server(d, "parts", {"--workers", "2", "--partitions", "fleet_a,fleet_b"});
   Sniffer in_a(d, "fleet_a"), in_b(d, "fleet_b"), in_default(d, ""), in_all(d, "*", true);
   Client a(in_partition(d, "fleet_a")), b(in_partition(d, "fleet_b"));
@@ -208,7 +208,7 @@ TEST(DdsPartitions, EachFleetReadsOnlyItsOwnReplies) {
 }
 
 TEST(DdsPartitions, FleetNameIsBoundToThePartition) {
-  const int d = test::domain_for(91);
+  const int d = test::domain_for(92);
   // The partitions from the configuration file's keys (deploy/qtraj-server.conf).
   const std::string conf = "dds_partitions_" + std::to_string(getpid()) + ".conf";
   std::ofstream(conf) << "workers = 1\npartitions = fleet_a,fleet_b\ndefault-partition = true\n";
@@ -249,7 +249,7 @@ TEST(DdsPartitions, FleetNameIsBoundToThePartition) {
 }
 
 TEST(DdsPartitions, BadPartitionListsAreRefused) {
-  const int d = test::domain_for(91);  // nothing joins it: each server exits before DDS starts
+  const int d = test::domain_for(92);  // nothing joins it: each server exits before DDS starts
   struct Case {
     std::vector<std::string> args;
     const char* message;
