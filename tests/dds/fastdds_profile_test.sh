@@ -72,7 +72,7 @@ while read -r member kind; do
     [ "$got" = "$w" ] || err "$topic $role: $got, the code sets $w"
   done
   printf '%-24s %-14s %-34s %s\n' "$topic" "$kind" "$w" "$( [ $fail = 0 ] && echo ok || echo checked)"
-done < <(grep -o '[a-z_]*_\(reader\|writer\) = make_\(reader\|writer\)(pp, topics->[a-z_]*.get(), QosKind::k[A-Za-z]*' \
+done < <(grep -o '[a-z_]*_\(reader\|writer\) = make_\(reader\|writer\)([a-z]*, topics->[a-z_]*.get(), QosKind::k[A-Za-z]*' \
            "$src/server/service.cpp" | sed 's/.*topics->\([a-z_]*\)\.get(), QosKind::\(k[A-Za-z]*\)/\1 \2/' | sort -u)
 n="$(grep -c ' = make(&' "$cpp")"
 [ "$n" = 8 ] || err "the contract has $n topics; this test and the profile know 8"
