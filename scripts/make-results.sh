@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates docs/results.md and docs/results/*.png: solves every examples/paper/*.json with
-# `qtraj solve`, runs the MPC experiment through a local qtraj-server (loopback DDS, domain 218),
+# `qtraj solve`, runs the MPC experiments through a local qtraj-server (loopback DDS, domain 218),
 # plots each result with `qtraj plot` and writes the page beside the paper's figures.
 # Examples that fail get a row that says so. Options go to scripts/make_results.py
 # (--only NAME, --timeout S, --dpi N, --domain D). Builds qtraj and the server first.

@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Regenerates docs/results.md: solves every examples/paper/*.json with `qtraj solve`, runs the
-MPC experiment through a local qtraj-server (loopback), plots each result with `qtraj plot`
-into docs/results/, and writes the page with qtraj's figures beside the paper's.
+examples with an "mpc" section in closed loop through a local qtraj-server (loopback), plots each
+result with `qtraj plot` into docs/results/, and writes the page with qtraj's figures beside the
+paper's.
 Started by scripts/make-results.sh (which builds what it needs first)."""
 import argparse
 import datetime
@@ -60,7 +61,8 @@ EXPERIMENTS = [
          match=r"crank", paper="\"several minutes\""),
 ]
 
-# Why qtraj's figures differ, per experiment (beyond machine and tolerance).
+# Why qtraj's figures differ, per experiment (beyond machine and tolerance); a (key, kind) entry is
+# for one kind of result ("solve" or "mpc") and comes before the key's.
 NOTES = {
     "table1_v10obs": "The paper relaxes the obstacle constraints in l1; qtraj's SQP linearises them and "
                      "pushes the straight guess out of both spheres without relaxation rounds, to a local "
@@ -72,8 +74,22 @@ NOTES = {
             "QPs do not.",
     "flip": "As in the paper the flip is encoded in the guess (roll = pi at nodes 16-18); qtraj solves it "
             "with Ipopt (L-BFGS), the paper with ACADO's SQP.",
-    "mpc": "Latency here is the full DDS round trip (send to reply) on this machine; the paper's 0.1 s is "
-           "one SQP iteration of ACADO, delay not simulated.",
+    "topt_obs": "The paper shows these flights in its video only, for its three systems; here the quadrotor "
+                "alone, the 6 m time-optimal flight of V.B.1 past two spheres on its straight line. qtraj's SQP "
+                "holds the obstacles at the nodes, then its path-safety refinement raises the node margins where "
+                "the dense path dips into a sphere between nodes (the paper notes that trajectories go fast "
+                "enough to pass obstacles where their constraints are not checked).",
+    ("mpc", "mpc"): "Latency here is the full DDS round trip (send to reply, the worker's solve included) on this "
+                    "machine; the paper's 0.1 s is one SQP iteration of ACADO. As in the paper the delay is not "
+                    "simulated (each update's control applies from its measurement's time) and the gusts are "
+                    "piecewise-constant forces unknown to the controller.",
+    ("mpc_obs", "mpc"): "Each update holds the obstacles at its nodes and its window is checked on the dense path "
+                        "(an UNSAFE_PATH update is not flown); the paper checks the linearised constraints at the "
+                        "nodes. Latency is the full DDS round trip; the delay is not simulated, as in the paper.",
+    ("mpc", "solve"): "The open plan the closed loop starts from (qtraj solve, cold start, solved to convergence); "
+                      "the closed-loop row has the updates.",
+    ("mpc_obs", "solve"): "The open plan the closed loop starts from (qtraj solve, cold start, solved to "
+                          "convergence); the closed-loop row has the updates.",
     "pick_arm": "qtraj's Gauss-Newton SQP includes the time windows' residuals, t_pick and t_place, so it "
                 "converges in tens of iterations where the paper needed about 250.",
     "drag": "The paper gives no figure beyond \"several minutes\"; qtraj tracks the reference path with "
@@ -81,9 +97,6 @@ NOTES = {
     "crank": "The paper gives no figure beyond \"several minutes\"; qtraj tracks the circle with "
              "Gauss-Newton residuals.",
 }
-
-MPC_FALLBACK_TASK = "tests/dds/tasks/mpc_quadrotor.json"  # until examples/paper has an MPC task
-
 
 def run(cmd, timeout, env=None):
     t0 = time.monotonic()
@@ -184,8 +197,6 @@ def main():
         jobs.append((name, path, "solve"))
         if has_mpc:
             mpc_tasks.append((name, path))
-    if not mpc_tasks and os.path.exists(os.path.join(repo, MPC_FALLBACK_TASK)):
-        mpc_tasks.append(("mpc_quadrotor", os.path.join(repo, MPC_FALLBACK_TASK)))
     for name, path in mpc_tasks:
         jobs.append((name + "_closed_loop" if any(j[0] == name for j in jobs) else name, path, "mpc"))
     if args.only:
@@ -293,7 +304,7 @@ def solver_words(r):
     return words
 
 
-def differs(e, r):
+def differs(e, r, assigned):
     """One sentence on what differs: the measured ratio and the known reason."""
     if r["traj"] is None:
         return "qtraj did not produce a trajectory here (%s)." % (r["error"] or "see the command")
@@ -312,14 +323,22 @@ def differs(e, r):
         lat = t.get("latency_s") or {}
         parts.append("update latency p50 %.1f ms against the paper's ~100 ms per SQP iteration" % (
             1e3 * lat.get("p50", 0)))
-        if r["task"] == MPC_FALLBACK_TASK:
-            parts.append("the task is the DDS tests' %s, as examples/paper has no MPC task yet" % MPC_FALLBACK_TASK)
-    note = NOTES.get(e["key"]) if e else None
+    if e and e["key"] == "topt_obs" and r["kind"] == "solve":
+        T = (t.get("parameters") or {}).get("T")
+        ref = [x for x in assigned.get("topt", []) if x["traj"] is not None and x["name"] == "quadrotor_time_optimal_6m"]
+        T0 = ((ref[0]["traj"].get("parameters") or {}).get("T")) if ref else None
+        if isinstance(T, (int, float)) and isinstance(T0, (int, float)) and T0 > 0:
+            parts.append("T = %s s past the spheres against %s s without them (quadrotor_time_optimal_6m), "
+                         "%+.1f %%" % (fmt_num(T, "%.4g"), fmt_num(T0, "%.4g"), 100.0 * (T / T0 - 1.0)))
+    note = (NOTES.get((e["key"], r["kind"])) or NOTES.get(e["key"])) if e else None
     sentence = ("; ".join(parts) + ". ") if parts else ""
     if note:
         sentence += note
-    elif e and e.get("paper_time"):
-        sentence += "Solver and machine differ: qtraj's %s, the paper's ACADO SQP." % solver_words(r)
+    elif e and r["kind"] == "solve":
+        sentence += "Solver and machine differ: qtraj's %s, the paper's ACADO SQP" % solver_words(r)
+        # Without a figure of the paper's to compare with, the setting is what differs.
+        sentence += "." if e.get("paper_time") else "; the task's description (%s) says how its setting differs " \
+            "from the paper's." % r["task"]
     return sentence.strip()
 
 
@@ -336,7 +355,7 @@ def write_page(page, repo, args, assigned, other):
     L.append("# Results: qtraj beside the paper")
     L.append("")
     L.append("Generated by `./scripts/make-results.sh` (do not edit by hand): every `examples/paper/*.json` "
-             "solved with `qtraj solve`, the MPC experiment run in closed loop through a local `qtraj-server` "
+             "solved with `qtraj solve`, the MPC experiments run in closed loop through a local `qtraj-server` "
              "(loopback), each result drawn by `qtraj plot`. The paper's figures are Geisert & Mansard's "
              "(ACADO, Table I and section V). Times are wall time of the solve on this machine (%s, %d cores, "
              "%s; times vary between runs when other work shares the machine), %s." % (cpu or platform.machine(), os.cpu_count() or 0, platform.system(),
@@ -373,7 +392,7 @@ def write_page(page, repo, args, assigned, other):
             L.append("")
             if e:
                 L.append("Paper: %s. " % e["paper"])
-            L.append("What differs: " + differs(e, r))
+            L.append("What differs: " + differs(e, r, assigned))
             L.append("")
             L.append("    " + r["command"])
             L.append("")

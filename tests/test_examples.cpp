@@ -133,7 +133,9 @@ INSTANTIATE_TEST_SUITE_P(
                       "paper/quadrotor_vertical_10m_obstacles.json",
                       "paper/pendulum_stabilization.json",
                       "paper/pendulum_inverted_horizontal_10m.json",
-                      "paper/pendulum_swing_up.json", "paper/quadrotor_time_optimal_6m.json"),
+                      "paper/pendulum_swing_up.json", "paper/quadrotor_time_optimal_6m.json",
+                      // the open plan of the MPC with gusts (its closed loop: tests/dds/test_paper_mpc.cpp)
+                      "paper/quadrotor_mpc_gusts.json"),
     example_name);
 
 INSTANTIATE_TEST_SUITE_P(Reference, Example,

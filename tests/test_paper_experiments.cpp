@@ -5,6 +5,8 @@
 //   window        the load (and the vehicle) cross the window's plane between its two edges;
 //   pick_place    the load is within 1 cm of the pick (place) point while its mass ramps;
 //   time_optimal  T is free and ends well below its initial value, inside its bounds.
+//   time_optimal_obstacles  besides, the obstacle-free optimum of the same flight goes through the
+//                 obstacles and is faster: the detour is what the obstacles cost.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -73,7 +75,7 @@ std::vector<Eigen::Vector3d> sampled(const nlohmann::json& out, const std::strin
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
-// The window (paper V.C.2): the window's plane is x = the edges' centre x; the opening lies
+// The window (paper V.C.3): the window's plane is x = the edges' centre x; the opening lies
 // between the lower end of the top edge and the upper end of the bottom edge.
 class Window : public ::testing::TestWithParam<const char*> {};
 
@@ -206,3 +208,33 @@ INSTANTIATE_TEST_SUITE_P(Paper, TimeOptimal,
                            std::string n = i.param;
                            return n.substr(0, n.find('.'));
                          });
+
+// ---------------------------------------------------------------------------------------------
+// Time-optimal flight through obstacles (paper V.C.1; video only in the paper): the V.B.1 6 m
+// displacement with spheres on the straight line. Reference: the same task without obstacles.
+TEST(TimeOptimalObstacles, DetourAroundTheSpheresIsSafeAndCostsTime) {
+  Solved r;
+  ASSERT_NO_FATAL_FAILURE(solve_and_check("quadrotor_time_optimal_obstacles.json", &r));
+  const OcpProblem& p = r.task.problem;
+  ASSERT_EQ(p.free_horizon_index(), 0);
+  ASSERT_GE(p.obstacles.size(), 1u);
+  const FreeParameter& T = p.free_parameters[0];
+  EXPECT_LT(r.s.horizon, 0.9 * p.horizon);
+  EXPECT_GT(r.s.horizon, T.lower + 1e-3);
+  EXPECT_LT(r.s.horizon, T.upper - 1e-3);
+  OcpProblem free = p;
+  free.obstacles.clear();
+  free.obstacle_margins.resize(0, 0);
+  const Solution f = solve(free);
+  ASSERT_EQ(f.status, SolveStatus::kOk) << f.message;
+  // The obstacles matter: the obstacle-free optimum's dense path enters them.
+  const PathReport through = scan_path(p, f);
+  ASSERT_TRUE(through.ok) << through.message;
+  std::printf("[ topt-obs ] T %.4f s past the obstacles (%d refinement rounds, dense margin %.3g m); "
+              "T %.4f s without them, whose path is %.3g m deep in them\n",
+              r.s.horizon, r.s.path.refinement_rounds, r.s.path.min_margin_dense_m, f.horizon,
+              -through.min_margin_dense_m);
+  EXPECT_LT(through.min_margin_dense_m, -0.05);
+  // ...and the detour costs time.
+  EXPECT_GT(r.s.horizon, f.horizon + 1e-3);
+}
