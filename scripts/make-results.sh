@@ -3,7 +3,8 @@
 # `qtraj solve`, runs the MPC experiments through a local qtraj-server (loopback DDS, domain 218),
 # plots each result with `qtraj plot` and writes the page beside the paper's figures.
 # Examples that fail get a row that says so. Options go to scripts/make_results.py
-# (--only NAME, --timeout S, --dpi N, --domain D). Builds qtraj and the server first.
+# (--only NAME, --timeout S, --dpi N, --domain D,
+# --full-colour to keep the figures unpaletted). Builds qtraj and the server first.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${QTRAJ_BUILD_DIR:-$here/build}"

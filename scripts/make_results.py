@@ -17,8 +17,10 @@ import sys
 import time
 
 # The paper (Geisert & Mansard, /work/shared/paper/quadrotor-ocp-paper.tex): Table I and the
-# figures of section V. Each experiment takes the examples whose file stem matches `match`
-# (first matching experiment wins; the more specific come first).
+# figures of section V, in the paper's order. Each experiment takes the examples whose file stem
+# matches `match`: the experiments marked `first` (more specific patterns) are tried before the
+# others, then the first match in this order wins. `paper_conv`: the paper's convergence criterion
+# for `paper_time` (Table I: KKT conditions below 1e-12, section V.A).
 EXPERIMENTS = [
     dict(key="table1_h10", title="Table I: quadrotor, horizontal displacement of 10 m",
          match=r"^quadrotor_horizontal_10m$", paper="0.35 s (4 SQP iterations)", paper_time=0.35, paper_iter=4),
@@ -34,32 +36,36 @@ EXPERIMENTS = [
          match=r"^pendulum_swing_up$", paper="1.99 s (7)", paper_time=1.99, paper_iter=7),
     dict(key="table1_reach", title="Table I: quadrotor + arm, reach a point 5 m away",
          match=r"^manipulator_reach", paper="6.74 s (6)", paper_time=6.74, paper_iter=6),
-    dict(key="topt_obs", title="V.C.1: time-optimal trajectories through obstacles",
-         match=r"time_optimal.*obstacle|obstacle.*time_optimal", paper="video only (no figures)"),
     dict(key="topt", title="V.B.1: time-optimal 6 m lateral displacement (quadrotor)",
          match=r"^quadrotor_time_optimal", paper="57 s (373 SQP iterations) to full convergence; "
-         "12.7 s (105) to T = 1.05 T_opt", paper_time=57.0, paper_iter=373),
+         "12.7 s (105) to T = 1.05 T_opt", paper_time=57.0, paper_iter=373,
+         paper_conv="to complete convergence"),
     dict(key="flip", title="V.B.1: time-optimal climb with a flip (quadrotor)",
          match=r"flip", paper="figure only: the flip needs an encoded guess below 20 m (roll = pi at nodes 16-18)"),
     dict(key="topt_other", title="V.B.2: time-optimal trajectories with the pendulum or the arm",
          match=r"^(pendulum|manipulator).*time_optimal", paper="video only"),
-    dict(key="mpc_obs", title="V.C.2: MPC through obstacles (quadrotor)",
-         match=r"mpc.*obstacle|obstacle.*mpc", paper="figure only: ellipsoid constraints checked online", mpc=True),
     dict(key="mpc", title="V.B.3: MPC with wind gusts (quadrotor)",
          match=r"mpc", paper="one SQP iteration per 0.2 s update, about 0.1 s each (20 nodes, 8 s window)",
          paper_time=0.1, mpc=True),
+    dict(key="topt_obs", title="V.C.1: time-optimal trajectories through obstacles",
+         match=r"time_optimal.*obstacle|obstacle.*time_optimal", paper="video only (no figures)", first=True),
+    dict(key="mpc_obs", title="V.C.2: MPC through obstacles (quadrotor)",
+         match=r"mpc.*obstacle|obstacle.*mpc", paper="figure only: ellipsoid constraints checked online",
+         mpc=True, first=True),
     dict(key="window", title="V.C.3: quadrotor + pendulum through a window",
          match=r"window", paper="10.3 s (terminal cost); a running-cost variant swings sideways"),
     dict(key="pick_pendulum", title="V.D: pick and place with the pendulum (mass grasped and released)",
          match=r"^pendulum.*(pick|grasp)", paper="60 nodes over 8 s; about 250 SQP iterations, about 7 min"),
     dict(key="pick_arm", title="V.D: pick and place with the arm (t_pick, t_place free)",
          match=r"^manipulator.*pick", paper="20 nodes over 8 s; about 250 SQP iterations, about 7 min",
-         paper_time=420.0, paper_iter=250),
+         paper_time=420.0, paper_iter=250, paper_conv="to \"a suitable solution\", tolerance not given"),
     dict(key="drag", title="V.E: the arm drags an object along the floor",
          match=r"drag", paper="\"several minutes\""),
     dict(key="crank", title="V.E: the arm turns a crank handle",
          match=r"crank", paper="\"several minutes\""),
 ]
+
+MATCH_ORDER = sorted(EXPERIMENTS, key=lambda e: not e.get("first"))  # stable: list order otherwise
 
 # Why qtraj's figures differ, per experiment (beyond machine and tolerance); a (key, kind) entry is
 # for one kind of result ("solve" or "mpc") and comes before the key's.
@@ -106,6 +112,18 @@ def run(cmd, timeout, env=None):
         return p.returncode, p.stdout, p.stderr, time.monotonic() - t0
     except subprocess.TimeoutExpired as e:
         return None, e.stdout or "", "timed out after %g s" % timeout, time.monotonic() - t0
+
+
+def shrink_png(path):
+    """Rewrites a figure with a 256-colour palette (about a quarter of the bytes; plots have few
+    colours). Left as drawn when Pillow (python3-pil, a dependency of python3-matplotlib) is missing."""
+    try:
+        from PIL import Image
+    except ImportError:
+        return
+    with Image.open(path) as im:
+        q = im.convert("RGB").quantize(colors=256, method=Image.Quantize.FASTOCTREE)
+    q.save(path, optimize=True)
 
 
 def last_line(text):
@@ -173,6 +191,8 @@ def main():
     ap.add_argument("--dpi", type=float, default=55.0)
     ap.add_argument("--domain", type=int, default=218, help="DDS domain of the MPC experiment's server")
     ap.add_argument("--only", default="", help="only examples whose name contains this")
+    ap.add_argument("--full-colour", action="store_true",
+                    help="keep the figures as qtraj plot draws them (default: 256-colour palette, smaller files)")
     args = ap.parse_args()
     repo = os.path.abspath(args.repo)
     args.build = os.path.abspath(args.build)
@@ -224,6 +244,8 @@ def main():
             fig = os.path.join(img_dir, name + ".png")
             pc, _, pe, _ = run([args.qtraj, "plot", out_json, "-o", fig, "--dpi", str(args.dpi)], 300, env)
             if pc == 0:
+                if not args.full_colour:
+                    shrink_png(fig)
                 r["figure"] = os.path.relpath(fig, os.path.dirname(page))
             else:
                 r["plot_error"] = last_line(pe)
@@ -237,7 +259,7 @@ def main():
     assigned = {e["key"]: [] for e in EXPERIMENTS}
     other = []
     for r in results:
-        for e in EXPERIMENTS:
+        for e in MATCH_ORDER:
             # Closed-loop runs belong to MPC experiments only; an MPC task's open-loop solve may too.
             if (e.get("mpc") or r["kind"] == "solve") and re.search(e["match"], r["name"]):
                 assigned[e["key"]].append(r)
@@ -315,8 +337,9 @@ def differs(e, r, assigned):
         it, st = s.get("iterations"), s.get("solve_time_s")
         if e and e.get("paper_time") and not e.get("mpc") and isinstance(st, (int, float)) and st > 0:
             ratio = e["paper_time"] / st
-            parts.append("%s s in %s iterations (%s) against %s s in %s (KKT below 1e-12): %s" % (
+            parts.append("%s s in %s iterations (%s) against %s s in %s (%s): %s" % (
                 fmt_num(st, "%.3g"), it, solver_tol(r), fmt_num(e["paper_time"], "%.3g"), e.get("paper_iter", "?"),
+                e.get("paper_conv", "KKT below 1e-12"),
                 ("%.0fx faster" % ratio) if ratio >= 1.5 else ("%.1fx slower" % (1 / ratio)) if ratio < 0.67
                 else "about the same"))
     else:
