@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Regenerates docs/results.md: solves every examples/paper/*.json with `qtraj solve`, runs the
-MPC experiment through a local qtraj-server (loopback), plots each result with `qtraj plot`
-into docs/results/, and writes the page with qtraj's figures beside the paper's.
+examples with an "mpc" section in closed loop through a local qtraj-server (loopback), plots each
+result with `qtraj plot` into docs/results/, and writes the page with qtraj's figures beside the
+paper's.
 Started by scripts/make-results.sh (which builds what it needs first)."""
 import argparse
 import datetime
@@ -16,8 +17,10 @@ import sys
 import time
 
 # The paper (Geisert & Mansard, /work/shared/paper/quadrotor-ocp-paper.tex): Table I and the
-# figures of section V. Each experiment takes the examples whose file stem matches `match`
-# (first matching experiment wins; the more specific come first).
+# figures of section V, in the paper's order. Each experiment takes the examples whose file stem
+# matches `match`: the experiments marked `first` (more specific patterns) are tried before the
+# others, then the first match in this order wins. `paper_conv`: the paper's convergence criterion
+# for `paper_time` (Table I: KKT conditions below 1e-12, section V.A).
 EXPERIMENTS = [
     dict(key="table1_h10", title="Table I: quadrotor, horizontal displacement of 10 m",
          match=r"^quadrotor_horizontal_10m$", paper="0.35 s (4 SQP iterations)", paper_time=0.35, paper_iter=4),
@@ -33,34 +36,39 @@ EXPERIMENTS = [
          match=r"^pendulum_swing_up$", paper="1.99 s (7)", paper_time=1.99, paper_iter=7),
     dict(key="table1_reach", title="Table I: quadrotor + arm, reach a point 5 m away",
          match=r"^manipulator_reach", paper="6.74 s (6)", paper_time=6.74, paper_iter=6),
-    dict(key="topt_obs", title="V.C.1: time-optimal trajectories through obstacles",
-         match=r"time_optimal.*obstacle|obstacle.*time_optimal", paper="video only (no figures)"),
     dict(key="topt", title="V.B.1: time-optimal 6 m lateral displacement (quadrotor)",
          match=r"^quadrotor_time_optimal", paper="57 s (373 SQP iterations) to full convergence; "
-         "12.7 s (105) to T = 1.05 T_opt", paper_time=57.0, paper_iter=373),
+         "12.7 s (105) to T = 1.05 T_opt", paper_time=57.0, paper_iter=373,
+         paper_conv="to complete convergence"),
     dict(key="flip", title="V.B.1: time-optimal climb with a flip (quadrotor)",
          match=r"flip", paper="figure only: the flip needs an encoded guess below 20 m (roll = pi at nodes 16-18)"),
     dict(key="topt_other", title="V.B.2: time-optimal trajectories with the pendulum or the arm",
          match=r"^(pendulum|manipulator).*time_optimal", paper="video only"),
-    dict(key="mpc_obs", title="V.C.2: MPC through obstacles (quadrotor)",
-         match=r"mpc.*obstacle|obstacle.*mpc", paper="figure only: ellipsoid constraints checked online", mpc=True),
     dict(key="mpc", title="V.B.3: MPC with wind gusts (quadrotor)",
          match=r"mpc", paper="one SQP iteration per 0.2 s update, about 0.1 s each (20 nodes, 8 s window)",
          paper_time=0.1, mpc=True),
+    dict(key="topt_obs", title="V.C.1: time-optimal trajectories through obstacles",
+         match=r"time_optimal.*obstacle|obstacle.*time_optimal", paper="video only (no figures)", first=True),
+    dict(key="mpc_obs", title="V.C.2: MPC through obstacles (quadrotor)",
+         match=r"mpc.*obstacle|obstacle.*mpc", paper="figure only: ellipsoid constraints checked online",
+         mpc=True, first=True),
     dict(key="window", title="V.C.3: quadrotor + pendulum through a window",
          match=r"window", paper="10.3 s (terminal cost); a running-cost variant swings sideways"),
     dict(key="pick_pendulum", title="V.D: pick and place with the pendulum (mass grasped and released)",
          match=r"^pendulum.*(pick|grasp)", paper="60 nodes over 8 s; about 250 SQP iterations, about 7 min"),
     dict(key="pick_arm", title="V.D: pick and place with the arm (t_pick, t_place free)",
          match=r"^manipulator.*pick", paper="20 nodes over 8 s; about 250 SQP iterations, about 7 min",
-         paper_time=420.0, paper_iter=250),
+         paper_time=420.0, paper_iter=250, paper_conv="to \"a suitable solution\", tolerance not given"),
     dict(key="drag", title="V.E: the arm drags an object along the floor",
          match=r"drag", paper="\"several minutes\""),
     dict(key="crank", title="V.E: the arm turns a crank handle",
          match=r"crank", paper="\"several minutes\""),
 ]
 
-# Why qtraj's figures differ, per experiment (beyond machine and tolerance).
+MATCH_ORDER = sorted(EXPERIMENTS, key=lambda e: not e.get("first"))  # stable: list order otherwise
+
+# Why qtraj's figures differ, per experiment (beyond machine and tolerance); a (key, kind) entry is
+# for one kind of result ("solve" or "mpc") and comes before the key's.
 NOTES = {
     "table1_v10obs": "The paper relaxes the obstacle constraints in l1; qtraj's SQP linearises them and "
                      "pushes the straight guess out of both spheres without relaxation rounds, to a local "
@@ -72,8 +80,22 @@ NOTES = {
             "QPs do not.",
     "flip": "As in the paper the flip is encoded in the guess (roll = pi at nodes 16-18); qtraj solves it "
             "with Ipopt (L-BFGS), the paper with ACADO's SQP.",
-    "mpc": "Latency here is the full DDS round trip (send to reply) on this machine; the paper's 0.1 s is "
-           "one SQP iteration of ACADO, delay not simulated.",
+    "topt_obs": "The paper shows these flights in its video only, for its three systems; here the quadrotor "
+                "alone, the 6 m time-optimal flight of V.B.1 past two spheres on its straight line. qtraj's SQP "
+                "holds the obstacles at the nodes, then its path-safety refinement raises the node margins where "
+                "the dense path dips into a sphere between nodes (the paper notes that trajectories go fast "
+                "enough to pass obstacles where their constraints are not checked).",
+    ("mpc", "mpc"): "Latency here is the full DDS round trip (send to reply, the worker's solve included) on this "
+                    "machine; the paper's 0.1 s is one SQP iteration of ACADO. As in the paper the delay is not "
+                    "simulated (each update's control applies from its measurement's time) and the gusts are "
+                    "piecewise-constant forces unknown to the controller.",
+    ("mpc_obs", "mpc"): "Each update holds the obstacles at its nodes and its window is checked on the dense path "
+                        "(an UNSAFE_PATH update is not flown); the paper checks the linearised constraints at the "
+                        "nodes. Latency is the full DDS round trip; the delay is not simulated, as in the paper.",
+    ("mpc", "solve"): "The open plan the closed loop starts from (qtraj solve, cold start, solved to convergence); "
+                      "the closed-loop row has the updates.",
+    ("mpc_obs", "solve"): "The open plan the closed loop starts from (qtraj solve, cold start, solved to "
+                          "convergence); the closed-loop row has the updates.",
     "pick_arm": "qtraj's Gauss-Newton SQP includes the time windows' residuals, t_pick and t_place, so it "
                 "converges in tens of iterations where the paper needed about 250.",
     "drag": "The paper gives no figure beyond \"several minutes\"; qtraj tracks the reference path with "
@@ -81,9 +103,6 @@ NOTES = {
     "crank": "The paper gives no figure beyond \"several minutes\"; qtraj tracks the circle with "
              "Gauss-Newton residuals.",
 }
-
-MPC_FALLBACK_TASK = "tests/dds/tasks/mpc_quadrotor.json"  # until examples/paper has an MPC task
-
 
 def run(cmd, timeout, env=None):
     t0 = time.monotonic()
@@ -93,6 +112,18 @@ def run(cmd, timeout, env=None):
         return p.returncode, p.stdout, p.stderr, time.monotonic() - t0
     except subprocess.TimeoutExpired as e:
         return None, e.stdout or "", "timed out after %g s" % timeout, time.monotonic() - t0
+
+
+def shrink_png(path):
+    """Rewrites a figure with a 256-colour palette (about a quarter of the bytes; plots have few
+    colours). Left as drawn when Pillow (python3-pil, a dependency of python3-matplotlib) is missing."""
+    try:
+        from PIL import Image
+    except ImportError:
+        return
+    with Image.open(path) as im:
+        q = im.convert("RGB").quantize(colors=256, method=Image.Quantize.FASTOCTREE)
+    q.save(path, optimize=True)
 
 
 def last_line(text):
@@ -160,6 +191,8 @@ def main():
     ap.add_argument("--dpi", type=float, default=55.0)
     ap.add_argument("--domain", type=int, default=218, help="DDS domain of the MPC experiment's server")
     ap.add_argument("--only", default="", help="only examples whose name contains this")
+    ap.add_argument("--full-colour", action="store_true",
+                    help="keep the figures as qtraj plot draws them (default: 256-colour palette, smaller files)")
     args = ap.parse_args()
     repo = os.path.abspath(args.repo)
     args.build = os.path.abspath(args.build)
@@ -184,8 +217,6 @@ def main():
         jobs.append((name, path, "solve"))
         if has_mpc:
             mpc_tasks.append((name, path))
-    if not mpc_tasks and os.path.exists(os.path.join(repo, MPC_FALLBACK_TASK)):
-        mpc_tasks.append(("mpc_quadrotor", os.path.join(repo, MPC_FALLBACK_TASK)))
     for name, path in mpc_tasks:
         jobs.append((name + "_closed_loop" if any(j[0] == name for j in jobs) else name, path, "mpc"))
     if args.only:
@@ -213,6 +244,8 @@ def main():
             fig = os.path.join(img_dir, name + ".png")
             pc, _, pe, _ = run([args.qtraj, "plot", out_json, "-o", fig, "--dpi", str(args.dpi)], 300, env)
             if pc == 0:
+                if not args.full_colour:
+                    shrink_png(fig)
                 r["figure"] = os.path.relpath(fig, os.path.dirname(page))
             else:
                 r["plot_error"] = last_line(pe)
@@ -226,7 +259,7 @@ def main():
     assigned = {e["key"]: [] for e in EXPERIMENTS}
     other = []
     for r in results:
-        for e in EXPERIMENTS:
+        for e in MATCH_ORDER:
             # Closed-loop runs belong to MPC experiments only; an MPC task's open-loop solve may too.
             if (e.get("mpc") or r["kind"] == "solve") and re.search(e["match"], r["name"]):
                 assigned[e["key"]].append(r)
@@ -293,7 +326,7 @@ def solver_words(r):
     return words
 
 
-def differs(e, r):
+def differs(e, r, assigned):
     """One sentence on what differs: the measured ratio and the known reason."""
     if r["traj"] is None:
         return "qtraj did not produce a trajectory here (%s)." % (r["error"] or "see the command")
@@ -304,22 +337,31 @@ def differs(e, r):
         it, st = s.get("iterations"), s.get("solve_time_s")
         if e and e.get("paper_time") and not e.get("mpc") and isinstance(st, (int, float)) and st > 0:
             ratio = e["paper_time"] / st
-            parts.append("%s s in %s iterations (%s) against %s s in %s (KKT below 1e-12): %s" % (
+            parts.append("%s s in %s iterations (%s) against %s s in %s (%s): %s" % (
                 fmt_num(st, "%.3g"), it, solver_tol(r), fmt_num(e["paper_time"], "%.3g"), e.get("paper_iter", "?"),
+                e.get("paper_conv", "KKT below 1e-12"),
                 ("%.0fx faster" % ratio) if ratio >= 1.5 else ("%.1fx slower" % (1 / ratio)) if ratio < 0.67
                 else "about the same"))
     else:
         lat = t.get("latency_s") or {}
         parts.append("update latency p50 %.1f ms against the paper's ~100 ms per SQP iteration" % (
             1e3 * lat.get("p50", 0)))
-        if r["task"] == MPC_FALLBACK_TASK:
-            parts.append("the task is the DDS tests' %s, as examples/paper has no MPC task yet" % MPC_FALLBACK_TASK)
-    note = NOTES.get(e["key"]) if e else None
+    if e and e["key"] == "topt_obs" and r["kind"] == "solve":
+        T = (t.get("parameters") or {}).get("T")
+        ref = [x for x in assigned.get("topt", []) if x["traj"] is not None and x["name"] == "quadrotor_time_optimal_6m"]
+        T0 = ((ref[0]["traj"].get("parameters") or {}).get("T")) if ref else None
+        if isinstance(T, (int, float)) and isinstance(T0, (int, float)) and T0 > 0:
+            parts.append("T = %s s past the spheres against %s s without them (quadrotor_time_optimal_6m), "
+                         "%+.1f %%" % (fmt_num(T, "%.4g"), fmt_num(T0, "%.4g"), 100.0 * (T / T0 - 1.0)))
+    note = (NOTES.get((e["key"], r["kind"])) or NOTES.get(e["key"])) if e else None
     sentence = ("; ".join(parts) + ". ") if parts else ""
     if note:
         sentence += note
-    elif e and e.get("paper_time"):
-        sentence += "Solver and machine differ: qtraj's %s, the paper's ACADO SQP." % solver_words(r)
+    elif e and r["kind"] == "solve":
+        sentence += "Solver and machine differ: qtraj's %s, the paper's ACADO SQP" % solver_words(r)
+        # Without a figure of the paper's to compare with, the setting is what differs.
+        sentence += "." if e.get("paper_time") else "; the task's description (%s) says how its setting differs " \
+            "from the paper's." % r["task"]
     return sentence.strip()
 
 
@@ -336,7 +378,7 @@ def write_page(page, repo, args, assigned, other):
     L.append("# Results: qtraj beside the paper")
     L.append("")
     L.append("Generated by `./scripts/make-results.sh` (do not edit by hand): every `examples/paper/*.json` "
-             "solved with `qtraj solve`, the MPC experiment run in closed loop through a local `qtraj-server` "
+             "solved with `qtraj solve`, the MPC experiments run in closed loop through a local `qtraj-server` "
              "(loopback), each result drawn by `qtraj plot`. The paper's figures are Geisert & Mansard's "
              "(ACADO, Table I and section V). Times are wall time of the solve on this machine (%s, %d cores, "
              "%s; times vary between runs when other work shares the machine), %s." % (cpu or platform.machine(), os.cpu_count() or 0, platform.system(),
@@ -373,7 +415,7 @@ def write_page(page, repo, args, assigned, other):
             L.append("")
             if e:
                 L.append("Paper: %s. " % e["paper"])
-            L.append("What differs: " + differs(e, r))
+            L.append("What differs: " + differs(e, r, assigned))
             L.append("")
             L.append("    " + r["command"])
             L.append("")
