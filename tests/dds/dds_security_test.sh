@@ -12,7 +12,7 @@
 #   dds_security_test.sh SOURCE_DIR QTRAJ QTRAJ_SERVER QTRAJ_WORKER
 set -euo pipefail
 src="$1" qtraj="$2" server_bin="$3" worker_bin="$4"
-domain="${QTRAJ_SECURITY_TEST_DOMAIN:-186}"
+domain="${QTRAJ_SECURITY_TEST_DOMAIN:-196}"  # 196, 197: no other test uses them
 other_domain=$((domain + 1))  # granted to no-grant; nobody joins it
 pki="$src/deploy/security/qtraj-pki.sh"
 client_cfg="$src/deploy/security/cyclonedds-secure-client.xml"
