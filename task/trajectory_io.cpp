@@ -8,6 +8,7 @@
 #include <system_error>
 
 #include "solver/reference_integrator.hpp"
+#include "solver/shooting_integrator.hpp"
 #include "solver/trajectory_check.hpp"
 #include "task/trajectory_io.hpp"
 
@@ -313,6 +314,32 @@ nlohmann::json trajectory_to_json(const Task& task, const Solution& s) {
     terminal_points.push_back(e);
   }
   out["terminal_points"] = terminal_points;
+  // What the running cost asks of the model's points, for the figures (qtraj plot): the time
+  // windows' targets at their (solved) times, and the tracking costs' reference paths sampled
+  // over their active spans.
+  json targets = json::array();
+  for (const auto& w : p.cost.time_windows) {
+    if (w.point < 0 || w.point >= np) continue;
+    const double t = w.free_index >= 0 && w.free_index < n_free ? free[w.free_index] : w.center_time;
+    targets.push_back({{"kind", "time_window"}, {"point", m.point_names[w.point]},
+                       {"target", {w.target[0], w.target[1], w.target[2]}}, {"time", t}});
+  }
+  for (const auto& k : p.cost.point_tracking) {
+    if (k.point < 0 || k.point >= np) continue;
+    const double t0 = std::max(0.0, k.active_from), t1 = std::min(T, k.active_to);
+    if (!(t1 >= t0)) continue;
+    json ts = json::array(), ref = json::array();
+    constexpr int kSamples = 64;
+    for (int i = 0; i <= kSamples; ++i) {
+      const double t = t0 + (t1 - t0) * i / kSamples;
+      double r[3], rd[3];
+      tracking_reference(k, t, r, rd);
+      ts.push_back(t);
+      ref.push_back({r[0], r[1], r[2]});
+    }
+    targets.push_back({{"kind", "tracking"}, {"point", m.point_names[k.point]}, {"t", ts}, {"reference", ref}});
+  }
+  out["targets"] = targets;
   for (int k = 0; k < np; ++k) {
     json e;
     e["nodes"] = point_nodes[k];

@@ -96,6 +96,13 @@ void solve_and_measure(const Case& c) {
     std::printf("[ error    ] %-32s window %zu at %s = %.3f s: end effector %.4f m from the target\n",
                 c.file, i, what.c_str(), tc, e);
     EXPECT_LT(e, c.max_window_error) << c.file << " window " << i;
+    // The trajectory file names the target and its solved time, for the figures.
+    ASSERT_GT(out["targets"].size(), i);
+    const auto& tg = out["targets"][i];
+    EXPECT_EQ(tg["kind"], "time_window");
+    EXPECT_EQ(tg["point"], "end_effector");
+    EXPECT_EQ(tg["time"].get<double>(), tc);
+    for (int a = 0; a < 3; ++a) EXPECT_EQ(tg["target"][a].get<double>(), w.target[a]);
   }
   for (size_t i = 0; i < p.cost.point_tracking.size(); ++i) {
     const PointTrackingCost& k = p.cost.point_tracking[i];
@@ -116,6 +123,23 @@ void solve_and_measure(const Case& c) {
                 c.file, i, std::max(k.active_from, 0.0), std::min(k.active_to, s.horizon),
                 std::sqrt(sum / n), worst, n);
     EXPECT_LT(worst, c.max_tracking_error) << c.file << " tracking " << i;
+    // The trajectory file's sampled reference: the same r(t) over the active span.
+    const size_t ti = p.cost.time_windows.size() + i;
+    ASSERT_GT(out["targets"].size(), ti);
+    const auto& tg = out["targets"][ti];
+    EXPECT_EQ(tg["kind"], "tracking");
+    ASSERT_EQ(tg["t"].size(), tg["reference"].size());
+    ASSERT_GE(tg["t"].size(), 2u);
+    EXPECT_DOUBLE_EQ(tg["t"].front().get<double>(), std::max(k.active_from, 0.0));
+    EXPECT_DOUBLE_EQ(tg["t"].back().get<double>(), std::min(k.active_to, s.horizon));
+    for (size_t j = 0; j < tg["t"].size(); j += 7) {
+      double ref[3], ref_dot[3];
+      tracking_reference(k, tg["t"][j].get<double>(), ref, ref_dot);
+      for (int a = 0; a < 3; ++a) EXPECT_NEAR(tg["reference"][j][a].get<double>(), ref[a], 1e-12);
+    }
+  }
+  if (p.cost.time_windows.empty() && p.cost.point_tracking.empty()) {
+    EXPECT_TRUE(out["targets"].empty());
   }
 }
 

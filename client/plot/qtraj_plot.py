@@ -134,6 +134,8 @@ class Run:
                     self.points[name] = (st, s)
         self.obstacles = [o for o in (j.get("obstacles") or []) if isinstance(o, dict) and "center" in o]
         self.terminal_points = [t for t in (j.get("terminal_points") or []) if isinstance(t, dict)]
+        # Running-cost targets: time windows (pick, place) and tracking references (drag, crank).
+        self.targets = [t for t in (j.get("targets") or []) if isinstance(t, dict)]
         self.disturbances = list(j.get("disturbances") or [])
         self.updates = list(j.get("updates") or [])
         self.position = self.xs[:, [self.state_names.index(c) for c in ("x", "y", "z")]] \
@@ -418,6 +420,19 @@ def panel_3d(ax, runs):
                 ax.scatter(*tp["target"], color="k", marker="*", s=60,
                            label="target (%s)" % tp.get("point", "") if r_i == 0 else None)
                 extent.append(np.array([tp["target"]], dtype=float))
+        for tg in run.targets:
+            who = tg.get("point", "").replace("_", " ")
+            if tg.get("kind") == "time_window" and "target" in tg:
+                ax.scatter(*tg["target"], color="k", marker="P", s=50,
+                           label="%s target at its time window" % who if r_i == 0 else None)
+                ax.text(*tg["target"], " t=%.2f s" % float(tg.get("time", 0.0)), fontsize=6)
+                extent.append(np.array([tg["target"]], dtype=float))
+            elif tg.get("kind") == "tracking" and tg.get("reference"):
+                ref = np.asarray(tg["reference"], dtype=float)
+                if ref.ndim == 2 and ref.shape[1] == 3:
+                    ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], ":", color="k", linewidth=1.4,
+                            label="%s reference (tracked)" % who if r_i == 0 else None)
+                    extent.append(ref)
         if run.disturbances:
             scale = 0.15 * float(np.ptp(p, axis=0).max() or 1.0)
             fmax = max(float(np.linalg.norm(d["force"])) for d in run.disturbances) or 1.0
