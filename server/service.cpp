@@ -642,18 +642,24 @@ struct Service::Impl {
         log_line("cancel id=" + key.str() + " ignored: not the owner (not from the participant that sent the plan)");
         return;
       }
+      if (it != inflight.end() && it->second.lane != lane) {  // a cancel never crosses partitions
+        log_line("cancel id=" + key.str() + where(lane) + " ignored: the plan is in another partition");
+        return;
+      }
     }
     const bool found = pool.cancel(key);
     log_line("cancel id=" + key.str() + (found ? " delivered" : " for no queued or running plan"));
   }
 
-  // "<client hex>/<session_id>"; in a named partition "<client hex>/<partition>/<session_id>", so
-  // a session is bound to the partition it was opened in (an update in another one finds none).
+  // "<client hex>/<session_id>"; in a named partition "<client hex>*<partition>/<session_id>"
+  // ('*' is never in a partition name, and the hex part has a fixed length, so the two forms
+  // never meet): a session is bound to the partition it was opened in (an update in another
+  // one finds none, even with a session id that spells "<partition>/<id>").
   std::string session_key(uint64_t client, const std::string& sid, size_t lane) const {
     char b[24];
-    std::snprintf(b, sizeof b, "%016" PRIx64 "/", client);
+    std::snprintf(b, sizeof b, "%016" PRIx64, client);
     const std::string& p = lanes[lane]->partition;
-    return b + (p.empty() ? sid : p + "/" + sid);
+    return std::string(b) + (p.empty() ? "/" + sid : "*" + p + "/" + sid);
   }
 
   void on_mpc_open(const MpcOpenRequest& s, const dds_sample_info_t& info, size_t lane) {
@@ -811,9 +817,12 @@ struct Service::Impl {
     }
     share_with_fleet(job, f, r);
     // Without its request's partition a reply could reach another fleet: kept for a retry only.
-    if (routed || !partitioned) send_reply(job.key, job.kind, job.session_id, job.time_s, r, f);
-    else log_line("id=" + job.key.str() + ": the request's partition is unknown; reply kept for a retry, not sent");
-    remember(job.key, job.kind, job.session_id, job.time_s, r, f.fingerprint);
+    if (routed || !partitioned) {
+      send_reply(job.key, job.kind, job.session_id, job.time_s, r, f);
+      remember(job.key, job.kind, job.session_id, job.time_s, r, f.fingerprint);
+    } else {  // not cached either: its fingerprint is unknown, so a retry is solved again
+      log_line("id=" + job.key.str() + ": the request's partition is unknown; reply not sent");
+    }
     if (job.kind == JobKind::kMpcUpdate && !opt.log_mpc_updates && r.status != SolveStatus::kInternalError)
       return;
     std::string line = std::string(to_string(job.kind)) + " id=" + job.key.str();
@@ -1001,9 +1010,13 @@ struct Service::Impl {
     }
     pool.stop();
     // Let the last replies reach their readers, then leave the status set.
+    // One deadline for all partitions' writers (at most 2 s for the replies, 1 s for the status),
+    // so that the drain's bound does not grow with the number of partitions.
+    auto left_until = [](dds_time_t end) { return std::max<dds_duration_t>(0, end - dds_time()); };
+    const dds_time_t replies_end = dds_time() + DDS_SECS(2);
     for (const auto& l : lanes) {
-      dds_wait_for_acks(l->plan_reply_writer.get(), DDS_SECS(2));
-      dds_wait_for_acks(l->mpc_reply_writer.get(), DDS_SECS(2));
+      dds_wait_for_acks(l->plan_reply_writer.get(), left_until(replies_end));
+      dds_wait_for_acks(l->mpc_reply_writer.get(), left_until(replies_end));
     }
     // The dispose carries the whole last heartbeat (not accepting), not only the key: Cyclone
     // 0.10 sends a key-only dispose without a key hash, and Fast DDS 2.9 then puts it on an
@@ -1013,7 +1026,8 @@ struct Service::Impl {
       const dds_return_t rc = dds_writedispose(l->status_writer.get(), &final_status);
       if (rc != DDS_RETCODE_OK) log_line(std::string("status dispose: ") + dds_strretcode(rc));
     }
-    for (const auto& l : lanes) dds_wait_for_acks(l->status_writer.get(), DDS_SECS(1));
+    const dds_time_t status_end = dds_time() + DDS_SECS(1);
+    for (const auto& l : lanes) dds_wait_for_acks(l->status_writer.get(), left_until(status_end));
     log_line("server " + id + " drained; " + std::to_string(received.load()) +
              " request(s) received; exiting");
     return 0;

@@ -53,6 +53,9 @@ struct WorkerPool::Slot {
   JobKind running_kind = JobKind::kPlan;
   uint64_t running_owner = 0;
   int sessions = 0;
+  // The running job was canceled: kept here too, since the cancel word in the shared page is
+  // lost when the worker dies and is respawned (a canceled plan is then never run again).
+  bool cancel_requested = false;
   // Set by cancel_running: a worker still running its job then is killed (drain deadline).
   std::atomic<int64_t> kill_at_ns{0};
 };
@@ -156,7 +159,10 @@ bool WorkerPool::spawn(Slot& s) {
   s.job_fd = to_w[1];
   s.result_fd = from_w[0];
   s.memfd = memfd;
-  s.control = control;
+  {
+    std::lock_guard<std::mutex> lk(mu_);  // cancel() reads it under the lock
+    s.control = control;
+  }
   s.reader.reset(s.result_fd);
   worker::Frame f;
   if (s.reader.read(&f, 20000) != worker::ReadStatus::kFrame || f.type != worker::MsgType::kReady) {
@@ -178,8 +184,13 @@ void WorkerPool::kill_process(Slot& s) {
   s.pid = -1;
   close_fd(s.job_fd);
   close_fd(s.result_fd);
-  if (s.control) munmap(s.control, sizeof(worker::SharedControl));
-  s.control = nullptr;
+  worker::SharedControl* control = nullptr;
+  {
+    std::lock_guard<std::mutex> lk(mu_);  // cancel() and cancel_running() write through it
+    control = s.control;
+    s.control = nullptr;
+  }
+  if (control) munmap(control, sizeof(worker::SharedControl));
   close_fd(s.memfd);
 }
 
@@ -281,8 +292,9 @@ bool WorkerPool::cancel(const RequestKey& key) {
         goto found_queued;
       }
     for (auto& s : slots_)
-      if (s->busy && s->running_key == key && s->control) {
-        s->control->cancel_job.store(s->running_job);
+      if (s->busy && s->running_key == key) {
+        s->cancel_requested = true;
+        if (s->control) s->control->cancel_job.store(s->running_job);
         return true;
       }
     return false;
@@ -407,6 +419,7 @@ void WorkerPool::run_slot(int i) {
         plans_.erase(pick);
       }
       s.busy = true;
+      s.cancel_requested = false;
       s.running_job = job.job_id;
       s.running_key = job.key;
       s.running_kind = job.kind;
@@ -434,26 +447,33 @@ void WorkerPool::run_slot(int i) {
       // plan's fault as a crash would be: run it once more on the respawned worker, within what
       // is left of its budget, so that the client gets an answer rather than INTERNAL_ERROR.
       // MPC jobs are not rerun: their session state died with the worker.
-      bool draining = false;
+      bool draining = false, canceled = false;
       {
         std::lock_guard<std::mutex> lk(mu_);
         draining = cancel_all_;
+        canceled = s.cancel_requested;
       }
-      if (job.kind == JobKind::kPlan && r.worker_killed_externally && !draining) {
+      if (job.kind == JobKind::kPlan && r.worker_killed_externally && canceled) {
+        r.status = SolveStatus::kCanceled;
+        r.message = "canceled; its worker was killed (SIGKILL) before it stopped, so no iterate is available";
+      } else if (job.kind == JobKind::kPlan && r.worker_killed_externally && !draining) {
         Job again = job;
-        const double used = std::chrono::duration<double>(Clock::now() - job.received).count();
         bool rerun = true;
-        if (job.time_budget_s > 0) {
-          again.time_budget_s = job.time_budget_s - used;
+        if (job.time_budget_s > 0) {  // the budget counts solving time, as the first run's did
+          again.time_budget_s = job.time_budget_s - r.solve_time_s;
           rerun = again.time_budget_s > 0.05;
         }
         if (rerun) {
           log_("worker " + std::to_string(i) + ": running " + job.key.str() +
                " again on the respawned worker (its worker was killed from outside)");
+          const double first_solve_s = r.solve_time_s;
           r = execute(s, again);
           r.reruns = 1;
           r.message += r.message.empty() ? "" : "; ";
-          r.message += "solved on a respawned worker after the first was killed (SIGKILL) mid-solve";
+          r.message += is_success(r.status)
+                           ? "solved on a respawned worker after the first was killed (SIGKILL) mid-solve"
+                           : "run again on a respawned worker after the first was killed (SIGKILL) mid-solve";
+          r.solve_time_s += first_solve_s;
           r.queue_time_s = std::chrono::duration<double>(Clock::now() - job.received).count() - r.solve_time_s;
         }
       }
@@ -532,6 +552,12 @@ JobResult WorkerPool::execute(Slot& s, const Job& job) {
   while (sent) {
     const worker::ReadStatus rs = s.reader.read(&f, 100);
     if (rs == worker::ReadStatus::kTimeout) {
+      {
+        // A cancel that came while the page was being replaced (a respawn) reaches the worker.
+        std::lock_guard<std::mutex> lk(mu_);
+        if (s.cancel_requested && s.control && s.control->cancel_job.load() != job.job_id)
+          s.control->cancel_job.store(job.job_id);
+      }
       const auto now = Clock::now();
       const int64_t kill_at = s.kill_at_ns.load();
       if (limited && now > deadline) {

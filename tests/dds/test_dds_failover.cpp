@@ -1,5 +1,5 @@
 // kill -9 mid-solve with two servers (issue 9: "lost 0, duplicated 0, failover time"), over
-// loopback (deploy/cyclonedds-loopback.xml), domains QTRAJ_TEST_DOMAIN_BASE + 75..76.
+// loopback (deploy/cyclonedds-loopback.xml), domains QTRAJ_TEST_DOMAIN_BASE + 75..77.
 //
 // Each test submits a burst of plans that converge (tests/dds/tasks/failover.json, about a
 // second each) to two servers, kills processes with SIGKILL while plans are being solved, and
@@ -140,6 +140,38 @@ TEST(DdsFailover, ServerKilledMidSolveItsPlansAreAnsweredByTheOtherServerOnce) {
   EXPECT_GE(row.by_server["west"], row.sent / 2) << "the retried plans were not answered by west";
   // west solved each of its plans once (the retried ones under their same request ids).
   EXPECT_EQ(test::count_occurrences(west.log(), "plan id="), row.by_server["west"]) << west.log();
+}
+
+// A plan canceled by its client and then killed (SIGKILL) before its worker read the cancel is
+// answered CANCELED: it is not run again on the respawned worker (the cancel word in the dead
+// worker's shared page is gone; the pool keeps it).
+TEST(DdsFailover, ACanceledPlanWhoseWorkerIsKilledIsNotRunAgain) {
+  const int d = test::domain_for(77);
+  ServerProcess server(d, "solo", {"--workers", "1"});
+  Client client(on_domain(d));
+  ASSERT_EQ(client.wait_for_servers(1, 10.0), 1);
+  std::atomic<bool> running{false};
+  PlanOptions po;
+  po.timeout_s = 60.0;
+  po.on_progress = [&](const PlanProgress&) { running = true; };
+  auto call = client.plan_async(test::task_text("slow.json"), po);
+  const auto t0 = Clock::now();
+  while (!running.load() && since(t0) < 30.0) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  ASSERT_TRUE(running.load());
+  const auto workers = server.workers();
+  ASSERT_EQ(workers.size(), 1u);
+  ::kill(workers[0], SIGSTOP);  // it cannot read the cancel word now
+  call->cancel();
+  ASSERT_TRUE(test::log_contains(server, " delivered", 10.0)) << server.log();
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));  // the cancel reached the pool
+  ::kill(workers[0], SIGKILL);
+  const PlanResult r = call->future().get();
+  EXPECT_EQ(r.status, SolveStatus::kCanceled) << r.message;
+  EXPECT_NE(r.message.find("killed"), std::string::npos) << r.message;
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  EXPECT_EQ(test::count_occurrences(server.log(), "again on the respawned worker"), 0) << server.log();
+  // The respawned worker serves the next plan.
+  EXPECT_EQ(client.plan(test::task_text("quick.json")).status, SolveStatus::kOk);
 }
 
 }  // namespace
