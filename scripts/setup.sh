@@ -6,7 +6,8 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 packages=(build-essential cmake pkg-config libeigen3-dev coinor-libipopt-dev libsundials-dev
   cyclonedds-dev cyclonedds-tools libcycloneddsidl0 libgtest-dev libgmock-dev libbenchmark-dev
   nlohmann-json3-dev libcli11-dev liburdfdom-dev liborocos-kdl-dev
-  libddsc0debian openssl iproute2 iptables libxml2-utils python3 python3-matplotlib procps)
+  libddsc0debian openssl iproute2 iptables libxml2-utils python3 python3-matplotlib procps
+  clang libclang-rt-14-dev)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -10,7 +10,7 @@ target_include_directories(qtraj-worker PRIVATE ${QTRAJ_SOURCE_DIR})
 target_link_libraries(qtraj-worker PRIVATE qtraj_mpc qtraj_task qtraj_solver nlohmann_json::nlohmann_json)
 set_target_properties(qtraj-worker PROPERTIES ENABLE_EXPORTS ON)  # named frames in crash backtraces
 
-add_executable(qtraj-server server_main.cpp service.cpp worker_pool.cpp worker_protocol.cpp
+add_executable(qtraj-server server_main.cpp service.cpp request_mapping.cpp worker_pool.cpp worker_protocol.cpp
   check_figures.cpp fleet.cpp)
 target_include_directories(qtraj-server PRIVATE ${QTRAJ_SOURCE_DIR})
 target_link_libraries(qtraj-server PRIVATE qtraj_idl nlohmann_json::nlohmann_json CLI11::CLI11

@@ -20,6 +20,7 @@
 
 #include "idl/qtraj_dds.hpp"
 #include "server/fleet.hpp"
+#include "server/request_mapping.hpp"
 
 namespace qtraj::server {
 
@@ -60,12 +61,6 @@ std::string hostname() {
   char b[256] = {0};
   if (gethostname(b, sizeof b - 1) != 0) return "localhost";
   return b;
-}
-
-bool finite_all(const dds_sequence_double& s) {
-  for (uint32_t i = 0; i < s._length; ++i)
-    if (!std::isfinite(s._buffer[i])) return false;
-  return true;
 }
 
 struct Inflight {
@@ -463,16 +458,6 @@ struct Service::Impl {
     return f;
   }
 
-  double plan_budget(double requested) const {
-    double b = requested > 0 ? requested : opt.default_time_budget_s;
-    if (opt.max_time_budget_s > 0) b = b > 0 ? std::min(b, opt.max_time_budget_s) : opt.max_time_budget_s;
-    return b;
-  }
-
-  std::string base_dir_of(const std::string& requested) const {
-    return opt.allow_client_paths && !requested.empty() ? requested : opt.task_dir;
-  }
-
   void admit(Job job, const Inflight& f) {
     // Fairness is per participant (a client cannot dodge it by changing its client id), else
     // per client id.
@@ -528,11 +513,6 @@ struct Service::Impl {
 
   // ---- requests ----
 
-  static std::string task_too_large(size_t bytes) {
-    return "task_json: " + std::to_string(bytes) + " bytes, more than the server's limit of " +
-           std::to_string(kMaxTaskBytes) + " bytes (4 MiB)";
-  }
-
   void on_plan(const PlanRequest& s, const dds_sample_info_t& info) {
     if (from_bounded(s.server_id) != id) {
       ++ignored;
@@ -552,20 +532,9 @@ struct Service::Impl {
                  "the server is draining (shutting down); use another server", f, "rejected");
       return;
     }
-    const size_t task_bytes = unbounded_length(s.task_json);
-    if (task_bytes == 0) return reject("task_json: empty");
-    if (task_bytes > kMaxTaskBytes) return reject(task_too_large(task_bytes));
-    if (!std::isfinite(s.time_budget_s) || s.time_budget_s < 0)
-      return reject("time_budget_s: must be finite and >= 0, got " + fmt("%g", s.time_budget_s));
-    if (s.max_iterations < 0) return reject("max_iterations: must be >= 0");
-    Job job;
-    job.kind = JobKind::kPlan;
-    job.key = key;
-    job.task_text = from_unbounded(s.task_json);
-    job.base_dir = base_dir_of(from_bounded(s.base_dir));
-    job.time_budget_s = plan_budget(s.time_budget_s);
-    job.max_iterations = s.max_iterations;
-    job.want_feedback = s.want_feedback;
+    MappedRequest m = map_plan_request(s, opt);
+    if (!m.ok()) return reject(m.error);
+    Job job = std::move(m.job);
     job.received = Clock::now();
     Inflight fi = f;
     const std::string fleet_error =
@@ -591,12 +560,6 @@ struct Service::Impl {
     log_line("cancel id=" + key.str() + (found ? " delivered" : " for no queued or running plan"));
   }
 
-  static std::string session_key(uint64_t client, const std::string& sid) {
-    char b[24];
-    std::snprintf(b, sizeof b, "%016" PRIx64 "/", client);
-    return b + sid;
-  }
-
   void on_mpc_open(const MpcOpenRequest& s, const dds_sample_info_t& info) {
     if (from_bounded(s.server_id) != id) {
       ++ignored;
@@ -617,30 +580,13 @@ struct Service::Impl {
                  "the server is draining (shutting down); use another server", f, "rejected");
       return;
     }
-    if (sid.empty()) return reject("session_id: empty");
-    const size_t task_bytes = unbounded_length(s.task_json);
-    if (task_bytes == 0) return reject("task_json: empty");
-    if (task_bytes > kMaxTaskBytes) return reject(task_too_large(task_bytes));
-    if (!std::isfinite(s.time_s)) return reject("time_s: must be finite");
-    if (!finite_all(s.state)) return reject("state: must be finite");
-    if (!std::isfinite(s.time_budget_s) || s.time_budget_s < 0)
-      return reject("time_budget_s: must be finite and >= 0");
-    if (s.max_iterations < 0) return reject("max_iterations: must be >= 0");
-    Job job;
-    job.kind = JobKind::kMpcOpen;
-    job.key = key;
-    job.session_id = sid;
-    job.session = session_key(key.client, sid);
+    MappedRequest m = map_mpc_open_request(s, opt);
+    if (!m.ok()) return reject(m.error);
+    Job job = std::move(m.job);
     {
       std::lock_guard<std::mutex> lk(mu);
       open_sessions[job.session] = key.client;
     }
-    job.task_text = from_unbounded(s.task_json);
-    job.base_dir = base_dir_of(from_bounded(s.base_dir));
-    job.time_s = s.time_s;
-    job.state = from_sequence(s.state);
-    job.max_iterations = s.max_iterations;
-    job.time_budget_s = plan_budget(s.time_budget_s);
     job.received = Clock::now();
     Inflight fi = f;
     const std::string fleet_error =
@@ -666,27 +612,9 @@ struct Service::Impl {
     auto reject = [&](const std::string& m) {
       answer_now(key, kind, sid, s.time_s, SolveStatus::kInvalidRequest, m, f, "rejected");
     };
-    if (s.kind != qtraj_msg_dds__MpcRequest_Constants_UPDATE && !close)
-      return reject("kind: must be UPDATE (1) or CLOSE (2) on rt/qtraj/mpc_request, got " +
-                    std::to_string(s.kind));
-    if (sid.empty()) return reject("session_id: empty");
-    if (!close) {
-      if (!std::isfinite(s.time_s)) return reject("time_s: must be finite");
-      if (s.state._length == 0) return reject("state: empty");
-      if (!finite_all(s.state)) return reject("state: must be finite");
-      if (!std::isfinite(s.time_budget_s) || s.time_budget_s < 0)
-        return reject("time_budget_s: must be finite and >= 0");
-      if (s.max_iterations < 0) return reject("max_iterations: must be >= 0");
-    }
-    Job job;
-    job.kind = kind;
-    job.key = key;
-    job.session_id = sid;
-    job.session = session_key(key.client, sid);
-    job.time_s = s.time_s;
-    job.state = from_sequence(s.state);
-    job.max_iterations = s.max_iterations;
-    job.time_budget_s = s.time_budget_s > 0 ? s.time_budget_s : opt.mpc_update_budget_s;
+    MappedRequest m = map_mpc_request(s, opt);
+    if (!m.ok()) return reject(m.error);
+    Job job = std::move(m.job);
     job.received = Clock::now();
     admit(std::move(job), f);
   }

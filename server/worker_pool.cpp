@@ -495,9 +495,7 @@ JobResult WorkerPool::execute(Slot& s, const Job& job) {
   }
   const auto start = Clock::now();
   const bool limited = job.time_budget_s > 0;
-  const auto deadline =
-      start + std::chrono::duration_cast<Clock::duration>(
-                  std::chrono::duration<double>(job.time_budget_s + opt_.kill_grace_s));
+  const auto deadline = deadline_after(start, job.time_budget_s + opt_.kill_grace_s);
   bool killed_for_time = false, killed_for_drain = false;
   bool sent = worker::write_frame(s.job_fd, type, h, blob ? *blob : std::string());
   worker::Frame f;

@@ -39,6 +39,11 @@ struct RequestKey {
   std::string str() const;  // "<client hex>:<sequence>"
 };
 
+// The time `seconds` after `start` (a job's deadline: its budget plus the kill grace).
+inline Clock::time_point deadline_after(Clock::time_point start, double seconds) {
+  return start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+}
+
 enum class JobKind { kPlan, kMpcOpen, kMpcUpdate, kMpcClose };
 const char* to_string(JobKind k);
 

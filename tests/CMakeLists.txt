@@ -13,6 +13,8 @@ endforeach()
 if(QTRAJ_WITH_DDS AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/dds/CMakeLists.txt)
   add_subdirectory(dds)
 endif()
+# The fuzz targets' corpora replayed through their entry points (tests/fuzz).
+add_subdirectory(fuzz)
 # Deployment: cmake --install into a staging prefix, and a LAN in network namespaces.
 if(QTRAJ_WITH_DDS AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/deploy/CMakeLists.txt)
   add_subdirectory(deploy)

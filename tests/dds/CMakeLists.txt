@@ -21,8 +21,10 @@ gtest_discover_tests(test_dds_fleet DISCOVERY_TIMEOUT 60
   PROPERTIES LABELS dds TIMEOUT 180 ENVIRONMENT
   "CYCLONEDDS_URI=file://${QTRAJ_SOURCE_DIR}/deploy/cyclonedds-loopback.xml")
 
-# The contract's mapping pieces without a server (check figures, statuses, key, string helpers).
-add_executable(test_contract_mapping test_contract_mapping.cpp ${QTRAJ_SOURCE_DIR}/server/check_figures.cpp)
+# The contract's mapping pieces without a server (check figures, statuses, key, string helpers,
+# requests to Jobs).
+add_executable(test_contract_mapping test_contract_mapping.cpp ${QTRAJ_SOURCE_DIR}/server/check_figures.cpp
+  ${QTRAJ_SOURCE_DIR}/server/request_mapping.cpp)
 target_link_libraries(test_contract_mapping PRIVATE qtraj_idl nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)
 gtest_discover_tests(test_contract_mapping DISCOVERY_TIMEOUT 60 PROPERTIES LABELS dds)
 

@@ -6,11 +6,13 @@
 #include <cmath>
 #include <limits>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
 #include "idl/qtraj_dds.hpp"
 #include "server/check_figures.hpp"
+#include "server/request_mapping.hpp"
 #include "solver/status.hpp"
 
 namespace qtraj {
@@ -127,6 +129,99 @@ TEST(ContractMapping, LargePayloadsAreUnboundedAndSmall) {
   EXPECT_EQ(dds::from_unbounded(nullptr), "");
   EXPECT_EQ(dds::unbounded_length(nullptr), 0u);
   EXPECT_LT(dds::kMaxTaskBytes, dds::kMaxTransportTaskBytes);
+}
+
+// ---- request mapping (server/request_mapping: what the Service admits or rejects at once) ----
+
+TEST(RequestMapping, PlanRequestBecomesAPlanJob) {
+  server::ServiceOptions opt;
+  opt.task_dir = "/srv/tasks";
+  opt.default_time_budget_s = 30;
+  opt.max_time_budget_s = 600;
+  const std::string task = R"({"model": "quadrotor"})";
+  qtraj_msg_dds__PlanRequest_ s{};
+  s.request_id = {0xabcu, 7};
+  dds::copy_bounded(s.base_dir, "/home/someone");
+  s.task_json = dds::view_string(task);
+  s.time_budget_s = 0;  // the server's default
+  s.max_iterations = 40;
+  s.want_feedback = true;
+  server::MappedRequest m = server::map_plan_request(s, opt);
+  ASSERT_TRUE(m.ok()) << m.error;
+  EXPECT_EQ(m.job.kind, server::JobKind::kPlan);
+  EXPECT_EQ(m.job.key.client, 0xabcu);
+  EXPECT_EQ(m.job.key.sequence, 7);
+  EXPECT_EQ(m.job.task_text, task);
+  EXPECT_EQ(m.job.base_dir, "/srv/tasks");  // the request's base_dir only with allow_client_paths
+  EXPECT_EQ(m.job.time_budget_s, 30.0);
+  EXPECT_EQ(m.job.max_iterations, 40);
+  EXPECT_TRUE(m.job.want_feedback);
+  s.time_budget_s = 1e300;  // capped
+  EXPECT_EQ(server::map_plan_request(s, opt).job.time_budget_s, 600.0);
+  opt.allow_client_paths = true;
+  EXPECT_EQ(server::map_plan_request(s, opt).job.base_dir, "/home/someone");
+}
+
+TEST(RequestMapping, BadPlanFieldsAreNamed) {
+  const server::ServiceOptions opt;
+  const std::string task = "{}";
+  qtraj_msg_dds__PlanRequest_ s{};
+  EXPECT_EQ(server::map_plan_request(s, opt).error, "task_json: empty");  // null task_json
+  s.task_json = dds::view_string(task);
+  s.time_budget_s = std::nan("");
+  EXPECT_EQ(server::map_plan_request(s, opt).error.rfind("time_budget_s: must be finite and >= 0", 0), 0u);
+  s.time_budget_s = -1;
+  EXPECT_FALSE(server::map_plan_request(s, opt).ok());
+  s.time_budget_s = 0;
+  s.max_iterations = -1;
+  EXPECT_EQ(server::map_plan_request(s, opt).error, "max_iterations: must be >= 0");
+  const std::string big(dds::kMaxTaskBytes + 1, ' ');
+  s.max_iterations = 0;
+  s.task_json = dds::view_string(big);
+  EXPECT_EQ(server::map_plan_request(s, opt).error.rfind("task_json: 4194305 bytes, more than", 0), 0u);
+}
+
+TEST(RequestMapping, MpcOpenUpdateAndClose) {
+  server::ServiceOptions opt;
+  opt.mpc_update_budget_s = 0.5;
+  const std::string task = R"({"model": "quadrotor"})";
+  const std::vector<double> x{1, 2, 3};
+  qtraj_msg_dds__MpcOpenRequest_ o{};
+  o.request_id = {0x10u, 1};
+  o.task_json = dds::view_string(task);
+  o.state = dds::view_sequence(x);
+  o.time_s = 4.5;
+  EXPECT_EQ(server::map_mpc_open_request(o, opt).error, "session_id: empty");
+  dds::copy_bounded(o.session_id, "uav1");
+  server::MappedRequest m = server::map_mpc_open_request(o, opt);
+  ASSERT_TRUE(m.ok()) << m.error;
+  EXPECT_EQ(m.job.kind, server::JobKind::kMpcOpen);
+  EXPECT_EQ(m.job.session, "0000000000000010/uav1");
+  EXPECT_EQ(m.job.session_id, "uav1");
+  EXPECT_EQ(m.job.state, x);
+  EXPECT_EQ(m.job.time_s, 4.5);
+  const std::vector<double> bad{1, std::numeric_limits<double>::infinity()};
+  o.state = dds::view_sequence(bad);
+  EXPECT_EQ(server::map_mpc_open_request(o, opt).error, "state: must be finite");
+
+  qtraj_msg_dds__MpcRequest_ u{};
+  u.request_id = {0x10u, 2};
+  dds::copy_bounded(u.session_id, "uav1");
+  u.kind = qtraj_msg_dds__MpcRequest_Constants_OPEN;  // OPEN has its own topic
+  EXPECT_EQ(server::map_mpc_request(u, opt).error.rfind("kind: must be UPDATE (1) or CLOSE (2)", 0), 0u);
+  u.kind = qtraj_msg_dds__MpcRequest_Constants_UPDATE;
+  EXPECT_EQ(server::map_mpc_request(u, opt).error, "state: empty");
+  u.state = dds::view_sequence(x);
+  m = server::map_mpc_request(u, opt);
+  ASSERT_TRUE(m.ok()) << m.error;
+  EXPECT_EQ(m.job.kind, server::JobKind::kMpcUpdate);
+  EXPECT_EQ(m.job.time_budget_s, 0.5);  // the server's default for updates
+  u.kind = qtraj_msg_dds__MpcRequest_Constants_CLOSE;
+  u.state = dds_sequence_double{};
+  u.time_s = std::nan("");  // a close carries no state or time
+  m = server::map_mpc_request(u, opt);
+  ASSERT_TRUE(m.ok()) << m.error;
+  EXPECT_EQ(m.job.kind, server::JobKind::kMpcClose);
 }
 
 }  // namespace

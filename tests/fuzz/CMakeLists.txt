@@ -1,0 +1,52 @@
+# Fuzz targets (docs: README "Fuzzing"; run them with scripts/run-fuzzers.sh):
+#   fuzz_task     the task parser as a worker runs it (task/)
+#   fuzz_request  the DDS request mapping, fleet rewrite and worker parse (server/request_mapping)
+# QTRAJ_FUZZ=ON (clang, the top-level CMakeLists builds nothing else): libFuzzer executables.
+# Otherwise: <target>_replay runs every file of corpus/<target>/ through the same entry point,
+# a regression test of the corpus with any compiler (ctest -R fuzz_corpus).
+set(QTRAJ_FUZZ_CORPUS ${CMAKE_CURRENT_SOURCE_DIR}/corpus)
+file(GLOB QTRAJ_CLANG_INCLUDE_DIRS /usr/lib/llvm-*/lib/clang/*/include)
+# FuzzedDataProvider.h (libclang-rt-14-dev) alone, not clang's builtin headers next to it (g++).
+find_file(QTRAJ_FUZZED_DATA_PROVIDER fuzzer/FuzzedDataProvider.h HINTS ${QTRAJ_CLANG_INCLUDE_DIRS})
+if(QTRAJ_FUZZED_DATA_PROVIDER)
+  set(QTRAJ_FUZZED_DATA_PROVIDER_DIR ${CMAKE_CURRENT_BINARY_DIR}/include)
+  configure_file(${QTRAJ_FUZZED_DATA_PROVIDER} ${QTRAJ_FUZZED_DATA_PROVIDER_DIR}/fuzzer/FuzzedDataProvider.h COPYONLY)
+endif()
+set(QTRAJ_FUZZ_REQUEST_SOURCES fuzz_request.cpp ${QTRAJ_SOURCE_DIR}/server/request_mapping.cpp
+  ${QTRAJ_SOURCE_DIR}/server/fleet.cpp)
+
+function(qtraj_fuzz_executable name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE qtraj_task)
+  if(QTRAJ_FUZZ)
+    target_link_options(${name} PRIVATE -fsanitize=fuzzer)
+  endif()
+endfunction()
+
+set(request_ok OFF)
+if(TARGET qtraj_idl AND QTRAJ_FUZZED_DATA_PROVIDER_DIR)
+  set(request_ok ON)
+elseif(NOT QTRAJ_FUZZED_DATA_PROVIDER_DIR)
+  message(STATUS "fuzz_request: no fuzzer/FuzzedDataProvider.h (libclang-rt-14-dev): not built")
+endif()
+
+if(QTRAJ_FUZZ)
+  qtraj_fuzz_executable(fuzz_task fuzz_task.cpp)
+  if(request_ok)
+    qtraj_fuzz_executable(fuzz_request ${QTRAJ_FUZZ_REQUEST_SOURCES})
+    target_link_libraries(fuzz_request PRIVATE qtraj_idl)
+  endif()
+else()
+  qtraj_fuzz_executable(fuzz_task_replay fuzz_task.cpp replay_main.cpp)
+  add_test(NAME fuzz_corpus_task COMMAND fuzz_task_replay ${QTRAJ_FUZZ_CORPUS}/task)
+  if(request_ok)
+    qtraj_fuzz_executable(fuzz_request_replay ${QTRAJ_FUZZ_REQUEST_SOURCES} replay_main.cpp)
+    target_link_libraries(fuzz_request_replay PRIVATE qtraj_idl)
+    target_include_directories(fuzz_request_replay SYSTEM PRIVATE ${QTRAJ_FUZZED_DATA_PROVIDER_DIR})
+    add_test(NAME fuzz_corpus_request COMMAND fuzz_request_replay ${QTRAJ_FUZZ_CORPUS}/request)
+  endif()
+  set_tests_properties(fuzz_corpus_task PROPERTIES LABELS fuzz TIMEOUT 300)
+  if(request_ok)
+    set_tests_properties(fuzz_corpus_request PROPERTIES LABELS fuzz TIMEOUT 300)
+  endif()
+endif()
