@@ -54,12 +54,16 @@ for t in "${targets[@]}"; do
   [ -f "$dict" ] && dict_opt=(-dict="$dict")
   log="$build/fuzz-$t.log"
   if [ "$merge" = 1 ]; then
-    # The smallest set of inputs with the coverage of both folders replaces the repository's.
+    # The seeds (tests/fuzz/make_seeds.py, seed-*) and the fewest other inputs that cover every
+    # edge both folders cover (edges, not hit counts: a few hundred files, not thousands)
+    # replace the repository's corpus.
     fresh="$build/merged/$t"
     rm -rf "$fresh" && mkdir -p "$fresh"
-    "$exe" -merge=1 -max_len=8192 "$fresh" "$seeds" "$grown" >"$log" 2>&1 || { echo "run-fuzzers: merge of $t failed, see $log" >&2; exit 1; }
+    cp "$seeds"/seed-* "$fresh"/
+    "$exe" -merge=1 -use_counters=0 -max_len=8192 "$fresh" "$seeds" "$grown" >"$log" 2>&1 ||
+      { echo "run-fuzzers: merge of $t failed, see $log" >&2; exit 1; }
     rm -f "$seeds"/* && cp "$fresh"/* "$seeds"/
-    echo "fuzz_$t: corpus merged into $seeds: $(ls "$seeds" | wc -l) files, $(du -sk "$seeds" | cut -f1) KiB"
+    echo "fuzz_$t: corpus merged into $seeds: $(ls "$seeds" | wc -l) files, $(( $(du -sb "$seeds" | cut -f1) / 1024 )) KiB"
     continue
   fi
   set +e

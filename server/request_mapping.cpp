@@ -120,7 +120,8 @@ MappedRequest map_mpc_request(const qtraj_msg_dds__MpcRequest_& s, const Service
   job.time_s = s.time_s;
   job.state = from_sequence(s.state);
   job.max_iterations = s.max_iterations;
-  job.time_budget_s = s.time_budget_s > 0 ? s.time_budget_s : opt.mpc_update_budget_s;
+  // A CLOSE's fields are not checked, so its budget is the server's, never the request's.
+  job.time_budget_s = !close && s.time_budget_s > 0 ? s.time_budget_s : opt.mpc_update_budget_s;
   return m;
 }
 

@@ -39,8 +39,13 @@ struct RequestKey {
   std::string str() const;  // "<client hex>:<sequence>"
 };
 
-// The time `seconds` after `start` (a job's deadline: its budget plus the kill grace).
+// The time `seconds` after `start` (a job's deadline: its budget plus the kill grace), at most
+// kFarSeconds ahead: a budget of 1e300 s or infinity means no deadline to speak of, not an
+// overflow of the clock's integer nanoseconds (which wrapped to a deadline in the past).
 inline Clock::time_point deadline_after(Clock::time_point start, double seconds) {
+  constexpr double kFarSeconds = 1e9;  // about 31 years
+  if (!(seconds < kFarSeconds)) seconds = kFarSeconds;  // NaN too
+  if (seconds < 0) seconds = 0;
   return start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
 }
 

@@ -3,6 +3,7 @@
 // the short ServerStatus_ key, and the unbounded-string helpers of idl/qtraj_dds.hpp.
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <cmath>
 #include <limits>
 #include <string>
@@ -222,6 +223,29 @@ TEST(RequestMapping, MpcOpenUpdateAndClose) {
   m = server::map_mpc_request(u, opt);
   ASSERT_TRUE(m.ok()) << m.error;
   EXPECT_EQ(m.job.kind, server::JobKind::kMpcClose);
+}
+
+// Found by fuzz_request: a CLOSE is not checked, and its time_budget_s (infinity here) became the
+// job's budget; the pool's deadline (budget + kill grace in integer nanoseconds) overflowed
+// (undefined behaviour; on x86 a deadline in the past, so the worker was killed at once). Any
+// UPDATE's finite budget as large as 1e300 s overflowed it alike.
+TEST(RequestMapping, HugeBudgetsGiveAFarDeadlineNotAnOverflow) {
+  const server::ServiceOptions opt;
+  qtraj_msg_dds__MpcRequest_ u{};
+  dds::copy_bounded(u.session_id, "uav1");
+  u.kind = qtraj_msg_dds__MpcRequest_Constants_CLOSE;
+  u.time_budget_s = std::numeric_limits<double>::infinity();
+  const server::MappedRequest m = server::map_mpc_request(u, opt);
+  ASSERT_TRUE(m.ok()) << m.error;
+  EXPECT_EQ(m.job.time_budget_s, opt.mpc_update_budget_s);
+  const server::Clock::time_point start = server::Clock::now();
+  for (double s : {1e300, std::numeric_limits<double>::max(), std::numeric_limits<double>::infinity(), 1e10}) {
+    const server::Clock::time_point d = server::deadline_after(start, s + 2.0);
+    EXPECT_GT(d, start + std::chrono::hours(24 * 365 * 30)) << s;
+  }
+  EXPECT_EQ(server::deadline_after(start, std::nan("")), server::deadline_after(start, 1e9));
+  EXPECT_EQ(server::deadline_after(start, -5), start);
+  EXPECT_EQ(server::deadline_after(start, 1.5), start + std::chrono::milliseconds(1500));
 }
 
 }  // namespace

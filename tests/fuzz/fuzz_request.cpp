@@ -107,7 +107,7 @@ void must_not_throw_failed(const char* what, const std::exception& e) {
 }
 
 // What happens to an admitted job before a worker solves it.
-void admitted(Job job, const ServiceOptions& opt) {
+void admitted(Job job) {
   if (job.kind == JobKind::kPlan || job.kind == JobKind::kMpcOpen) {
     FleetTag tag;
     std::vector<std::string> considered;
@@ -128,14 +128,32 @@ void admitted(Job job, const ServiceOptions& opt) {
   }
   // The pool's deadline for the job (server/worker_pool.cpp execute).
   if (job.time_budget_s > 0) (void)deadline_after(Clock::now(), job.time_budget_s + 2.0);
-  // The header as the pool writes it (invalid UTF-8 replaced) and the worker reads it.
-  json h{{"job", 1}, {"max_iterations", job.max_iterations}, {"time_budget_s", job.time_budget_s},
-         {"session", job.session}, {"time_s", job.time_s}, {"state", job.state}, {"base_dir", job.base_dir},
-         {"files", to_json(fuzz::server_policy())}};
+  // The header as the pool writes it (server/worker_pool.cpp execute: invalid UTF-8 replaced)
+  // and the worker reads it (server/worker_main.cpp).
+  json h{{"job", 1}, {"max_iterations", job.max_iterations}, {"time_budget_s", job.time_budget_s}};
+  if (job.kind == JobKind::kPlan) {
+    h["feedback"] = job.want_feedback;
+    h["base_dir"] = job.base_dir;
+    h["files"] = to_json(fuzz::server_policy());
+  } else {
+    h["session"] = job.session;
+    if (job.kind != JobKind::kMpcClose) {
+      h["time_s"] = job.time_s;
+      h["state"] = job.state;
+    }
+    if (job.kind == JobKind::kMpcOpen) {
+      h["base_dir"] = job.base_dir;
+      h["files"] = to_json(fuzz::server_policy());
+    }
+  }
   const json header = json::parse(h.dump(-1, ' ', false, json::error_handler_t::replace));
   (void)header.value("max_iterations", 0);
   (void)header.value("time_budget_s", 0.0);
-  (void)header.value("state", std::vector<double>{});
+  if (job.kind != JobKind::kPlan) (void)header.at("session").get<std::string>();
+  if (job.kind == JobKind::kMpcOpen || job.kind == JobKind::kMpcUpdate) {
+    (void)header.value("time_s", 0.0);
+    (void)header.value("state", std::vector<double>{});
+  }
   if (job.kind != JobKind::kPlan && job.kind != JobKind::kMpcOpen) return;
   try {
     const Task task = parse_task_text(job.task_text, header.value("base_dir", std::string()),
@@ -146,7 +164,6 @@ void admitted(Job job, const ServiceOptions& opt) {
     // INVALID_REQUEST from the worker
     if (fuzz::verbose()) std::fprintf(stderr, "  worker: TaskError %s\n", e.what());
   }
-  (void)opt;
 }
 
 }  // namespace
@@ -214,6 +231,6 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     std::fprintf(stderr, "  request type %d: %s (session '%s', budget %g, state %zu)\n", type,
                  m.ok() ? "admitted" : m.error.c_str(), m.job.session_id.c_str(), m.job.time_budget_s,
                  m.job.state.size());
-  if (m.ok()) admitted(std::move(m.job), opt);
+  if (m.ok()) admitted(std::move(m.job));
   return 0;
 }

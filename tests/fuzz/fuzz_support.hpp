@@ -32,6 +32,10 @@ inline const std::string& task_dir() {
       std::abort();
     }
     std::string s = d;
+    // arm.urdf: the repository's UR5 through a symlink, which the confined policy follows into
+    // models/urdf (a root of the worker's policy), so that model_options.urdf can be reached.
+    std::error_code ec;
+    std::filesystem::create_symlink(repository_dir() + "/models/urdf/ur5.urdf", s + "/arm.urdf", ec);
     static std::string removed;
     removed = s;
     std::atexit([] {
@@ -53,9 +57,9 @@ inline FilePolicy worker_policy(const nlohmann::json& files = to_json(server_pol
   return p;
 }
 
-// An input is a task text, optionally followed by kFileSeparator and the content of the one
-// file tasks may name, task_dir()/guess.json (an initial guess). Without it the file does not
-// exist. Returns the task text.
+// An input is a task text, optionally followed by kFileSeparator and the content of the file
+// task_dir()/guess.json (an initial guess). Without it that file does not exist. Returns the
+// task text. (task_dir()/arm.urdf is always there, the repository's UR5.)
 inline constexpr const char* kFileSeparator = "\n#qtraj-file\n";
 inline std::string split_input(const uint8_t* data, size_t size) {
   const std::string input(reinterpret_cast<const char*>(data), size);

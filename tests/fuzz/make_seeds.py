@@ -93,6 +93,9 @@ def handmade(tasks):
         "guess_dotdot": compact(merge(quick, {"initial_guess": {"type": "trajectory", "path": "../guess.json"}})),
         "fleet": compact(merge(quick, {"fleet": {"name": "f", "vehicle": "c", "radius": 0.5}})),
         "fleet_bad": compact(merge(quick, {"fleet": {"name": "", "vehicle": "c", "radius": -1}})),
+        "urdf": compact(merge(tasks["manipulator_reach_5m"], {"model_options": {
+            "urdf": "arm.urdf", "arm_mount": [0, 0, -0.1, 0, 0, 0], "tip_link": "wrist_3_link"}})),
+        "urdf_outside": compact(merge(tasks["manipulator_reach_5m"], {"model_options": {"urdf": "../arm.urdf"}})),
         "mpc_quick": compact(merge(quick, {"mpc": {"max_iterations": 2, "control_period": 0.2,
                                                     "disturbances": [{"start": 1, "end": 2, "force": [1, 0, 0]}]}})),
     }
@@ -129,6 +132,9 @@ class Input:
     def double_int(self, value):  # any_double case 7: an integer in [-2, 700]
         self.int_range(0, 10, 7)
         self.int_range(-2, 700, int(value))
+
+    def double_case(self, case):  # any_double's constants: 0 zero, 1 NaN, 2 inf, 3 -inf, 4 max
+        self.int_range(0, 10, case)
 
     def bytes(self):
         return self.front + bytes(reversed(self.back))
@@ -174,7 +180,7 @@ def open_request(task, state, time_s=0, session=b"v1"):
     return inp.bytes()
 
 
-def mpc_request(kind, state, time_s=1, session=b"v1"):
+def mpc_request(kind, state, time_s=1, session=b"v1", budget_case=None):
     inp = Input()
     inp.int_range(0, 2, 2)
     options(inp)
@@ -189,7 +195,10 @@ def mpc_request(kind, state, time_s=1, session=b"v1"):
     for v in state:
         inp.double_int(v)
     inp.signed(1, 4)
-    inp.double_int(1)
+    if budget_case is None:
+        inp.double_int(1)
+    else:
+        inp.double_case(budget_case)
     return inp.bytes()
 
 
@@ -225,6 +234,9 @@ def main():
     request_seeds["open_no_state"] = open_request(compact(tasks["mpc_quadrotor"]), [])
     request_seeds["update"] = mpc_request(1, hover)
     request_seeds["close"] = mpc_request(2, [])
+    # Found by fuzz_request: a CLOSE's unchecked infinite budget overflowed the pool's deadline.
+    request_seeds["close_infinite_budget"] = mpc_request(2, [], budget_case=2)
+    request_seeds["update_max_budget"] = mpc_request(1, hover, budget_case=4)
     write("request", request_seeds)
 
 
