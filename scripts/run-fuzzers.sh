@@ -66,6 +66,7 @@ for t in "${targets[@]}"; do
     echo "fuzz_$t: corpus merged into $seeds: $(ls "$seeds" | wc -l) files, $(( $(du -sb "$seeds" | cut -f1) / 1024 )) KiB"
     continue
   fi
+  rm -f "$artifacts"/*  # this run's findings only
   set +e
   "$exe" "$grown" "$seeds" "${dict_opt[@]}" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
     -max_len=8192 -print_final_stats=1 -artifact_prefix="$artifacts/" >"$log" 2>&1
