@@ -420,18 +420,25 @@ def panel_3d(ax, runs):
                 ax.scatter(*tp["target"], color="k", marker="*", s=60,
                            label="target (%s)" % tp.get("point", "") if r_i == 0 else None)
                 extent.append(np.array([tp["target"]], dtype=float))
+        labelled = set()  # one legend entry per kind and point
+
+        def label_once(text):
+            if r_i != 0 or text in labelled:
+                return None
+            labelled.add(text)
+            return text
         for tg in run.targets:
             who = tg.get("point", "").replace("_", " ")
             if tg.get("kind") == "time_window" and "target" in tg:
                 ax.scatter(*tg["target"], color="k", marker="P", s=50,
-                           label="%s target at its time window" % who if r_i == 0 else None)
+                           label=label_once("%s target at its time window" % who))
                 ax.text(*tg["target"], " t=%.2f s" % float(tg.get("time", 0.0)), fontsize=6)
                 extent.append(np.array([tg["target"]], dtype=float))
             elif tg.get("kind") == "tracking" and tg.get("reference"):
                 ref = np.asarray(tg["reference"], dtype=float)
                 if ref.ndim == 2 and ref.shape[1] == 3:
                     ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], ":", color="k", linewidth=1.4,
-                            label="%s reference (tracked)" % who if r_i == 0 else None)
+                            label=label_once("%s reference (tracked)" % who))
                     extent.append(ref)
         if run.disturbances:
             scale = 0.15 * float(np.ptp(p, axis=0).max() or 1.0)
