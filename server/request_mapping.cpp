@@ -122,6 +122,8 @@ MappedRequest map_mpc_request(const qtraj_msg_dds__MpcRequest_& s, const Service
   job.max_iterations = s.max_iterations;
   // A CLOSE's fields are not checked, so its budget is the server's, never the request's.
   job.time_budget_s = !close && s.time_budget_s > 0 ? s.time_budget_s : opt.mpc_update_budget_s;
+  // An update is a real-time step: never longer than the server's cap on any solve.
+  if (opt.max_time_budget_s > 0) job.time_budget_s = std::min(job.time_budget_s, opt.max_time_budget_s);
   return m;
 }
 

@@ -248,5 +248,29 @@ TEST(RequestMapping, HugeBudgetsGiveAFarDeadlineNotAnOverflow) {
   EXPECT_EQ(server::deadline_after(start, 1.5), start + std::chrono::milliseconds(1500));
 }
 
+// An MPC UPDATE's budget is capped like a plan's (max_time_budget_s): a huge request cannot hold
+// a worker, and the session's next updates, for longer than the server allows.
+TEST(RequestMapping, MpcUpdateBudgetIsCappedByTheServersMaximum) {
+  server::ServiceOptions opt;
+  opt.max_time_budget_s = 30.0;
+  qtraj_msg_dds__MpcRequest_ u{};
+  dds::copy_bounded(u.session_id, "uav1");
+  u.kind = qtraj_msg_dds__MpcRequest_Constants_UPDATE;
+  u.time_s = 0.2;
+  double x[16] = {0};
+  u.state._buffer = x;
+  u.state._length = u.state._maximum = 16;
+  u.time_budget_s = 1e300;
+  server::MappedRequest m = server::map_mpc_request(u, opt);
+  ASSERT_TRUE(m.ok()) << m.error;
+  EXPECT_EQ(m.job.time_budget_s, 30.0);
+  u.time_budget_s = 0.05;  // below the cap: as asked
+  m = server::map_mpc_request(u, opt);
+  ASSERT_TRUE(m.ok()) << m.error;
+  EXPECT_EQ(m.job.time_budget_s, 0.05);
+  u.state._buffer = nullptr;
+  u.state._length = u.state._maximum = 0;
+}
+
 }  // namespace
 }  // namespace qtraj
