@@ -13,6 +13,7 @@ option(QTRAJ_WERROR "Treat warnings as errors" OFF)
 option(QTRAJ_BUILD_TESTS "Build the tests" ON)
 option(QTRAJ_BUILD_BENCH "Build the benchmarks" ON)
 option(QTRAJ_WITH_DDS "Build the DDS service (server, client library, CLI plan/status/mpc)" ON)
+option(QTRAJ_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer (scripts/run-sanitized-tests.sh)" OFF)
 
 add_compile_options(-Wall -Wextra -Wimplicit-fallthrough)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_GREATER_EQUAL 12)
@@ -21,6 +22,13 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_G
 endif()
 if(QTRAJ_WERROR)
   add_compile_options(-Werror)
+endif()
+if(QTRAJ_SANITIZE)
+  # Every target, the qtraj-worker processes included; -O1 after the build type's -O2 wins.
+  set(QTRAJ_SANITIZE_FLAGS -fsanitize=address,undefined -fno-sanitize-recover=undefined
+    -fno-omit-frame-pointer)
+  add_compile_options(${QTRAJ_SANITIZE_FLAGS} -O1 -g)
+  add_link_options(${QTRAJ_SANITIZE_FLAGS})
 endif()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)

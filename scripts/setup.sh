@@ -17,6 +17,8 @@ if [ ${#missing[@]} -gt 0 ]; then
   apt-get update -qq
   apt-get install -y -qq "${missing[@]}"
 fi
+# scripts/run-sanitized-tests.sh: the packages only (it builds build-asan/ itself).
+[ "${QTRAJ_SETUP_PACKAGES_ONLY:-}" = 1 ] && exit 0
 build="${QTRAJ_BUILD_DIR:-$here/build}"
 werror=OFF
 [ "${CI:-}" = "true" ] && werror=ON
