@@ -4,7 +4,9 @@
 # qtraj-server's qtraj-worker processes included), runs ctest there, and fails if any test fails
 # or if any sanitizer report was written, by any process: reports go to files (log_path), so a
 # child process whose exit status a test ignores (a worker, a server stopped by a signal) is
-# caught too. Leaks are checked (LeakSanitizer); scripts/sanitizer/lsan.supp suppresses leaks
+# caught too. UBSan, linked with ASan, writes to stderr whatever log_path says (GCC 12): its
+# "runtime error:" lines are looked for in ctest's log and in the logs the tests keep (the
+# servers' stderr, their workers' included). Leaks are checked (LeakSanitizer); scripts/sanitizer/lsan.supp suppresses leaks
 # whose allocation stack lies entirely in third-party libraries, nothing of qtraj's.
 #   QTRAJ_ASAN_BUILD_DIR   build folder (default build-asan/)
 #   QTRAJ_ASAN_CTEST_ARGS  extra ctest arguments, e.g. "-R test_models" for a part of the suite
@@ -29,8 +31,9 @@ t1=$(date +%s)
 reports="$build/sanitizer-reports"
 rm -rf "$reports"
 mkdir -p "$reports"
+find "$build" -name '*.log' ! -path '*/CMakeFiles/*' -delete  # last run's server logs
 supp="$here/scripts/sanitizer"
-common="log_path=$reports/report:print_stacktrace=1:halt_on_error=1"
+common="log_path=$reports/report:log_exe_name=1:print_stacktrace=1:halt_on_error=1"
 export ASAN_OPTIONS="$common:detect_leaks=1:strict_string_checks=1:detect_stack_use_after_return=1:check_initialization_order=1:strict_init_order=1:detect_invalid_pointer_pairs=0"
 export LSAN_OPTIONS="$common:suppressions=$supp/lsan.supp:print_suppressions=0"
 export UBSAN_OPTIONS="$common:suppressions=$supp/ubsan.supp"
@@ -42,8 +45,10 @@ t2=$(date +%s)
 echo "qtraj sanitizers: build $((t1 - t0)) s, ctest $((t2 - t1)) s (ASan + UBSan, $(nproc) cores)"
 shopt -s nullglob
 found=("$reports"/report*)
+while IFS= read -r f; do found+=("$f"); done < <(grep -rlI --include='*.log' -e 'runtime error:' \
+  -e 'ERROR: AddressSanitizer' -e 'ERROR: LeakSanitizer' "$build" 2>/dev/null || true)
 if [ ${#found[@]} -gt 0 ]; then
-  echo "qtraj sanitizers: ${#found[@]} report file(s) in $reports:" >&2
+  echo "qtraj sanitizers: ${#found[@]} file(s) with sanitizer reports:" >&2
   for f in "${found[@]}"; do
     echo "==== $f" >&2
     head -c 20000 "$f" >&2

@@ -10,6 +10,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <ostream>
 #include <string>
 
 #include "solver/solve.hpp"
@@ -27,6 +28,9 @@ struct Case {
   double max_tracking_error;  // m, max over the active window of each point-tracking term
   bool reach = false;         // the reach task: a terminal point constraint on the end effector
 };
+// GoogleTest would otherwise print the raw bytes of a Case, its padding after `reach` included
+// (uninitialised memory to valgrind).
+void PrintTo(const Case& c, std::ostream* os) { *os << c.file; }
 
 Eigen::Vector3d sample_point(const nlohmann::json& samples, size_t k) {
   return {samples[k][0].get<double>(), samples[k][1].get<double>(), samples[k][2].get<double>()};
