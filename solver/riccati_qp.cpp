@@ -65,7 +65,12 @@ RiccatiIpm::RiccatiIpm(int N, int nx, int nu) : N_(N), nx_(nx), nu_(nu) {
   Rb_.assign(N, Eigen::MatrixXd::Zero(nu, nu));
   K_.assign(N, Eigen::MatrixXd::Zero(nu, nx));
   Se_ = K_;
-  Rchol_.assign(N, Eigen::LLT<Eigen::MatrixXd>(nu));
+  // Constructed in place: Eigen's LLT(size) leaves its ComputationInfo unset until compute(),
+  // so copying one (assign(N, LLT(nu))) reads an uninitialised enum (UBSan).
+  std::vector<Eigen::LLT<Eigen::MatrixXd>> chol;
+  chol.reserve(N);
+  for (int k = 0; k < N; ++k) chol.emplace_back(nu);
+  Rchol_ = std::move(chol);
 }
 
 double RiccatiIpm::row_value(const OcpQp& qp, const Row& w, const std::vector<Eigen::VectorXd>& x,
