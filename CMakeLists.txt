@@ -16,6 +16,7 @@ option(QTRAJ_WITH_DDS "Build the DDS service (server, client library, CLI plan/s
 # Only the libFuzzer targets of tests/fuzz and the libraries they need, with clang and
 # -fsanitize=fuzzer,address,undefined (scripts/run-fuzzers.sh configures build-fuzz/ so).
 option(QTRAJ_FUZZ "Build only the fuzz targets (clang)" OFF)
+option(QTRAJ_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer (scripts/run-sanitized-tests.sh)" OFF)
 
 add_compile_options(-Wall -Wextra -Wimplicit-fallthrough)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_GREATER_EQUAL 12)
@@ -32,6 +33,13 @@ if(QTRAJ_FUZZ)
   add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=all
     -fno-omit-frame-pointer -g)
   add_link_options(-fsanitize=address,undefined)
+endif()
+if(QTRAJ_SANITIZE)
+  # Every target, the qtraj-worker processes included; -O1 after the build type's -O2 wins.
+  set(QTRAJ_SANITIZE_FLAGS -fsanitize=address,undefined -fno-sanitize-recover=undefined
+    -fno-omit-frame-pointer)
+  add_compile_options(${QTRAJ_SANITIZE_FLAGS} -O1 -g)
+  add_link_options(${QTRAJ_SANITIZE_FLAGS})
 endif()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
