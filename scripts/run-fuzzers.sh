@@ -33,6 +33,7 @@ launcher=()
 if command -v ccache >/dev/null 2>&1; then
   launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache -DCMAKE_C_COMPILER_LAUNCHER=ccache)
   export CCACHE_BASEDIR="${CCACHE_BASEDIR:-$(dirname "$here")}"
+  export CCACHE_NOHASHDIR=1  # -g: without it a fresh clone (CI) would hit nothing in the cache
 fi
 # Assertions on (Eigen's index checks are findings too), optimised enough to run fast.
 cmake -S "$here" -B "$build" -DQTRAJ_FUZZ=ON -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ \

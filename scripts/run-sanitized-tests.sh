@@ -18,6 +18,10 @@ launcher=()
 if command -v ccache >/dev/null 2>&1; then
   launcher=(-DCMAKE_C_COMPILER_LAUNCHER=ccache -DCMAKE_CXX_COMPILER_LAUNCHER=ccache)
   export CCACHE_BASEDIR="${CCACHE_BASEDIR:-$(dirname "$here")}"
+  # -g puts the compile directory in the debug info, so ccache would key on it and a fresh
+  # clone (CI) would hit nothing: key without it (the debug info then names the first build's
+  # folder, which only matters to a debugger).
+  export CCACHE_NOHASHDIR=1
 fi
 # Benchmarks are built (a test uses one) but not run; warnings are not errors here: GCC's
 # sanitizer instrumentation raises false -Wmaybe-uninitialized / -Wstringop-* (the normal build
