@@ -68,8 +68,10 @@ for t in "${targets[@]}"; do
     continue
   fi
   rm -f "$artifacts"/*  # this run's findings only
+  seed_opt=()  # QTRAJ_FUZZ_SEED: a fixed libFuzzer seed (CI: the same run each time)
+  [ -n "${QTRAJ_FUZZ_SEED:-}" ] && seed_opt=(-seed="$QTRAJ_FUZZ_SEED")
   set +e
-  "$exe" "$grown" "$seeds" "${dict_opt[@]}" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
+  "$exe" "$grown" "$seeds" "${dict_opt[@]}" "${seed_opt[@]}" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
     -max_len=8192 -print_final_stats=1 -artifact_prefix="$artifacts/" >"$log" 2>&1
   rc=$?
   set -e
