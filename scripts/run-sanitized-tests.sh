@@ -42,6 +42,9 @@ export ASAN_OPTIONS="$common:detect_leaks=1:strict_string_checks=1:detect_stack_
 export LSAN_OPTIONS="$common:suppressions=$supp/lsan.supp:print_suppressions=0"
 export UBSAN_OPTIONS="$common:suppressions=$supp/ubsan.supp"
 export CYCLONEDDS_URI="file://$here/deploy/cyclonedds-loopback.xml"
+# Sanitized code runs about 2-4x slower: tests that give a solve a time budget scale it by this
+# (tests/dds/dds_test_util.hpp time_scale()); what they assert is unchanged.
+export QTRAJ_TEST_TIME_SCALE="${QTRAJ_TEST_TIME_SCALE:-4}"
 status=0
 # shellcheck disable=SC2086
 (cd "$build" && ctest --output-on-failure -j2 --timeout 1800 ${QTRAJ_ASAN_CTEST_ARGS:-}) || status=$?

@@ -27,6 +27,15 @@ inline int domain_for(int test_index) {
   return (base ? std::atoi(base) : 140) + test_index;
 }
 
+// How much slower than a Release build this one runs: QTRAJ_TEST_TIME_SCALE (default 1;
+// scripts/run-sanitized-tests.sh sets it for ASan + UBSan). Scales the time budgets a test gives
+// a solve, so a budget still lets the first iteration finish; never used to loosen what is asserted.
+inline double time_scale() {
+  const char* s = std::getenv("QTRAJ_TEST_TIME_SCALE");
+  const double v = s ? std::atof(s) : 1.0;
+  return v >= 1.0 ? v : 1.0;
+}
+
 inline std::string read_file(const std::string& path) {
   std::ifstream f(path, std::ios::binary);
   std::ostringstream ss;

@@ -147,7 +147,7 @@ struct RawPlanClient {
   }
 
   void send(const std::string& server, uint64_t client, int64_t seq, const std::string& task) {
-    auto* s = static_cast<qtraj_msg_dds__PlanRequest_*>(std::calloc(1, sizeof(qtraj_msg_dds__PlanRequest_)));
+    auto* s = qtraj_msg_dds__PlanRequest___alloc();  // zeroed; freed with its strings below
     ASSERT_NE(s, nullptr);
     s->request_id.client_id = client;
     s->request_id.sequence_number = seq;
@@ -155,7 +155,7 @@ struct RawPlanClient {
     set_text(s->task_json, task);
     set_text(s->base_dir, "");
     dds::write_checked(writer.get(), s, "dds_write(plan_request)");
-    std::free(s);  // (an unbounded IDL would leak its few strings here: a test)
+    qtraj_msg_dds__PlanRequest__free(s, DDS_FREE_ALL);  // the sample and its strings
   }
 
   struct Reply {

@@ -387,13 +387,13 @@ TEST(DdsService, TimeBudgetReturnsTheBestIterate) {
   Client client(on_domain(d));
   ASSERT_EQ(client.wait_for_servers(1, 10.0), 1);
   PlanOptions po;
-  po.time_budget_s = 1.0;
+  po.time_budget_s = 1.0 * test::time_scale();
   const auto start = Clock::now();
   const PlanResult r = client.plan(task_text("slow.json"), po);
   EXPECT_EQ(r.status, SolveStatus::kTimeLimit) << r.message;
   EXPECT_GT(r.iterations, 0);
   EXPECT_FALSE(r.trajectory_json.empty());
-  EXPECT_LT(since(start), 5.0);
+  EXPECT_LT(since(start), 5.0 * test::time_scale());
 }
 
 TEST(DdsService, FullQueueAnswersBusyAndEveryRequestGetsOneReply) {

@@ -48,6 +48,12 @@ fail() {
   [ -f "$work/server.log" ] && tail -n 30 "$work/server.log" | sed 's/^/  server: /' >&2
   exit 1
 }
+# Under scripts/run-sanitized-tests.sh: Fast DDS 2.9 deletes the StatisticsReaderImpl of each
+# DataReader through a base class of another size (ASan new-delete-type-mismatch, the whole stack
+# inside libfastrtps, at participant teardown). An upstream defect, not qtraj's: that one check is
+# off for the Fast DDS client only; every other check, and every check of the server, stays on.
+fd_env=()
+[ -n "${ASAN_OPTIONS:-}" ] && fd_env=(env "ASAN_OPTIONS=$ASAN_OPTIONS:new_delete_type_mismatch=0")
 start=$(date +%s.%N)
 
 "$server_bin" --domain "$domain" --id fastdds-interop --workers 1 --worker-path "$worker_bin" \
@@ -58,12 +64,12 @@ timeout 60 "$qtraj" plan "$task" -o "$work/cyclone.json" --domain "$domain" --no
   >"$work/qtraj-plan.out" 2>&1 || fail "qtraj plan failed"
 sed 's/^/  qtraj plan: /' "$work/qtraj-plan.out"
 
-timeout 60 "$fd_client" --profile "$profile" --domain "$domain" --task "$task" \
+timeout 60 "${fd_env[@]}" "$fd_client" --profile "$profile" --domain "$domain" --task "$task" \
   -o "$work/fastdds-preallocated.json" --reply-memory preallocated \
   >"$work/fastdds-preallocated.out" 2>&1 || fail "the Fast DDS client (preallocated history memory) failed"
 sed 's/^/  fastdds (preallocated): /' "$work/fastdds-preallocated.out"
 
-"$fd_client" --profile "$profile" --domain "$domain" --task "$task" -o "$work/fastdds.json" \
+"${fd_env[@]}" "$fd_client" --profile "$profile" --domain "$domain" --task "$task" -o "$work/fastdds.json" \
   --bad-requests --wait-dispose 15 --timeout 30 >"$work/fastdds.out" 2>&1 &
 client_pid=$!
 for _ in $(seq 600); do  # until it waits for the dispose (or exits)
