@@ -1,48 +1,30 @@
 # Integration tests of the DDS service over loopback: real qtraj-server and qtraj-worker
 # processes, the client library, one DDS domain per test (QTRAJ_TEST_DOMAIN_BASE + index).
-add_executable(test_dds_service test_dds_service.cpp)
-target_link_libraries(test_dds_service PRIVATE qtraj_client qtraj_idl qtraj_task qtraj_solver GTest::gtest GTest::gtest_main)
-target_compile_definitions(test_dds_service PRIVATE QTRAJ_SOURCE_DIR="${QTRAJ_SOURCE_DIR}"
-  QTRAJ_SERVER_PATH="$<TARGET_FILE:qtraj-server>" QTRAJ_WORKER_PATH="$<TARGET_FILE:qtraj-worker>")
-add_dependencies(test_dds_service qtraj-server qtraj-worker)
-gtest_discover_tests(test_dds_service DISCOVERY_TIMEOUT 60
-  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
-  PROPERTIES LABELS dds TIMEOUT 120 ENVIRONMENT
-  "CYCLONEDDS_URI=file://${QTRAJ_SOURCE_DIR}/deploy/cyclonedds-loopback.xml")
+# qtraj_dds_test(NAME TIMEOUT LIBS...): a GoogleTest program that starts qtraj-server (and its
+# qtraj-worker processes) as children, one ctest per test, label dds, loopback Cyclone config.
+function(qtraj_dds_test name timeout)
+  add_executable(${name} ${name}.cpp)
+  target_link_libraries(${name} PRIVATE ${ARGN} GTest::gtest GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE QTRAJ_SOURCE_DIR="${QTRAJ_SOURCE_DIR}"
+    QTRAJ_SERVER_PATH="$<TARGET_FILE:qtraj-server>" QTRAJ_WORKER_PATH="$<TARGET_FILE:qtraj-worker>")
+  add_dependencies(${name} qtraj-server qtraj-worker)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
+    WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
+    PROPERTIES LABELS dds TIMEOUT ${timeout} ENVIRONMENT
+    "CYCLONEDDS_URI=file://${QTRAJ_SOURCE_DIR}/deploy/cyclonedds-loopback.xml")
+endfunction()
+
+qtraj_dds_test(test_dds_service 120 qtraj_client qtraj_idl qtraj_task qtraj_solver)
 
 # Fleet separation through one server.
-add_executable(test_dds_fleet test_dds_fleet.cpp)
-target_link_libraries(test_dds_fleet PRIVATE qtraj_client qtraj_task qtraj_solver GTest::gtest GTest::gtest_main)
-target_compile_definitions(test_dds_fleet PRIVATE QTRAJ_SOURCE_DIR="${QTRAJ_SOURCE_DIR}"
-  QTRAJ_SERVER_PATH="$<TARGET_FILE:qtraj-server>" QTRAJ_WORKER_PATH="$<TARGET_FILE:qtraj-worker>")
-add_dependencies(test_dds_fleet qtraj-server qtraj-worker)
-gtest_discover_tests(test_dds_fleet DISCOVERY_TIMEOUT 60
-  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
-  PROPERTIES LABELS dds TIMEOUT 180 ENVIRONMENT
-  "CYCLONEDDS_URI=file://${QTRAJ_SOURCE_DIR}/deploy/cyclonedds-loopback.xml")
+qtraj_dds_test(test_dds_fleet 180 qtraj_client qtraj_task qtraj_solver)
 
 # Per-fleet DDS partitions through one server (docs/service.md, "Partitions").
-add_executable(test_dds_partitions test_dds_partitions.cpp)
-target_link_libraries(test_dds_partitions PRIVATE qtraj_client qtraj_idl GTest::gtest GTest::gtest_main nlohmann_json::nlohmann_json)
-target_compile_definitions(test_dds_partitions PRIVATE QTRAJ_SOURCE_DIR="${QTRAJ_SOURCE_DIR}"
-  QTRAJ_SERVER_PATH="$<TARGET_FILE:qtraj-server>" QTRAJ_WORKER_PATH="$<TARGET_FILE:qtraj-worker>")
-add_dependencies(test_dds_partitions qtraj-server qtraj-worker)
-gtest_discover_tests(test_dds_partitions DISCOVERY_TIMEOUT 60
-  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
-  PROPERTIES LABELS dds TIMEOUT 120 ENVIRONMENT
-  "CYCLONEDDS_URI=file://${QTRAJ_SOURCE_DIR}/deploy/cyclonedds-loopback.xml")
+qtraj_dds_test(test_dds_partitions 120 qtraj_client qtraj_idl nlohmann_json::nlohmann_json)
 
 # kill -9 of workers and of a server mid-solve with two servers: lost 0, duplicated 0, the
 # failover time printed (the fault table of the README's Reliability section).
-add_executable(test_dds_failover test_dds_failover.cpp)
-target_link_libraries(test_dds_failover PRIVATE qtraj_client nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)
-target_compile_definitions(test_dds_failover PRIVATE QTRAJ_SOURCE_DIR="${QTRAJ_SOURCE_DIR}"
-  QTRAJ_SERVER_PATH="$<TARGET_FILE:qtraj-server>" QTRAJ_WORKER_PATH="$<TARGET_FILE:qtraj-worker>")
-add_dependencies(test_dds_failover qtraj-server qtraj-worker)
-gtest_discover_tests(test_dds_failover DISCOVERY_TIMEOUT 60
-  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
-  PROPERTIES LABELS dds TIMEOUT 180 ENVIRONMENT
-  "CYCLONEDDS_URI=file://${QTRAJ_SOURCE_DIR}/deploy/cyclonedds-loopback.xml")
+qtraj_dds_test(test_dds_failover 180 qtraj_client nlohmann_json::nlohmann_json)
 
 # The contract's mapping pieces without a server (check figures, statuses, key, string helpers,
 # requests to Jobs).
@@ -63,15 +45,7 @@ if(Python3_Interpreter_FOUND)
 endif()
 
 # Confinement and limits of the server (files, reused ids, fairness, oversized output, drain).
-add_executable(test_dds_limits test_dds_limits.cpp)
-target_link_libraries(test_dds_limits PRIVATE qtraj_client qtraj_idl qtraj_task qtraj_solver GTest::gtest GTest::gtest_main)
-target_compile_definitions(test_dds_limits PRIVATE QTRAJ_SOURCE_DIR="${QTRAJ_SOURCE_DIR}"
-  QTRAJ_SERVER_PATH="$<TARGET_FILE:qtraj-server>" QTRAJ_WORKER_PATH="$<TARGET_FILE:qtraj-worker>")
-add_dependencies(test_dds_limits qtraj-server qtraj-worker)
-gtest_discover_tests(test_dds_limits DISCOVERY_TIMEOUT 60
-  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
-  PROPERTIES LABELS dds TIMEOUT 120 ENVIRONMENT
-  "CYCLONEDDS_URI=file://${QTRAJ_SOURCE_DIR}/deploy/cyclonedds-loopback.xml")
+qtraj_dds_test(test_dds_limits 120 qtraj_client qtraj_idl qtraj_task qtraj_solver)
 
 # DDS Security over loopback (deploy/security/): a PKI made in a temporary directory, a secure
 # server, and members, unauthenticated, foreign-CA, ungranted and forged-grant participants.

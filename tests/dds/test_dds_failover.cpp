@@ -20,22 +20,16 @@
 #include <thread>
 
 #include "client/qtraj_client.hpp"
-#include "dds_test_util.hpp"
+#include "dds_client_util.hpp"
 
 namespace qtraj {
 namespace {
 
 using test::ServerProcess;
-using Clock = std::chrono::steady_clock;
+using test::Clock;
 
-ClientOptions on_domain(int d) {
-  ClientOptions o;
-  o.domain = d;
-  o.discovery_timeout_s = 10.0;
-  return o;
-}
-
-double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+using test::on_domain;
+using test::since;
 
 struct Row {
   std::string fault;

@@ -19,7 +19,7 @@
 #include <thread>
 
 #include "client/qtraj_client.hpp"
-#include "dds_test_util.hpp"
+#include "dds_client_util.hpp"
 #include "idl/qtraj_dds.hpp"
 #include "solver/solve.hpp"
 #include "task/task.hpp"
@@ -30,20 +30,14 @@ namespace {
 
 using test::ServerProcess;
 using test::task_text;
-using Clock = std::chrono::steady_clock;
+using test::Clock;
 using json = nlohmann::json;
 namespace fs = std::filesystem;
 
 const std::string kSecret = "TOP-SECRET-CONTENT-4711";
 
-ClientOptions on_domain(int d) {
-  ClientOptions o;
-  o.domain = d;
-  o.discovery_timeout_s = 10.0;
-  return o;
-}
-
-double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+using test::on_domain;
+using test::since;
 
 struct TempDir {
   TempDir() {
