@@ -1,12 +1,15 @@
 #pragma once
 // Shared by the DDS benchmarks: a qtraj-server child process on its own domain (loopback
 // configuration unless CYCLONEDDS_URI is set), percentiles.
+#include <fcntl.h>
 #include <signal.h>
 #include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <chrono>
+#include <cstdint>
 #include <cstdlib>
 #include <string>
 #include <vector>
@@ -20,7 +23,9 @@ inline void default_to_loopback() {
 
 class Server {
  public:
-  Server(int domain, const std::string& id, int workers, const std::vector<std::string>& extra = {}) {
+  // log_path: the server's stderr (its log) goes to this file instead of the benchmark's.
+  Server(int domain, const std::string& id, int workers, const std::vector<std::string>& extra = {},
+         const std::string& log_path = {}) {
     std::vector<std::string> args{QTRAJ_SERVER_PATH, "--domain", std::to_string(domain), "--id", id,
                                   "--workers", std::to_string(workers), "--worker-path", QTRAJ_WORKER_PATH};
     args.insert(args.end(), extra.begin(), extra.end());
@@ -30,6 +35,10 @@ class Server {
     pid_ = fork();
     if (pid_ == 0) {
       prctl(PR_SET_PDEATHSIG, SIGKILL);
+      if (!log_path.empty()) {
+        const int fd = open(log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+        if (fd >= 0) dup2(fd, 2);
+      }
       execv(argv[0], argv.data());
       _exit(127);
     }
@@ -47,6 +56,13 @@ class Server {
  private:
   pid_t pid_ = -1;
 };
+
+// CLOCK_MONOTONIC in ns, the clock of the server's leg stamps (server/worker_pool.hpp JobLegs).
+inline int64_t steady_ns() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
 
 inline double percentile(std::vector<double> v, double q) {
   if (v.empty()) return 0.0;

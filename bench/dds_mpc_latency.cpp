@@ -1,17 +1,26 @@
 // MPC update latency over loopback DDS: the paper's MPC test (quadrotor, 20 nodes over an 8 s
 // sliding window, one update every 0.2 s, wind gusts), closed loop with the SUNDIALS reference
 // plant. Latency = client send to reply received. Prints figures; asserts nothing.
+// The legs of each update (client write -> server take -> worker -> solve -> back -> reply ->
+// client take) come from the server's --log-mpc-updates lines (steady-clock stamps, one machine),
+// read from its log file (--server-log, default /tmp/qtraj-bench-mpc-<pid>.log).
 //
-//   bench_dds_mpc_latency [--domain N] [--runs N] [--iterations N] [--task FILE]
+//   bench_dds_mpc_latency [--domain N] [--runs N] [--iterations N] [--task FILE] [--server-log FILE]
+#include <unistd.h>
+
+#include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <map>
 #include <memory>
 #include <sstream>
 #include <string>
+#include <tuple>
 
 #include "bench/dds_bench_util.hpp"
 #include "client/qtraj_client.hpp"
@@ -23,8 +32,15 @@ using namespace qtraj;
 
 namespace {
 
+struct Sent {  // one update as the client saw it
+  std::string session;
+  double t = 0.0;
+  int64_t send_ns = 0, recv_ns = 0;
+};
+
 struct RunFigures {
   std::vector<double> latency, solve;
+  std::vector<Sent> sent;
   double goal_error = 0.0;
   int missed = 0;
 };
@@ -59,10 +75,13 @@ RunFigures closed_loop(Client& client, const std::string& text, const Task& task
   for (int k = 0; k < steps; ++k) {
     const double t = k * period;
     if (k > 0) {
-      const auto sent = std::chrono::steady_clock::now();
+      const std::vector<double> state(x.data(), x.data() + x.size());
+      const int64_t sent = bench::steady_ns();
       try {
-        MpcPlan up = client.mpc_update(session, t, std::vector<double>(x.data(), x.data() + x.size()), 1.0);
-        f.latency.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - sent).count());
+        MpcPlan up = client.mpc_update(session, t, state, 1.0);
+        const int64_t received = bench::steady_ns();
+        f.latency.push_back(1e-9 * static_cast<double>(received - sent));
+        f.sent.push_back({session, t, sent, received});
         f.solve.push_back(up.solve_time_s);
         if (up.has_plan()) plan = std::move(up);
       } catch (const TimeoutError&) {
@@ -95,16 +114,82 @@ RunFigures closed_loop(Client& client, const std::string& text, const Task& task
   return f;
 }
 
+// The server's per-update log lines: "session=S ... t=T take_ns=A reply_ns=B legs_us: k=v ...".
+std::map<std::pair<std::string, std::string>, std::map<std::string, double>> read_legs(const std::string& path) {
+  std::map<std::pair<std::string, std::string>, std::map<std::string, double>> out;
+  std::ifstream in(path);
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.find(" mpc-update ") == std::string::npos || line.find(" legs_us: ") == std::string::npos) continue;
+    std::istringstream words(line);
+    std::string w, session, t;
+    std::map<std::string, double> legs;
+    while (words >> w) {
+      const size_t eq = w.find('=');
+      if (eq == std::string::npos) continue;
+      const std::string k = w.substr(0, eq), v = w.substr(eq + 1);
+      if (k == "session") session = v;
+      else if (k == "t") t = v;
+      else if (v != "-" && !v.empty() && (std::isdigit(static_cast<unsigned char>(v[0])) || v[0] == '-'))
+        legs[k] = std::strtod(v.c_str(), nullptr);
+    }
+    if (!session.empty() && !t.empty()) out[{session, t}] = legs;
+  }
+  return out;
+}
+
+void print_legs(const std::vector<Sent>& sent, const std::string& log_path) {
+  const auto logged = read_legs(log_path);
+  const char* names[][2] = {
+      {"dds_in", "client write -> server take (client lib, DDS, server wake-up, take)"},
+      {"to_slot", "server take -> slot thread (checks, queue, thread wake-up)"},
+      {"to_worker", "slot -> worker has the frame (header, pipe, worker wake-up)"},
+      {"worker_parse", "worker: fields of the job, session look-up"},
+      {"update", "worker: MpcSession::update (shift, solve)"},
+      {"solve", "  of which solve() (Solution::solve_time_s)"},
+      {"build", "worker: result serialisation (x, u, K)"},
+      {"to_server", "worker -> slot has the result (pipe, wake-up, frame)"},
+      {"result_parse", "slot: result fields"},
+      {"reply", "slot: reply mapped and written (dds_write)"},
+      {"dds_out", "server reply written -> client has it (DDS, client wake-up)"},
+      {"total", "end to end (client send -> reply received)"},
+  };
+  std::map<std::string, std::vector<double>> v;
+  size_t matched = 0;
+  for (const auto& s : sent) {
+    char t[32];
+    std::snprintf(t, sizeof t, "%.6f", s.t);
+    auto it = logged.find({s.session, t});
+    if (it == logged.end()) continue;
+    ++matched;
+    std::map<std::string, double> legs = it->second;
+    if (legs.count("take_ns")) legs["dds_in"] = 1e-3 * (legs["take_ns"] - static_cast<double>(s.send_ns));
+    if (legs.count("reply_ns")) legs["dds_out"] = 1e-3 * (static_cast<double>(s.recv_ns) - legs["reply_ns"]);
+    legs["total"] = 1e-3 * static_cast<double>(s.recv_ns - s.send_ns);
+    for (auto& row : names)
+      if (legs.count(row[0])) v[row[0]].push_back(legs[row[0]]);
+  }
+  std::printf("  legs of %zu of %zu updates (server log %s), microseconds:\n", matched, sent.size(), log_path.c_str());
+  std::printf("    %-13s %-68s %9s %9s\n", "leg", "", "p50", "p99");
+  for (auto& row : names) {
+    const auto& x = v[row[0]];
+    if (x.empty()) continue;
+    std::printf("    %-13s %-68s %9.1f %9.1f\n", row[0], row[1], bench::percentile(x, 0.5), bench::percentile(x, 0.99));
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   int domain = 201, runs = 3, iterations = 0;
   std::string task_path = QTRAJ_SOURCE_DIR "/tests/dds/tasks/mpc_quadrotor.json";
+  std::string log_path = "/tmp/qtraj-bench-mpc-" + std::to_string(getpid()) + ".log";
   for (int i = 1; i + 1 < argc; i += 2) {
     if (!std::strcmp(argv[i], "--domain")) domain = std::atoi(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--runs")) runs = std::atoi(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--iterations")) iterations = std::atoi(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--task")) task_path = argv[i + 1];
+    else if (!std::strcmp(argv[i], "--server-log")) log_path = argv[i + 1];
   }
   bench::default_to_loopback();
   std::ifstream in(task_path);
@@ -114,7 +199,7 @@ int main(int argc, char** argv) {
   nlohmann::json j = nlohmann::json::parse(text);
   const MpcSettings settings = take_mpc_section(&j);
   const Task task = parse_task(j, "");
-  bench::Server server(domain, "bench-mpc", 1);
+  bench::Server server(domain, "bench-mpc", 1, {"--log-mpc-updates"}, log_path);
   ClientOptions co;
   co.domain = domain;
   co.discovery_timeout_s = 20;
@@ -133,6 +218,7 @@ int main(int argc, char** argv) {
     RunFigures f = closed_loop(client, text, task, settings, iters, "lat" + std::to_string(r));
     all.latency.insert(all.latency.end(), f.latency.begin(), f.latency.end());
     all.solve.insert(all.solve.end(), f.solve.begin(), f.solve.end());
+    all.sent.insert(all.sent.end(), f.sent.begin(), f.sent.end());
     all.missed += f.missed;
     all.goal_error = std::max(all.goal_error, f.goal_error);
   }
@@ -142,6 +228,7 @@ int main(int argc, char** argv) {
               1e3 * bench::percentile(all.latency, 0.99), 1e3 * bench::percentile(all.latency, 1.0),
               1e3 * bench::percentile(all.solve, 0.5), 1e3 * bench::percentile(all.solve, 0.99), all.missed,
               all.goal_error);
+  print_legs(all.sent, log_path);
   // The same loop with a fully converged MPC (up to 100 iterations per update), for reference.
   RunFigures conv = closed_loop(client, text, task, settings, 100, "converged");
   std::printf("  converged reference:  %zu updates  latency p50 %.3f ms  p99 %.3f ms   distance to goal at the end %.4f m\n",

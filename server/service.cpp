@@ -673,6 +673,7 @@ struct Service::Impl {
   }
 
   void on_mpc_request(const MpcRequest& s, const dds_sample_info_t& info, size_t lane) {
+    const auto taken = Clock::now();
     if (from_bounded(s.server_id) != id) {
       ++ignored;
       return;
@@ -694,6 +695,7 @@ struct Service::Impl {
     Job job = std::move(m.job);
     job.session = session_key(key.client, sid, lane);
     job.received = Clock::now();
+    job.taken = taken;
     admit(std::move(job), f);
   }
 
@@ -753,8 +755,10 @@ struct Service::Impl {
     }
     share_with_fleet(job, f, r);
     // Without its request's partition a reply could reach another fleet: kept for a retry only.
+    int64_t replied = 0;
     if (routed || !partitioned) {
       send_reply(job.key, job.kind, job.session_id, job.time_s, r, f);
+      replied = steady_ns();
       remember(job.key, job.kind, job.session_id, job.time_s, r, f.fingerprint);
     } else {  // not cached either: its fingerprint is unknown, so a retry is solved again
       log_line("id=" + job.key.str() + ": the request's partition is unknown; reply not sent");
@@ -769,7 +773,23 @@ struct Service::Impl {
             " queue=" + fmt("%.3f", r.queue_time_s) + "s solve=" + fmt("%.3f", r.solve_time_s) +
             "s worker=" + std::to_string(r.worker);
     if (!is_success(r.status) && !r.message.empty()) line += " (" + r.message + ")";
+    if (job.kind == JobKind::kMpcUpdate && r.legs.result_parsed != 0 && replied != 0)
+      line += legs_text(job, r.legs, replied);
     log_line(line);
+  }
+
+  // The legs of an MPC update (docs/service.md, "MPC update latency"): absolute steady-clock
+  // stamps of the DDS take and of the reply's write (for a client on this machine to add its own
+  // legs), then microseconds per leg.
+  static std::string legs_text(const Job& job, const JobLegs& g, int64_t replied) {
+    auto us = [](int64_t a, int64_t b) { return a != 0 && b != 0 ? fmt("%.1f", 1e-3 * static_cast<double>(b - a)) : "-"; };
+    const int64_t taken = steady_ns(job.taken);
+    return " t=" + fmt("%.6f", job.time_s) + " take_ns=" + std::to_string(taken) + " reply_ns=" + std::to_string(replied) +
+           " legs_us: to_slot=" + us(taken, g.started) + " to_worker=" + us(g.started, g.worker_read) +
+           " worker_parse=" + us(g.worker_read, g.worker_parsed) + " update=" + us(g.worker_parsed, g.worker_solved) +
+           " solve=" + fmt("%.1f", 1e6 * g.solve_s) + " build=" + us(g.worker_solved, g.worker_built) +
+           " to_server=" + us(g.worker_built, g.result_read) + " result_parse=" + us(g.result_read, g.result_parsed) +
+           " reply=" + us(g.result_parsed, replied);
   }
 
   // Fleet separation: a converged plan or MPC answer of a fleet vehicle becomes an obstacle for

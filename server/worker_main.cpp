@@ -26,6 +26,10 @@ namespace {
 using json = nlohmann::json;
 using Clock = std::chrono::steady_clock;
 
+int64_t now_ns() {  // CLOCK_MONOTONIC, as the server's stamps (JobLegs)
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch()).count();
+}
+
 SharedControl* g_control = nullptr;
 
 struct JobContext {
@@ -121,6 +125,7 @@ class Worker {
     for (;;) {
       const ReadStatus rs = reader.read(&f, -1);
       if (rs != ReadStatus::kFrame) return;  // server gone or protocol error: exit quietly
+      read_ns_ = now_ns();
       const uint64_t job = f.header.value("job", uint64_t{0});
       json reply;
       std::string blob;
@@ -211,13 +216,17 @@ class Worker {
     auto it = sessions_.find(key);
     if (it == sessions_.end())
       return error_header(job, SolveStatus::kInvalidRequest, "session_id: no open session");
-    const MpcStep step = it->second->update(
-        f.header.value("time_s", 0.0), f.header.value("state", std::vector<double>{}),
-        f.header.value("max_iterations", 0), f.header.value("time_budget_s", 0.0),
-        make_callbacks(&ctx));
+    const double time_s = f.header.value("time_s", 0.0);
+    const std::vector<double> state = f.header.value("state", std::vector<double>{});
+    const int max_iterations = f.header.value("max_iterations", 0);
+    const double budget = f.header.value("time_budget_s", 0.0);
+    const int64_t parsed = now_ns();
+    const MpcStep step = it->second->update(time_s, state, max_iterations, budget, make_callbacks(&ctx));
+    const int64_t solved = now_ns();
     json h = solution_header(job, step.solution);
     h["task"] = it->second->task().name;
     add_step(&h, step);
+    h["legs"] = {read_ns_, parsed, solved, now_ns()};  // JobLegs::worker_*
     return h;
   }
 
@@ -234,6 +243,7 @@ class Worker {
   }
 
   std::map<std::string, std::unique_ptr<MpcSession>> sessions_;
+  int64_t read_ns_ = 0;  // when the current job's frame was read
 };
 
 }  // namespace

@@ -542,13 +542,16 @@ JobResult WorkerPool::execute(Slot& s, const Job& job) {
       break;
   }
   const auto start = Clock::now();
+  r.legs.started = steady_ns(start);
   const bool limited = job.time_budget_s > 0;
   const auto deadline = deadline_after(start, job.time_budget_s + opt_.kill_grace_s);
   bool killed_for_time = false, killed_for_drain = false;
   bool sent = worker::write_frame(s.job_fd, type, h, blob ? *blob : std::string());
+  r.legs.sent = steady_ns();
   worker::Frame f;
   while (sent) {
     const worker::ReadStatus rs = s.reader.read(&f, 100);
+    r.legs.result_read = steady_ns();
     if (rs == worker::ReadStatus::kTimeout) {
       {
         // A cancel that came while the page was being replaced (a respawn) reaches the worker.
@@ -600,6 +603,15 @@ JobResult WorkerPool::execute(Slot& s, const Job& job) {
       r.feedback_gains = f.header["feedback_gains"].get<std::vector<double>>();
     if (f.header.contains("check")) r.check = check_figures_from_json(f.header["check"]);
     r.trajectory_json = std::move(f.blob);
+    if (f.header.contains("legs") && f.header["legs"].is_array() && f.header["legs"].size() == 4) {
+      const auto& w = f.header["legs"];
+      r.legs.worker_read = w[0].get<int64_t>();
+      r.legs.worker_parsed = w[1].get<int64_t>();
+      r.legs.worker_solved = w[2].get<int64_t>();
+      r.legs.worker_built = w[3].get<int64_t>();
+    }
+    r.legs.solve_s = r.solve_time_s;
+    r.legs.result_parsed = steady_ns();
     return r;
   }
   // The worker died (crash, or killed by the watchdog) or broke the protocol: answer, respawn.

@@ -66,9 +66,28 @@ struct Job {
   double time_budget_s = 0.0;  // 0: none
   bool want_feedback = false;
   Clock::time_point received;
+  Clock::time_point taken{};   // MPC: when the service took the request from DDS (leg figures)
   uint64_t tag = 0;            // opaque to the pool (the service's reply routing)
   uint64_t owner = 0;          // who sent it (participant, else client id): per-client fairness
 };
+
+// Where one job spent its time (the legs of an MPC update): steady-clock stamps, ns since the
+// clock's epoch, 0 when not reached. steady_clock is CLOCK_MONOTONIC, common to the server and its
+// workers (one machine), so the worker's stamps compare with the pool's.
+struct JobLegs {
+  int64_t started = 0;         // a slot thread took the job from its queue
+  int64_t sent = 0;            // the job frame was written to the worker's pipe
+  int64_t worker_read = 0;     // worker: the frame was read
+  int64_t worker_parsed = 0;   // worker: its fields were taken out (session found)
+  int64_t worker_solved = 0;   // worker: MpcSession::update returned
+  int64_t worker_built = 0;    // worker: the result frame was built, about to be written
+  int64_t result_read = 0;     // the slot had read the result frame
+  int64_t result_parsed = 0;   // and filled the JobResult
+  double solve_s = 0.0;        // worker: inside solve() (Solution::solve_time_s)
+};
+inline int64_t steady_ns(Clock::time_point t = Clock::now()) {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(t.time_since_epoch()).count();
+}
 
 struct JobResult {
   SolveStatus status = SolveStatus::kInternalError;
@@ -92,6 +111,7 @@ struct JobResult {
   // killer) during this job: a plan is then run once more on the respawned worker.
   bool worker_killed_externally = false;
   int reruns = 0;               // how many times the plan was run again after such a kill
+  JobLegs legs;
 };
 
 struct Progress {
