@@ -77,28 +77,28 @@ json error_header(uint64_t job, SolveStatus st, const std::string& msg) {
   return {{"job", job}, {"status", static_cast<int>(st)}, {"message", msg}};
 }
 
-std::vector<double> flatten(const Eigen::MatrixXd& m) {  // row-major
-  std::vector<double> v(static_cast<size_t>(m.size()));
-  for (Eigen::Index r = 0; r < m.rows(); ++r)
-    for (Eigen::Index c = 0; c < m.cols(); ++c) v[static_cast<size_t>(r * m.cols() + c)] = m(r, c);
-  return v;
+void append_rows(std::string* blob, const Eigen::MatrixXd& m) {  // row-major
+  const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> rows = m;
+  append_doubles(blob, rows.data(), static_cast<size_t>(rows.size()));
 }
 
-void add_step(json* h, const MpcStep& step) {
+// The plan of an MPC step: sizes in the header, states, controls and gains as raw doubles in the
+// blob (worker_protocol.hpp, kResult).
+void add_step(json* h, std::string* blob, const MpcStep& step) {
+  const Eigen::Index nx = step.x.cols(), nu = step.u.cols(), J = step.u.rows();
   (*h)["interval_s"] = step.interval;
-  (*h)["nx"] = step.x.cols();
-  (*h)["nu"] = step.u.cols();
-  (*h)["intervals"] = step.u.rows();
-  (*h)["states"] = flatten(step.x);
-  (*h)["controls"] = flatten(step.u);
-  if (static_cast<Eigen::Index>(step.K.size()) == step.u.rows()) {  // J x nu x nx row-major
-    std::vector<double> K;
-    K.reserve(step.K.size() * static_cast<size_t>(step.u.cols() * step.x.cols()));
-    for (const auto& Kj : step.K)
-      for (double v : flatten(Kj)) K.push_back(v);
-    if (K.size() == step.K.size() * static_cast<size_t>(step.u.cols() * step.x.cols()))
-      (*h)["feedback_gains"] = K;
-  }
+  (*h)["nx"] = nx;
+  (*h)["nu"] = nu;
+  (*h)["intervals"] = J;
+  bool gains = static_cast<Eigen::Index>(step.K.size()) == J;  // J x nu x nx
+  for (const auto& Kj : step.K) gains = gains && Kj.rows() == nu && Kj.cols() == nx;
+  blob->clear();
+  blob->reserve(static_cast<size_t>(step.x.size() + step.u.size() + (gains ? J * nu * nx : 0)) * sizeof(double));
+  append_rows(blob, step.x);
+  append_rows(blob, step.u);
+  if (gains)
+    for (const auto& Kj : step.K) append_rows(blob, Kj);
+  (*h)["arrays"] = {step.x.size(), step.u.size(), gains ? J * nu * nx : 0};
   (*h)["message"] = step.message;
 }
 
@@ -132,8 +132,8 @@ class Worker {
       try {
         switch (f.type) {
           case MsgType::kPlan: reply = plan(job, f, &blob); break;
-          case MsgType::kMpcOpen: reply = mpc_open(job, f); break;
-          case MsgType::kMpcUpdate: reply = mpc_update(job, f); break;
+          case MsgType::kMpcOpen: reply = mpc_open(job, f, &blob); break;
+          case MsgType::kMpcUpdate: reply = mpc_update(job, f, &blob); break;
           case MsgType::kMpcClose: reply = mpc_close(job, f); break;
           default: reply = error_header(job, SolveStatus::kInternalError, "unknown job type"); break;
         }
@@ -189,7 +189,7 @@ class Worker {
     return h;
   }
 
-  json mpc_open(uint64_t job, const Frame& f) {
+  json mpc_open(uint64_t job, const Frame& f, std::string* blob) {
     JobContext ctx{job, false, {}};
     const std::string key = f.header.at("session").get<std::string>();
     sessions_.erase(key);
@@ -205,12 +205,12 @@ class Worker {
       if (is_success(first.solution.status)) h["status"] = static_cast<int>(SolveStatus::kSolverFailure);
       return h;
     }
-    add_step(&h, first);
+    add_step(&h, blob, first);
     sessions_[key] = std::move(session);
     return h;
   }
 
-  json mpc_update(uint64_t job, const Frame& f) {
+  json mpc_update(uint64_t job, const Frame& f, std::string* blob) {
     JobContext ctx{job, false, {}};
     const std::string key = f.header.at("session").get<std::string>();
     auto it = sessions_.find(key);
@@ -225,7 +225,7 @@ class Worker {
     const int64_t solved = now_ns();
     json h = solution_header(job, step.solution);
     h["task"] = it->second->task().name;
-    add_step(&h, step);
+    add_step(&h, blob, step);
     h["legs"] = {read_ns_, parsed, solved, now_ns()};  // JobLegs::worker_*
     return h;
   }

@@ -79,6 +79,23 @@ std::string describe_exit(int status) {
   return "ended";
 }
 
+// An MPC result's plan: the sizes in "arrays", the doubles in the blob (worker_protocol.hpp).
+// True when there is none, or it is whole and of the announced shape.
+bool take_plan(const worker::Frame& f, JobResult* r) {
+  if (!f.header.contains("arrays")) return f.blob.empty();
+  const auto& a = f.header["arrays"];
+  if (!a.is_array() || a.size() != 3) return false;
+  for (const auto& n : a)
+    if (!n.is_number_integer() || n.get<int64_t>() < 0) return false;
+  const size_t ns = a[0].get<size_t>(), nc = a[1].get<size_t>(), ng = a[2].get<size_t>();
+  const size_t nx = static_cast<size_t>(std::max(r->nx, 0)), nu = static_cast<size_t>(std::max(r->nu, 0));
+  const size_t J = static_cast<size_t>(std::max(r->intervals, 0));
+  if (ns != (J + 1) * nx || nc != J * nu || (ng != 0 && ng != J * nu * nx)) return false;
+  size_t at = 0;
+  return worker::take_doubles(f.blob, &at, ns, &r->states) && worker::take_doubles(f.blob, &at, nc, &r->controls) &&
+         worker::take_doubles(f.blob, &at, ng, &r->feedback_gains) && at == f.blob.size();
+}
+
 }  // namespace
 
 WorkerPool::WorkerPool(PoolOptions options, LogFn log) : opt_(std::move(options)), log_(std::move(log)) {
@@ -597,12 +614,16 @@ JobResult WorkerPool::execute(Slot& s, const Job& job) {
     r.nx = f.header.value("nx", 0);
     r.nu = f.header.value("nu", 0);
     r.intervals = f.header.value("intervals", 0);
-    if (f.header.contains("controls")) r.controls = f.header["controls"].get<std::vector<double>>();
-    if (f.header.contains("states")) r.states = f.header["states"].get<std::vector<double>>();
-    if (f.header.contains("feedback_gains"))
-      r.feedback_gains = f.header["feedback_gains"].get<std::vector<double>>();
-    if (f.header.contains("check")) r.check = check_figures_from_json(f.header["check"]);
-    r.trajectory_json = std::move(f.blob);
+    if (job.kind == JobKind::kPlan) {
+      if (f.header.contains("check")) r.check = check_figures_from_json(f.header["check"]);
+      r.trajectory_json = std::move(f.blob);
+    } else if (!take_plan(f, &r)) {
+      r.status = SolveStatus::kInternalError;
+      r.message = "the worker's MPC plan does not match its sizes (pipe protocol); " + r.message;
+      r.controls.clear();
+      r.states.clear();
+      r.feedback_gains.clear();
+    }
     if (f.header.contains("legs") && f.header["legs"].is_array() && f.header["legs"].size() == 4) {
       const auto& w = f.header["legs"];
       r.legs.worker_read = w[0].get<int64_t>();

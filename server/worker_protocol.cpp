@@ -31,6 +31,14 @@ uint32_t get_u32(const char* p) {
 
 }  // namespace
 
+bool take_doubles(const std::string& blob, size_t* offset, size_t n, std::vector<double>* out) {
+  if (*offset > blob.size() || n > (blob.size() - *offset) / sizeof(double)) return false;
+  out->resize(n);
+  if (n > 0) std::memcpy(out->data(), blob.data() + *offset, n * sizeof(double));
+  *offset += n * sizeof(double);
+  return true;
+}
+
 bool write_frame(int fd, MsgType type, const nlohmann::json& header, const std::string& blob) {
   const std::string h = header.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
   uint32_t head[3] = {static_cast<uint32_t>(type), static_cast<uint32_t>(h.size()),

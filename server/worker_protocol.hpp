@@ -13,6 +13,7 @@
 #include <atomic>
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -33,7 +34,9 @@ enum class MsgType : uint32_t {
   kProgress = 6,   // worker -> server: {"job","iteration","round","objective","inf_pr",
                    //  "inf_du","elapsed_s"}
   kResult = 7,     // worker -> server: {"job","status","message","iterations",...}, blob:
-                   //  trajectory JSON (plans)
+                   //  trajectory JSON (plans); MPC plans: {"arrays": [a, b, c], ...}, blob: the
+                   //  states ((J+1) x nx), controls (J x nu) and feedback gains (J x nu x nx),
+                   //  row-major, as a, b and c raw doubles (DoubleBlob), not as JSON text
 };
 
 // Shared between the server and one worker. The server asks to stop job j by storing j in
@@ -50,6 +53,14 @@ struct Frame {
   nlohmann::json header;
   std::string blob;
 };
+
+// Raw doubles in a frame's blob (host byte order, as the frame itself): MPC plans cross the
+// pipe about 30x faster than as JSON numbers, and exactly (no decimal round trip).
+inline void append_doubles(std::string* blob, const double* v, size_t n) {
+  blob->append(reinterpret_cast<const char*>(v), n * sizeof(double));
+}
+// Takes n doubles at *offset; false (out untouched) when the blob is too short.
+bool take_doubles(const std::string& blob, size_t* offset, size_t n, std::vector<double>* out);
 
 // Writes a whole frame (retrying partial writes and EINTR). False when the pipe is closed.
 bool write_frame(int fd, MsgType type, const nlohmann::json& header, const std::string& blob = {});
