@@ -6,6 +6,7 @@
 // read from its log file (--server-log, default /tmp/qtraj-bench-mpc-<pid>.log).
 //
 //   bench_dds_mpc_latency [--domain N] [--runs N] [--iterations N] [--task FILE] [--server-log FILE]
+//                         [--workers N]
 #include <unistd.h>
 
 #include <algorithm>
@@ -181,7 +182,7 @@ void print_legs(const std::vector<Sent>& sent, const std::string& log_path) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  int domain = 201, runs = 3, iterations = 0;
+  int domain = 201, runs = 3, iterations = 0, workers = 1;
   std::string task_path = QTRAJ_SOURCE_DIR "/tests/dds/tasks/mpc_quadrotor.json";
   std::string log_path = "/tmp/qtraj-bench-mpc-" + std::to_string(getpid()) + ".log";
   for (int i = 1; i + 1 < argc; i += 2) {
@@ -190,6 +191,7 @@ int main(int argc, char** argv) {
     else if (!std::strcmp(argv[i], "--iterations")) iterations = std::atoi(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--task")) task_path = argv[i + 1];
     else if (!std::strcmp(argv[i], "--server-log")) log_path = argv[i + 1];
+    else if (!std::strcmp(argv[i], "--workers")) workers = std::max(1, std::atoi(argv[i + 1]));
   }
   bench::default_to_loopback();
   std::ifstream in(task_path);
@@ -199,7 +201,7 @@ int main(int argc, char** argv) {
   nlohmann::json j = nlohmann::json::parse(text);
   const MpcSettings settings = take_mpc_section(&j);
   const Task task = parse_task(j, "");
-  bench::Server server(domain, "bench-mpc", 1, {"--log-mpc-updates"}, log_path);
+  bench::Server server(domain, "bench-mpc", workers, {"--log-mpc-updates"}, log_path);
   ClientOptions co;
   co.domain = domain;
   co.discovery_timeout_s = 20;
@@ -209,9 +211,9 @@ int main(int argc, char** argv) {
     return 1;
   }
   std::printf("MPC update latency over loopback DDS: %s (%s), %d intervals over %.1f s, update every %.2f s, "
-              "%.1f s closed loop, %zu gust(s)\n",
+              "%.1f s closed loop, %zu gust(s), %d worker process(es)\n",
               task.name.c_str(), task.model->name.c_str(), task.problem.intervals, task.problem.horizon,
-              settings.control_period, settings.duration, settings.disturbances.size());
+              settings.control_period, settings.duration, settings.disturbances.size(), workers);
   const int iters = iterations > 0 ? iterations : settings.max_iterations;
   RunFigures all;
   for (int r = 0; r < runs; ++r) {

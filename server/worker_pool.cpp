@@ -58,6 +58,10 @@ struct WorkerPool::Slot {
   bool cancel_requested = false;
   // Set by cancel_running: a worker still running its job then is killed (drain deadline).
   std::atomic<int64_t> kill_at_ns{0};
+  // Work for this slot arrived / stop (with the pool's mutex). One per slot: an MPC job wakes
+  // only the slot that holds its session, not every slot thread (on a machine with few cores
+  // each needless wake-up delays the one that matters).
+  std::condition_variable cv;
 };
 
 namespace {
@@ -222,6 +226,7 @@ bool WorkerPool::can_take_plans(int i) const { return i >= opt_.reserved_mpc_wor
 WorkerPool::Admit WorkerPool::submit(Job job) {
   Job superseded;
   bool have_superseded = false;
+  int wake = -1;  // the slot of an MPC job; -1: a plan (any slot that takes plans)
   {
     std::lock_guard<std::mutex> lk(mu_);
     if (stop_) return Admit::kBusy;
@@ -263,6 +268,7 @@ WorkerPool::Admit WorkerPool::submit(Job job) {
           ++slots_[slot]->sessions;
         }
         slots_[slot]->mpc.push_back(std::move(job));
+        wake = slot;
         break;
       }
       case JobKind::kMpcUpdate:
@@ -271,6 +277,7 @@ WorkerPool::Admit WorkerPool::submit(Job job) {
         if (it == session_slot_.end())
           return lost_sessions_.count(job.session) ? Admit::kLostSession : Admit::kNoSession;
         auto& q = slots_[it->second]->mpc;
+        wake = it->second;
         if (job.kind == JobKind::kMpcUpdate) {
           // A newer measurement makes a queued update of the same session pointless.
           for (auto& j : q)
@@ -288,7 +295,12 @@ WorkerPool::Admit WorkerPool::submit(Job job) {
       }
     }
   }
-  cv_.notify_all();
+  if (wake >= 0) {
+    slots_[static_cast<size_t>(wake)]->cv.notify_one();
+  } else {
+    for (int i = 0; i < static_cast<int>(slots_.size()); ++i)
+      if (can_take_plans(i)) slots_[static_cast<size_t>(i)]->cv.notify_one();
+  }
   if (have_superseded) {
     JobResult r;
     r.status = SolveStatus::kBusy;
@@ -361,7 +373,7 @@ void WorkerPool::stop() {
       s->mpc.clear();
     }
   }
-  cv_.notify_all();
+  for (auto& sl : slots_) sl->cv.notify_all();
   for (auto& t : threads_) t.join();
   threads_.clear();
   if (done_)
@@ -411,7 +423,7 @@ void WorkerPool::run_slot(int i) {
     Job job;
     {
       std::unique_lock<std::mutex> lk(mu_);
-      cv_.wait(lk, [&] { return stop_ || !s.mpc.empty() || (can_take_plans(i) && !plans_.empty()); });
+      s.cv.wait(lk, [&] { return stop_ || !s.mpc.empty() || (can_take_plans(i) && !plans_.empty()); });
       if (stop_) return;
       if (!s.mpc.empty()) {
         job = std::move(s.mpc.front());

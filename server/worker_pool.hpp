@@ -189,7 +189,6 @@ class WorkerPool {
   std::vector<std::thread> threads_;
 
   mutable std::mutex mu_;
-  std::condition_variable cv_;       // work arrived / stop
   std::condition_variable idle_cv_;  // a job finished
   std::deque<Job> plans_;
   std::map<std::string, int> session_slot_;
