@@ -83,23 +83,6 @@ std::string describe_exit(int status) {
   return "ended";
 }
 
-// An MPC result's plan: the sizes in "arrays", the doubles in the blob (worker_protocol.hpp).
-// True when there is none, or it is whole and of the announced shape.
-bool take_plan(const worker::Frame& f, JobResult* r) {
-  if (!f.header.contains("arrays")) return f.blob.empty();
-  const auto& a = f.header["arrays"];
-  if (!a.is_array() || a.size() != 3) return false;
-  for (const auto& n : a)
-    if (!n.is_number_integer() || n.get<int64_t>() < 0) return false;
-  const size_t ns = a[0].get<size_t>(), nc = a[1].get<size_t>(), ng = a[2].get<size_t>();
-  const size_t nx = static_cast<size_t>(std::max(r->nx, 0)), nu = static_cast<size_t>(std::max(r->nu, 0));
-  const size_t J = static_cast<size_t>(std::max(r->intervals, 0));
-  if (ns != (J + 1) * nx || nc != J * nu || (ng != 0 && ng != J * nu * nx)) return false;
-  size_t at = 0;
-  return worker::take_doubles(f.blob, &at, ns, &r->states) && worker::take_doubles(f.blob, &at, nc, &r->controls) &&
-         worker::take_doubles(f.blob, &at, ng, &r->feedback_gains) && at == f.blob.size();
-}
-
 }  // namespace
 
 WorkerPool::WorkerPool(PoolOptions options, LogFn log) : opt_(std::move(options)), log_(std::move(log)) {
@@ -629,12 +612,16 @@ JobResult WorkerPool::execute(Slot& s, const Job& job) {
     if (job.kind == JobKind::kPlan) {
       if (f.header.contains("check")) r.check = check_figures_from_json(f.header["check"]);
       r.trajectory_json = std::move(f.blob);
-    } else if (!take_plan(f, &r)) {
-      r.status = SolveStatus::kInternalError;
-      r.message = "the worker's MPC plan does not match its sizes (pipe protocol); " + r.message;
-      r.controls.clear();
-      r.states.clear();
-      r.feedback_gains.clear();
+    } else {
+      worker::PlanArrays plan;
+      if (worker::take_plan_arrays(f.header, f.blob, r.nx, r.nu, r.intervals, &plan)) {
+        r.states = std::move(plan.states);
+        r.controls = std::move(plan.controls);
+        r.feedback_gains = std::move(plan.feedback_gains);
+      } else {
+        r.status = SolveStatus::kInternalError;
+        r.message = "the worker's MPC plan does not match its sizes (pipe protocol); " + r.message;
+      }
     }
     if (f.header.contains("legs") && f.header["legs"].is_array() && f.header["legs"].size() == 4) {
       const auto& w = f.header["legs"];

@@ -39,6 +39,25 @@ bool take_doubles(const std::string& blob, size_t* offset, size_t n, std::vector
   return true;
 }
 
+bool take_plan_arrays(const nlohmann::json& header, const std::string& blob, long nx, long nu, long J,
+                      PlanArrays* out) {
+  if (!header.contains("arrays")) return blob.empty();
+  const auto& a = header["arrays"];
+  if (!a.is_array() || a.size() != 3 || nx < 0 || nu < 0 || J < 0) return false;
+  for (const auto& n : a)
+    if (!n.is_number_integer() || n.get<int64_t>() < 0) return false;
+  const size_t ns = a[0].get<size_t>(), nc = a[1].get<size_t>(), ng = a[2].get<size_t>();
+  const size_t x = static_cast<size_t>(nx), u = static_cast<size_t>(nu), j = static_cast<size_t>(J);
+  if (ns != (j + 1) * x || nc != j * u || (ng != 0 && ng != j * u * x)) return false;
+  PlanArrays p;
+  size_t at = 0;
+  if (!take_doubles(blob, &at, ns, &p.states) || !take_doubles(blob, &at, nc, &p.controls) ||
+      !take_doubles(blob, &at, ng, &p.feedback_gains) || at != blob.size())
+    return false;
+  *out = std::move(p);
+  return true;
+}
+
 bool write_frame(int fd, MsgType type, const nlohmann::json& header, const std::string& blob) {
   const std::string h = header.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
   uint32_t head[3] = {static_cast<uint32_t>(type), static_cast<uint32_t>(h.size()),

@@ -62,6 +62,15 @@ inline void append_doubles(std::string* blob, const double* v, size_t n) {
 // Takes n doubles at *offset; false (out untouched) when the blob is too short.
 bool take_doubles(const std::string& blob, size_t* offset, size_t n, std::vector<double>* out);
 
+struct PlanArrays {
+  std::vector<double> states, controls, feedback_gains;  // row-major, as in MpcReply_
+};
+// An MPC result's plan: header "arrays" [states, controls, gains] (counts) and the blob of their
+// doubles. True when the header announces none and the blob is empty, or when the counts match
+// nx, nu and J ((J+1) nx, J nu, 0 or J nu nx) and the blob holds exactly them.
+bool take_plan_arrays(const nlohmann::json& header, const std::string& blob, long nx, long nu, long J,
+                      PlanArrays* out);
+
 // Writes a whole frame (retrying partial writes and EINTR). False when the pipe is closed.
 bool write_frame(int fd, MsgType type, const nlohmann::json& header, const std::string& blob = {});
 

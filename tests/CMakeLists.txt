@@ -27,6 +27,12 @@ if(TARGET test_aerial_manipulator)
   target_link_libraries(test_aerial_manipulator PRIVATE ${orocos_kdl_LIBRARIES} PkgConfig::URDFDOM)
 endif()
 
+# test_worker_protocol: the server <-> worker pipe frames (server/worker_protocol.cpp, no DDS).
+if(TARGET test_worker_protocol)
+  target_sources(test_worker_protocol PRIVATE ${QTRAJ_SOURCE_DIR}/server/worker_protocol.cpp)
+  target_include_directories(test_worker_protocol PRIVATE ${QTRAJ_SOURCE_DIR})
+endif()
+
 # qtraj plot (a shell test of the command line)
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/plot/CMakeLists.txt)
   add_subdirectory(plot)
