@@ -154,6 +154,7 @@ void print_legs(const std::vector<Sent>& sent, const std::string& log_path) {
       {"reply", "slot: reply mapped and written (dds_write)"},
       {"dds_out", "server reply written -> client has it (DDS, client wake-up)"},
       {"total", "end to end (client send -> reply received)"},
+      {"outside", "end to end less the worker's update: the request path's own cost"},
   };
   std::map<std::string, std::vector<double>> v;
   size_t matched = 0;
@@ -167,6 +168,7 @@ void print_legs(const std::vector<Sent>& sent, const std::string& log_path) {
     if (legs.count("take_ns")) legs["dds_in"] = 1e-3 * (legs["take_ns"] - static_cast<double>(s.send_ns));
     if (legs.count("reply_ns")) legs["dds_out"] = 1e-3 * (static_cast<double>(s.recv_ns) - legs["reply_ns"]);
     legs["total"] = 1e-3 * static_cast<double>(s.recv_ns - s.send_ns);
+    if (legs.count("update")) legs["outside"] = legs["total"] - legs["update"];
     for (auto& row : names)
       if (legs.count(row[0])) v[row[0]].push_back(legs[row[0]]);
   }
