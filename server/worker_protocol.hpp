@@ -36,7 +36,7 @@ enum class MsgType : uint32_t {
   kResult = 7,     // worker -> server: {"job","status","message","iterations",...}, blob:
                    //  trajectory JSON (plans); MPC plans: {"arrays": [a, b, c], ...}, blob: the
                    //  states ((J+1) x nx), controls (J x nu) and feedback gains (J x nu x nx),
-                   //  row-major, as a, b and c raw doubles (DoubleBlob), not as JSON text
+                   //  row-major, as a, b and c raw doubles (take_plan_arrays), not as JSON text
 };
 
 // Shared between the server and one worker. The server asks to stop job j by storing j in
