@@ -187,12 +187,13 @@ int main(int argc, char** argv) {
   int domain = 201, runs = 3, iterations = 0, workers = 1;
   std::string task_path = QTRAJ_SOURCE_DIR "/tests/dds/tasks/mpc_quadrotor.json";
   std::string log_path = "/tmp/qtraj-bench-mpc-" + std::to_string(getpid()) + ".log";
+  bool keep_log = false;  // the default file is removed at the end, a --server-log kept
   for (int i = 1; i + 1 < argc; i += 2) {
     if (!std::strcmp(argv[i], "--domain")) domain = std::atoi(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--runs")) runs = std::atoi(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--iterations")) iterations = std::atoi(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--task")) task_path = argv[i + 1];
-    else if (!std::strcmp(argv[i], "--server-log")) log_path = argv[i + 1];
+    else if (!std::strcmp(argv[i], "--server-log")) log_path = argv[i + 1], keep_log = true;
     else if (!std::strcmp(argv[i], "--workers")) workers = std::max(1, std::atoi(argv[i + 1]));
   }
   bench::default_to_loopback();
@@ -233,10 +234,12 @@ int main(int argc, char** argv) {
               1e3 * bench::percentile(all.solve, 0.5), 1e3 * bench::percentile(all.solve, 0.99), all.missed,
               all.goal_error);
   print_legs(all.sent, log_path);
+  if (!keep_log) std::printf("  (server log %s removed at the end; --server-log FILE keeps it)\n", log_path.c_str());
   // The same loop with a fully converged MPC (up to 100 iterations per update), for reference.
   RunFigures conv = closed_loop(client, text, task, settings, 100, "converged");
   std::printf("  converged reference:  %zu updates  latency p50 %.3f ms  p99 %.3f ms   distance to goal at the end %.4f m\n",
               conv.latency.size(), 1e3 * bench::percentile(conv.latency, 0.5),
               1e3 * bench::percentile(conv.latency, 0.99), conv.goal_error);
+  if (!keep_log) std::remove(log_path.c_str());
   return 0;
 }
