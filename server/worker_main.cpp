@@ -26,6 +26,10 @@ namespace {
 using json = nlohmann::json;
 using Clock = std::chrono::steady_clock;
 
+int64_t now_ns() {  // CLOCK_MONOTONIC, as the server's stamps (JobLegs)
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch()).count();
+}
+
 SharedControl* g_control = nullptr;
 
 struct JobContext {
@@ -73,28 +77,28 @@ json error_header(uint64_t job, SolveStatus st, const std::string& msg) {
   return {{"job", job}, {"status", static_cast<int>(st)}, {"message", msg}};
 }
 
-std::vector<double> flatten(const Eigen::MatrixXd& m) {  // row-major
-  std::vector<double> v(static_cast<size_t>(m.size()));
-  for (Eigen::Index r = 0; r < m.rows(); ++r)
-    for (Eigen::Index c = 0; c < m.cols(); ++c) v[static_cast<size_t>(r * m.cols() + c)] = m(r, c);
-  return v;
+void append_rows(std::string* blob, const Eigen::MatrixXd& m) {  // row-major
+  const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> rows = m;
+  append_doubles(blob, rows.data(), static_cast<size_t>(rows.size()));
 }
 
-void add_step(json* h, const MpcStep& step) {
+// The plan of an MPC step: sizes in the header, states, controls and gains as raw doubles in the
+// blob (worker_protocol.hpp, kResult).
+void add_step(json* h, std::string* blob, const MpcStep& step) {
+  const Eigen::Index nx = step.x.cols(), nu = step.u.cols(), J = step.u.rows();
   (*h)["interval_s"] = step.interval;
-  (*h)["nx"] = step.x.cols();
-  (*h)["nu"] = step.u.cols();
-  (*h)["intervals"] = step.u.rows();
-  (*h)["states"] = flatten(step.x);
-  (*h)["controls"] = flatten(step.u);
-  if (static_cast<Eigen::Index>(step.K.size()) == step.u.rows()) {  // J x nu x nx row-major
-    std::vector<double> K;
-    K.reserve(step.K.size() * static_cast<size_t>(step.u.cols() * step.x.cols()));
-    for (const auto& Kj : step.K)
-      for (double v : flatten(Kj)) K.push_back(v);
-    if (K.size() == step.K.size() * static_cast<size_t>(step.u.cols() * step.x.cols()))
-      (*h)["feedback_gains"] = K;
-  }
+  (*h)["nx"] = nx;
+  (*h)["nu"] = nu;
+  (*h)["intervals"] = J;
+  bool gains = static_cast<Eigen::Index>(step.K.size()) == J;  // J x nu x nx
+  for (const auto& Kj : step.K) gains = gains && Kj.rows() == nu && Kj.cols() == nx;
+  blob->clear();
+  blob->reserve(static_cast<size_t>(step.x.size() + step.u.size() + (gains ? J * nu * nx : 0)) * sizeof(double));
+  append_rows(blob, step.x);
+  append_rows(blob, step.u);
+  if (gains)
+    for (const auto& Kj : step.K) append_rows(blob, Kj);
+  (*h)["arrays"] = {step.x.size(), step.u.size(), gains ? J * nu * nx : 0};
   (*h)["message"] = step.message;
 }
 
@@ -121,14 +125,15 @@ class Worker {
     for (;;) {
       const ReadStatus rs = reader.read(&f, -1);
       if (rs != ReadStatus::kFrame) return;  // server gone or protocol error: exit quietly
+      read_ns_ = now_ns();
       const uint64_t job = f.header.value("job", uint64_t{0});
       json reply;
       std::string blob;
       try {
         switch (f.type) {
           case MsgType::kPlan: reply = plan(job, f, &blob); break;
-          case MsgType::kMpcOpen: reply = mpc_open(job, f); break;
-          case MsgType::kMpcUpdate: reply = mpc_update(job, f); break;
+          case MsgType::kMpcOpen: reply = mpc_open(job, f, &blob); break;
+          case MsgType::kMpcUpdate: reply = mpc_update(job, f, &blob); break;
           case MsgType::kMpcClose: reply = mpc_close(job, f); break;
           default: reply = error_header(job, SolveStatus::kInternalError, "unknown job type"); break;
         }
@@ -184,7 +189,7 @@ class Worker {
     return h;
   }
 
-  json mpc_open(uint64_t job, const Frame& f) {
+  json mpc_open(uint64_t job, const Frame& f, std::string* blob) {
     JobContext ctx{job, false, {}};
     const std::string key = f.header.at("session").get<std::string>();
     sessions_.erase(key);
@@ -200,24 +205,28 @@ class Worker {
       if (is_success(first.solution.status)) h["status"] = static_cast<int>(SolveStatus::kSolverFailure);
       return h;
     }
-    add_step(&h, first);
+    add_step(&h, blob, first);
     sessions_[key] = std::move(session);
     return h;
   }
 
-  json mpc_update(uint64_t job, const Frame& f) {
+  json mpc_update(uint64_t job, const Frame& f, std::string* blob) {
     JobContext ctx{job, false, {}};
     const std::string key = f.header.at("session").get<std::string>();
     auto it = sessions_.find(key);
     if (it == sessions_.end())
       return error_header(job, SolveStatus::kInvalidRequest, "session_id: no open session");
-    const MpcStep step = it->second->update(
-        f.header.value("time_s", 0.0), f.header.value("state", std::vector<double>{}),
-        f.header.value("max_iterations", 0), f.header.value("time_budget_s", 0.0),
-        make_callbacks(&ctx));
+    const double time_s = f.header.value("time_s", 0.0);
+    const std::vector<double> state = f.header.value("state", std::vector<double>{});
+    const int max_iterations = f.header.value("max_iterations", 0);
+    const double budget = f.header.value("time_budget_s", 0.0);
+    const int64_t parsed = now_ns();
+    const MpcStep step = it->second->update(time_s, state, max_iterations, budget, make_callbacks(&ctx));
+    const int64_t solved = now_ns();
     json h = solution_header(job, step.solution);
     h["task"] = it->second->task().name;
-    add_step(&h, step);
+    add_step(&h, blob, step);
+    h["legs"] = {read_ns_, parsed, solved, now_ns()};  // JobLegs::worker_*
     return h;
   }
 
@@ -234,6 +243,7 @@ class Worker {
   }
 
   std::map<std::string, std::unique_ptr<MpcSession>> sessions_;
+  int64_t read_ns_ = 0;  // when the current job's frame was read
 };
 
 }  // namespace

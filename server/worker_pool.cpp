@@ -58,6 +58,10 @@ struct WorkerPool::Slot {
   bool cancel_requested = false;
   // Set by cancel_running: a worker still running its job then is killed (drain deadline).
   std::atomic<int64_t> kill_at_ns{0};
+  // Work for this slot arrived / stop (with the pool's mutex). One per slot: an MPC job wakes
+  // only the slot that holds its session, not every slot thread (on a machine with few cores
+  // each needless wake-up delays the one that matters).
+  std::condition_variable cv;
 };
 
 namespace {
@@ -205,6 +209,7 @@ bool WorkerPool::can_take_plans(int i) const { return i >= opt_.reserved_mpc_wor
 WorkerPool::Admit WorkerPool::submit(Job job) {
   Job superseded;
   bool have_superseded = false;
+  int wake = -1;  // the slot of an MPC job; -1: a plan (any slot that takes plans)
   {
     std::lock_guard<std::mutex> lk(mu_);
     if (stop_) return Admit::kBusy;
@@ -246,6 +251,7 @@ WorkerPool::Admit WorkerPool::submit(Job job) {
           ++slots_[slot]->sessions;
         }
         slots_[slot]->mpc.push_back(std::move(job));
+        wake = slot;
         break;
       }
       case JobKind::kMpcUpdate:
@@ -254,6 +260,7 @@ WorkerPool::Admit WorkerPool::submit(Job job) {
         if (it == session_slot_.end())
           return lost_sessions_.count(job.session) ? Admit::kLostSession : Admit::kNoSession;
         auto& q = slots_[it->second]->mpc;
+        wake = it->second;
         if (job.kind == JobKind::kMpcUpdate) {
           // A newer measurement makes a queued update of the same session pointless.
           for (auto& j : q)
@@ -271,7 +278,12 @@ WorkerPool::Admit WorkerPool::submit(Job job) {
       }
     }
   }
-  cv_.notify_all();
+  if (wake >= 0) {
+    slots_[static_cast<size_t>(wake)]->cv.notify_one();
+  } else {
+    for (int i = 0; i < static_cast<int>(slots_.size()); ++i)
+      if (can_take_plans(i)) slots_[static_cast<size_t>(i)]->cv.notify_one();
+  }
   if (have_superseded) {
     JobResult r;
     r.status = SolveStatus::kBusy;
@@ -344,7 +356,7 @@ void WorkerPool::stop() {
       s->mpc.clear();
     }
   }
-  cv_.notify_all();
+  for (auto& sl : slots_) sl->cv.notify_all();
   for (auto& t : threads_) t.join();
   threads_.clear();
   if (done_)
@@ -394,7 +406,7 @@ void WorkerPool::run_slot(int i) {
     Job job;
     {
       std::unique_lock<std::mutex> lk(mu_);
-      cv_.wait(lk, [&] { return stop_ || !s.mpc.empty() || (can_take_plans(i) && !plans_.empty()); });
+      s.cv.wait(lk, [&] { return stop_ || !s.mpc.empty() || (can_take_plans(i) && !plans_.empty()); });
       if (stop_) return;
       if (!s.mpc.empty()) {
         job = std::move(s.mpc.front());
@@ -542,13 +554,16 @@ JobResult WorkerPool::execute(Slot& s, const Job& job) {
       break;
   }
   const auto start = Clock::now();
+  r.legs.started = steady_ns(start);
   const bool limited = job.time_budget_s > 0;
   const auto deadline = deadline_after(start, job.time_budget_s + opt_.kill_grace_s);
   bool killed_for_time = false, killed_for_drain = false;
   bool sent = worker::write_frame(s.job_fd, type, h, blob ? *blob : std::string());
+  r.legs.sent = steady_ns();
   worker::Frame f;
   while (sent) {
     const worker::ReadStatus rs = s.reader.read(&f, 100);
+    r.legs.result_read = steady_ns();
     if (rs == worker::ReadStatus::kTimeout) {
       {
         // A cancel that came while the page was being replaced (a respawn) reaches the worker.
@@ -594,12 +609,29 @@ JobResult WorkerPool::execute(Slot& s, const Job& job) {
     r.nx = f.header.value("nx", 0);
     r.nu = f.header.value("nu", 0);
     r.intervals = f.header.value("intervals", 0);
-    if (f.header.contains("controls")) r.controls = f.header["controls"].get<std::vector<double>>();
-    if (f.header.contains("states")) r.states = f.header["states"].get<std::vector<double>>();
-    if (f.header.contains("feedback_gains"))
-      r.feedback_gains = f.header["feedback_gains"].get<std::vector<double>>();
-    if (f.header.contains("check")) r.check = check_figures_from_json(f.header["check"]);
-    r.trajectory_json = std::move(f.blob);
+    if (job.kind == JobKind::kPlan) {
+      if (f.header.contains("check")) r.check = check_figures_from_json(f.header["check"]);
+      r.trajectory_json = std::move(f.blob);
+    } else {
+      worker::PlanArrays plan;
+      if (worker::take_plan_arrays(f.header, f.blob, r.nx, r.nu, r.intervals, &plan)) {
+        r.states = std::move(plan.states);
+        r.controls = std::move(plan.controls);
+        r.feedback_gains = std::move(plan.feedback_gains);
+      } else {
+        r.status = SolveStatus::kInternalError;
+        r.message = "the worker's MPC plan does not match its sizes (pipe protocol); " + r.message;
+      }
+    }
+    if (f.header.contains("legs") && f.header["legs"].is_array() && f.header["legs"].size() == 4) {
+      const auto& w = f.header["legs"];
+      r.legs.worker_read = w[0].get<int64_t>();
+      r.legs.worker_parsed = w[1].get<int64_t>();
+      r.legs.worker_solved = w[2].get<int64_t>();
+      r.legs.worker_built = w[3].get<int64_t>();
+    }
+    r.legs.solve_s = r.solve_time_s;
+    r.legs.result_parsed = steady_ns();
     return r;
   }
   // The worker died (crash, or killed by the watchdog) or broke the protocol: answer, respawn.
