@@ -8,6 +8,65 @@
 
 namespace qtraj {
 
+namespace {
+
+template <int R, int C> using Mat = Eigen::Matrix<double, R, C>;
+template <int R> using Vec = Eigen::Matrix<double, R, 1>;
+
+// Views of the dynamic storage at compile-time sizes R x C (Eigen::Dynamic: the runtime size).
+template <int R, int C> Eigen::Map<Mat<R, C>> view(Eigen::MatrixXd& m) {
+  return Eigen::Map<Mat<R, C>>(m.data(), m.rows(), m.cols());
+}
+template <int R, int C> Eigen::Map<const Mat<R, C>> view(const Eigen::MatrixXd& m) {
+  return Eigen::Map<const Mat<R, C>>(m.data(), m.rows(), m.cols());
+}
+template <int R> Eigen::Map<Vec<R>> view(Eigen::VectorXd& v) {
+  return Eigen::Map<Vec<R>>(v.data(), v.size());
+}
+template <int R> Eigen::Map<const Vec<R>> view(const Eigen::VectorXd& v) {
+  return Eigen::Map<const Vec<R>>(v.data(), v.size());
+}
+
+// Cholesky Re = L L^T in place (the lower triangle of re becomes L, the strict upper triangle is
+// cleared). False when Re is not positive definite (the same pivot test as Eigen's LLT).
+template <typename M> bool cholesky_in_place(M& re) {
+  const int n = static_cast<int>(re.rows());
+  for (int k = 0; k < n; ++k) {
+    double d = re(k, k);
+    for (int i = 0; i < k; ++i) d -= re(k, i) * re(k, i);
+    if (!(d > 0.0)) return false;
+    d = std::sqrt(d);
+    re(k, k) = d;
+    for (int r = k + 1; r < n; ++r) {
+      double v = re(r, k);
+      for (int i = 0; i < k; ++i) v -= re(r, i) * re(k, i);
+      re(r, k) = v / d;
+      re(k, r) = 0.0;
+    }
+  }
+  return true;
+}
+
+// X = (L L^T)^{-1} X by forward and back substitution, column by column (at these sizes cheaper
+// than a blocked triangular solve, and as accurate: no explicit inverse).
+template <typename ML, typename MX> void llt_solve_in_place(const ML& L, MX& X) {
+  const int n = static_cast<int>(L.rows());
+  for (Eigen::Index c = 0; c < X.cols(); ++c) {
+    for (int r = 0; r < n; ++r) {
+      double v = X(r, c);
+      for (int i = 0; i < r; ++i) v -= L(r, i) * X(i, c);
+      X(r, c) = v / L(r, r);
+    }
+    for (int r = n - 1; r >= 0; --r) {
+      double v = X(r, c);
+      for (int i = r + 1; i < n; ++i) v -= L(i, r) * X(i, c);
+      X(r, c) = v / L(r, r);
+    }
+  }
+}
+
+}  // namespace
+
 void OcpQp::resize(int N_, int nx_, int nu_, const std::vector<int>& ng) {
   N = N_;
   nx = nx_;
@@ -57,7 +116,7 @@ RiccatiIpm::RiccatiIpm(int N, int nx, int nu) : N_(N), nx_(nx), nu_(nu) {
   PA_.resize(nx, nx);
   Pt_.resize(nx, nx);
   PB_.resize(nx, nu);
-  Re_.resize(nu, nu);
+  kernel_ = nx == 16 && nu == 4 ? 1 : 0;
   rt_ = u_;
   k_ = u_;
   Qb_.assign(N + 1, Eigen::MatrixXd::Zero(nx, nx));
@@ -65,12 +124,7 @@ RiccatiIpm::RiccatiIpm(int N, int nx, int nu) : N_(N), nx_(nx), nu_(nu) {
   Rb_.assign(N, Eigen::MatrixXd::Zero(nu, nu));
   K_.assign(N, Eigen::MatrixXd::Zero(nu, nx));
   Se_ = K_;
-  // Constructed in place: Eigen's LLT(size) leaves its ComputationInfo unset until compute(),
-  // so copying one (assign(N, LLT(nu))) reads an uninitialised enum (UBSan).
-  std::vector<Eigen::LLT<Eigen::MatrixXd>> chol;
-  chol.reserve(N);
-  for (int k = 0; k < N; ++k) chol.emplace_back(nu);
-  Rchol_ = std::move(chol);
+  Lr_.assign(N, Eigen::MatrixXd::Zero(nu, nu));
 }
 
 double RiccatiIpm::row_value(const OcpQp& qp, const Row& w, const std::vector<Eigen::VectorXd>& x,
@@ -89,6 +143,73 @@ double RiccatiIpm::row_rhs(const OcpQp& qp, const Row& w) const {
     default: return qp.gl[w.stage][w.index];
   }
 }
+
+template <int NX, int NU> bool RiccatiIpm::factorize_stages(const OcpQp& qp) {
+  // Riccati recursion P_j = Qb_j + A^T P A + Se^T K with Re = Rb + B^T P B = L L^T,
+  // Se = S + B^T P A and K = -Re^{-1} Se.
+  auto PA = view<NX, NX>(PA_);
+  auto PB = view<NX, NU>(PB_);
+  auto Pt = view<NX, NX>(Pt_);
+  P_[N_] = Qb_[N_];
+  for (int j = N_ - 1; j >= 0; --j) {
+    const auto A = view<NX, NX>(qp.A[j]);
+    const auto B = view<NX, NU>(qp.B[j]);
+    const auto Pn = view<NX, NX>(P_[j + 1]);
+    auto Se = view<NU, NX>(Se_[j]);
+    auto K = view<NU, NX>(K_[j]);
+    auto L = view<NU, NU>(Lr_[j]);
+    auto P = view<NX, NX>(P_[j]);
+    PA.noalias() = Pn.lazyProduct(A);
+    PB.noalias() = Pn.lazyProduct(B);
+    L = view<NU, NU>(Rb_[j]);
+    L.noalias() += B.transpose().lazyProduct(PB);
+    Se = view<NU, NX>(qp.S[j]);
+    Se.noalias() += B.transpose().lazyProduct(PA);
+    if (!cholesky_in_place(L)) return false;
+    K = -Se;
+    llt_solve_in_place(L, K);
+    P = view<NX, NX>(Qb_[j]);
+    P.noalias() += A.transpose().lazyProduct(PA);
+    P.noalias() += Se.transpose().lazyProduct(K);
+    Pt = P.transpose();
+    P += Pt;
+    P *= 0.5;
+  }
+  // Basis solutions for the terminal equality multipliers: the homogeneous problem with a unit
+  // terminal gradient per equality, all at once as matrix recursions.
+  // Backward: Pm_j = (A_j + B_j K_j)^T Pm_{j+1} (Pm_N = E^T), the tail's response to the
+  // terminal multipliers, and Kb_j = -Re_j^{-1} B_j^T Pm_{j+1}. With x_0 fixed, the terminal
+  // rows' response D = E Xb_N = sum_j Pm_{j+1}^T B_j Kb_j accumulates here, so the forward matrix recursion for Xb, Ub is needed only when
+  // x_0 has free components (solve_general applies Kb to the multipliers' vector instead).
+  const int nE = static_cast<int>(E_.rows());
+  if (nE == 0) return true;
+  Pm_ = E_.transpose();
+  W_.resize(nx_, nE);
+  BtW_.resize(nu_, nE);
+  const bool x0_fixed = free0_.empty();
+  if (x0_fixed) D_.setZero(nE, nE);
+  auto D = view<Eigen::Dynamic, Eigen::Dynamic>(D_);
+  for (int j = N_ - 1; j >= 0; --j) {
+    W_.swap(Pm_);  // W = Pm_{j+1}; Pm_ (the same size) receives Pm_j
+    const auto W = view<NX, Eigen::Dynamic>(W_);
+    auto Pm = view<NX, Eigen::Dynamic>(Pm_);
+    auto BtW = view<NU, Eigen::Dynamic>(BtW_);
+    auto Kb = view<NU, Eigen::Dynamic>(Kb_[j]);
+    const auto A = view<NX, NX>(qp.A[j]);
+    const auto B = view<NX, NU>(qp.B[j]);
+    const auto L = view<NU, NU>(Lr_[j]);
+    const auto Se = view<NU, NX>(Se_[j]);
+    BtW.noalias() = B.transpose().lazyProduct(W);
+    Kb = -BtW;
+    llt_solve_in_place(L, Kb);
+    Pm.noalias() = A.transpose().lazyProduct(W);
+    Pm.noalias() += Se.transpose().lazyProduct(Kb);
+    if (x0_fixed) D.noalias() += BtW.transpose().lazyProduct(Kb);
+  }
+  return true;
+}
+
+void RiccatiIpm::apply_re_inverse(int j, Eigen::MatrixXd& M) const { llt_solve_in_place(Lr_[j], M); }
 
 bool RiccatiIpm::factorize(const OcpQp& qp, double reg) {
   // Barrier-modified Hessians.
@@ -110,26 +231,12 @@ bool RiccatiIpm::factorize(const OcpQp& qp, double reg) {
       Qb_[w.stage].noalias() += s * g.transpose() * g;
     }
   }
-  P_[N_] = Qb_[N_];
-  for (int j = N_ - 1; j >= 0; --j) {
-    PA_.noalias() = P_[j + 1] * qp.A[j];
-    PB_.noalias() = P_[j + 1] * qp.B[j];
-    Re_ = Rb_[j];
-    Re_.noalias() += qp.B[j].transpose() * PB_;
-    Se_[j] = qp.S[j];
-    Se_[j].noalias() += qp.B[j].transpose() * PA_;
-    Rchol_[j].compute(Re_);
-    if (Rchol_[j].info() != Eigen::Success) return false;
-    K_[j] = Se_[j];
-    Rchol_[j].solveInPlace(K_[j]);
-    K_[j] = -K_[j];
-    P_[j] = Qb_[j];
-    P_[j].noalias() += qp.A[j].transpose() * PA_;
-    P_[j].noalias() += Se_[j].transpose() * K_[j];
-    Pt_ = P_[j].transpose();
-    P_[j] += Pt_;
-    P_[j] *= 0.5;
+  if (kernel_ == 1) {
+    if (!factorize_stages<16, 4>(qp)) return false;
+  } else if (!factorize_stages<Eigen::Dynamic, Eigen::Dynamic>(qp)) {
+    return false;
   }
+  const int nE = static_cast<int>(E_.rows());
   if (!free0_.empty()) {
     Eigen::MatrixXd Pff(free0_.size(), free0_.size());
     for (size_t a = 0; a < free0_.size(); ++a)
@@ -137,35 +244,11 @@ bool RiccatiIpm::factorize(const OcpQp& qp, double reg) {
     P0chol_.compute(Pff);
     if (P0chol_.info() != Eigen::Success) return false;
   }
-  // Basis solutions for the terminal equality multipliers: the homogeneous problem with a unit
-  // terminal gradient per equality, all at once as matrix recursions.
-  const int nE = static_cast<int>(E_.rows());
-  thread_local Eigen::MatrixXd Pm, W, BtW;  // scratch: allocated once per thread and size
-  if (nE > 0) {
-    // Backward: Pm_j = (A_j + B_j K_j)^T Pm_{j+1} (Pm_N = E^T), the tail's response to the
-    // terminal multipliers, and Kb_j = -Re_j^{-1} B_j^T Pm_{j+1}. With x_0 fixed, the terminal
-    // rows' response D = E Xb_N = sum_j Pm_{j+1}^T B_j Kb_j accumulates here, so the forward
-    // matrix recursion for Xb, Ub is needed only when x_0 has free components (solve_general
-    // applies Kb to the multipliers' vector instead).
-    Pm = E_.transpose();
-    const bool x0_fixed = free0_.empty();
-    if (x0_fixed) D_.setZero(nE, nE);
-    for (int j = N_ - 1; j >= 0; --j) {
-      W = Pm;
-      BtW.noalias() = qp.B[j].transpose() * W;
-      Kb_[j] = BtW;
-      Rchol_[j].solveInPlace(Kb_[j]);
-      Kb_[j] = -Kb_[j];
-      Pm.noalias() = qp.A[j].transpose() * W;
-      Pm.noalias() += Se_[j].transpose() * Kb_[j];
-      if (x0_fixed) D_.noalias() += BtW.transpose() * Kb_[j];
-    }
-  }
-  if (nE > 0 && !free0_.empty()) {  // Pm is Pm_0 here
+  if (nE > 0 && !free0_.empty()) {  // Pm_ is Pm_0 here
     Xb_[0].setZero();
     {
       Eigen::MatrixXd rhs(free0_.size(), nE);
-      for (size_t a = 0; a < free0_.size(); ++a) rhs.row(a) = -Pm.row(free0_[a]);
+      for (size_t a = 0; a < free0_.size(); ++a) rhs.row(a) = -Pm_.row(free0_[a]);
       const Eigen::MatrixXd xf = P0chol_.solve(rhs);
       for (size_t a = 0; a < free0_.size(); ++a) Xb_[0].row(free0_[a]) = xf.row(a);
     }
@@ -200,7 +283,9 @@ void RiccatiIpm::feedback_gains(const OcpQp& qp, std::vector<Eigen::MatrixXd>& K
     K[j] = K_[j];
     if (nE == 0) continue;
     W = Pm;
-    Kb = -Rchol_[j].solve(qp.B[j].transpose() * W);
+    Kb = qp.B[j].transpose() * W;
+    apply_re_inverse(j, Kb);
+    Kb = -Kb;
     M.noalias() -= W.transpose() * qp.B[j] * Kb;  // M = -D_j
     Pm = qp.A[j].transpose() * W;
     Pm.noalias() += Se_[j].transpose() * Kb;
@@ -216,17 +301,32 @@ void RiccatiIpm::feedback_gains(const OcpQp& qp, std::vector<Eigen::MatrixXd>& K
 
 void RiccatiIpm::backward_vectors(const OcpQp& qp, const std::vector<Eigen::VectorXd>& gq,
                                   const std::vector<Eigen::VectorXd>& gr, bool offsets) {
+  if (kernel_ == 1) backward_vectors_t<16, 4>(qp, gq, gr, offsets);
+  else backward_vectors_t<Eigen::Dynamic, Eigen::Dynamic>(qp, gq, gr, offsets);
+}
+
+template <int NX, int NU>
+void RiccatiIpm::backward_vectors_t(const OcpQp& qp, const std::vector<Eigen::VectorXd>& gq,
+                                    const std::vector<Eigen::VectorXd>& gr, bool offsets) {
+  auto w = view<NX>(w_);
+  auto re = view<NU>(re_);
   p_[N_] = gq[N_];
   for (int j = N_ - 1; j >= 0; --j) {
-    w_ = p_[j + 1];
-    if (offsets) w_.noalias() += P_[j + 1] * qp.b[j];
-    re_ = gr[j];
-    re_.noalias() += qp.B[j].transpose() * w_;
-    Rchol_[j].solveInPlace(re_);
-    k_[j] = -re_;
-    p_[j] = gq[j];
-    p_[j].noalias() += qp.A[j].transpose() * w_;
-    p_[j].noalias() += Se_[j].transpose() * k_[j];
+    const auto A = view<NX, NX>(qp.A[j]);
+    const auto B = view<NX, NU>(qp.B[j]);
+    const auto L = view<NU, NU>(Lr_[j]);
+    const auto Se = view<NU, NX>(Se_[j]);
+    auto k = view<NU>(k_[j]);
+    auto p = view<NX>(p_[j]);
+    w = view<NX>(p_[j + 1]);
+    if (offsets) w.noalias() += view<NX, NX>(P_[j + 1]).lazyProduct(view<NX>(qp.b[j]));
+    re = view<NU>(gr[j]);
+    re.noalias() += B.transpose().lazyProduct(w);
+    llt_solve_in_place(L, re);
+    k = -re;
+    p = view<NX>(gq[j]);
+    p.noalias() += A.transpose().lazyProduct(w);
+    p.noalias() += Se.transpose().lazyProduct(k);
   }
 }
 
@@ -245,13 +345,82 @@ void RiccatiIpm::forward(const OcpQp& qp, bool offsets, std::vector<Eigen::Vecto
     const Eigen::VectorXd xf = P0chol_.solve(rhs);
     for (size_t a = 0; a < free0_.size(); ++a) x[0][free0_[a]] = xf[a];
   }
+  if (kernel_ == 1) forward_t<16, 4>(qp, offsets, x, u);
+  else forward_t<Eigen::Dynamic, Eigen::Dynamic>(qp, offsets, x, u);
+}
+
+template <int NX, int NU>
+void RiccatiIpm::forward_t(const OcpQp& qp, bool offsets, std::vector<Eigen::VectorXd>& x,
+                           std::vector<Eigen::VectorXd>& u) {
   for (int j = 0; j < N_; ++j) {
-    u[j] = k_[j];
-    u[j].noalias() += K_[j] * x[j];
-    x[j + 1] = qp.A[j] * x[j];
-    x[j + 1].noalias() += qp.B[j] * u[j];
-    if (offsets) x[j + 1] += qp.b[j];
+    const auto xj = view<NX>(x[j]);
+    auto uj = view<NU>(u[j]);
+    auto xn = view<NX>(x[j + 1]);
+    uj = view<NU>(k_[j]);
+    uj.noalias() += view<NU, NX>(K_[j]).lazyProduct(xj);
+    xn.noalias() = view<NX, NX>(qp.A[j]).lazyProduct(xj);
+    xn.noalias() += view<NX, NU>(qp.B[j]).lazyProduct(uj);
+    if (offsets) xn += view<NX>(qp.b[j]);
   }
+}
+
+template <int NX, int NU>
+void RiccatiIpm::terminal_correction_t(const OcpQp& qp, const Eigen::VectorXd& nu,
+                                       std::vector<Eigen::VectorXd>& x,
+                                       std::vector<Eigen::VectorXd>& u) {
+  // The multipliers' part of the solution by a forward vector recursion from dx_0 = 0:
+  // du_j = Kb_j nu + K_j dx_j, dx_{j+1} = A_j dx_j + B_j du_j.
+  thread_local Eigen::VectorXd dxv, duv, dxnv;  // scratch: allocated once per thread and size
+  dxv.setZero(nx_);
+  duv.resize(nu_);
+  dxnv.resize(nx_);
+  auto dxj = view<NX>(dxv);
+  auto duj = view<NU>(duv);
+  auto dxn = view<NX>(dxnv);
+  for (int j = 0; j < N_; ++j) {
+    duj.noalias() = view<NU, Eigen::Dynamic>(Kb_[j]).lazyProduct(nu);
+    duj.noalias() += view<NU, NX>(K_[j]).lazyProduct(dxj);
+    view<NX>(x[j]) += dxj;
+    view<NU>(u[j]) += duj;
+    dxn.noalias() = view<NX, NX>(qp.A[j]).lazyProduct(dxj);
+    dxn.noalias() += view<NX, NU>(qp.B[j]).lazyProduct(duj);
+    dxj = dxn;
+  }
+  view<NX>(x[N_]) += dxj;
+}
+
+template <int NX, int NU>
+void RiccatiIpm::dynamics_multipliers_t(const OcpQp& qp, const std::vector<Eigen::VectorXd>& gq,
+                                        const std::vector<Eigen::VectorXd>& x,
+                                        const std::vector<Eigen::VectorXd>& u,
+                                        const Eigen::VectorXd& nu, std::vector<Eigen::VectorXd>& pi) {
+  // From the stationarity of the barrier-modified problem in x_j, j = N..1.
+  auto w = view<NX>(w_);
+  for (int j = N_; j >= 1; --j) {
+    w.noalias() = view<NX, NX>(Qb_[j]).lazyProduct(view<NX>(x[j]));
+    w += view<NX>(gq[j]);
+    if (j < N_) {
+      w.noalias() += view<NU, NX>(qp.S[j]).transpose().lazyProduct(view<NU>(u[j]));
+      w.noalias() += view<NX, NX>(qp.A[j]).transpose().lazyProduct(view<NX>(pi[j]));
+    } else {
+      w_.noalias() += E_.transpose() * nu;
+    }
+    pi[j - 1] = w_;
+  }
+}
+
+template <int NX, int NU> double RiccatiIpm::control_residuals_t(const OcpQp& qp) {
+  // cr_j = Rb_j u_j + S_j x_j + rt_j + B_j^T pi_j, the stationarity in u of the last solve.
+  double worst = 0.0;
+  for (int j = 0; j < N_; ++j) {
+    auto cr = view<NU>(cr_[j]);
+    cr.noalias() = view<NU, NU>(Rb_[j]).lazyProduct(view<NU>(us_[j]));
+    cr.noalias() += view<NU, NX>(qp.S[j]).lazyProduct(view<NX>(xs_[j]));
+    cr += view<NU>(rt_[j]);
+    cr.noalias() += view<NX, NU>(qp.B[j]).transpose().lazyProduct(view<NX>(pis_[j]));
+    worst = std::max(worst, cr.cwiseAbs().maxCoeff());
+  }
+  return worst;
 }
 
 void RiccatiIpm::solve_general(const OcpQp& qp, const std::vector<Eigen::VectorXd>& gq,
@@ -267,37 +436,16 @@ void RiccatiIpm::solve_general(const OcpQp& qp, const std::vector<Eigen::VectorX
     if (offsets) res += eN_;
     nu = Dlu_.solve(res);
     if (free0_.empty()) {
-      // The multipliers' part of the solution by a forward vector recursion from dx_0 = 0:
-      // du_j = Kb_j nu + K_j dx_j, dx_{j+1} = A_j dx_j + B_j du_j.
-      thread_local Eigen::VectorXd dxj, duj, dxn;
-      dxj.setZero(nx_);
-      for (int j = 0; j < N_; ++j) {
-        duj.noalias() = Kb_[j] * nu;
-        duj.noalias() += K_[j] * dxj;
-        x[j] += dxj;
-        u[j] += duj;
-        dxn.noalias() = qp.A[j] * dxj;
-        dxn.noalias() += qp.B[j] * duj;
-        dxj.swap(dxn);
-      }
-      x[N_] += dxj;
+      if (kernel_ == 1) terminal_correction_t<16, 4>(qp, nu, x, u);
+      else terminal_correction_t<Eigen::Dynamic, Eigen::Dynamic>(qp, nu, x, u);
     } else {
       for (int j = 0; j <= N_; ++j) x[j].noalias() += Xb_[j] * nu;
       for (int j = 0; j < N_; ++j) u[j].noalias() += Ub_[j] * nu;
     }
   }
   // Multipliers of the dynamics from the stationarity of the barrier-modified problem in x.
-  for (int j = N_; j >= 1; --j) {
-    w_.noalias() = Qb_[j] * x[j];
-    w_ += gq[j];
-    if (j < N_) {
-      w_.noalias() += qp.S[j].transpose() * u[j];
-      w_.noalias() += qp.A[j].transpose() * pi[j];
-    } else {
-      w_.noalias() += E_.transpose() * nu;
-    }
-    pi[j - 1] = w_;
-  }
+  if (kernel_ == 1) dynamics_multipliers_t<16, 4>(qp, gq, x, u, nu, pi);
+  else dynamics_multipliers_t<Eigen::Dynamic, Eigen::Dynamic>(qp, gq, x, u, nu, pi);
 }
 
 void RiccatiIpm::solve_kkt(const OcpQp& qp) {
@@ -307,16 +455,9 @@ void RiccatiIpm::solve_kkt(const OcpQp& qp) {
   double scale = 0.0;
   for (int j = 0; j < N_; ++j) scale = std::max(scale, rt_[j].cwiseAbs().maxCoeff());
   for (int pass = 0; pass < 1; ++pass) {
-    double worst = 0.0;
-    for (int j = 0; j < N_; ++j) {
-      cr_[j].noalias() = Rb_[j] * us_[j];
-      cr_[j].noalias() += qp.S[j] * xs_[j];
-      cr_[j] += rt_[j];
-      cr_[j].noalias() += qp.B[j].transpose() * pis_[j];
-      worst = std::max(worst, cr_[j].cwiseAbs().maxCoeff());
-      cq_[j + 1].setZero();
-    }
-    cq_[0].setZero();
+    double worst = kernel_ == 1 ? control_residuals_t<16, 4>(qp)
+                                : control_residuals_t<Eigen::Dynamic, Eigen::Dynamic>(qp);
+    for (int j = 0; j <= N_; ++j) cq_[j].setZero();
     if (!free0_.empty()) {
       w_.noalias() = Qb_[0] * xs_[0];
       w_ += qt_[0];

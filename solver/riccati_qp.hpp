@@ -76,6 +76,26 @@ class RiccatiIpm {
                    const std::vector<Eigen::VectorXd>& u) const;
   double row_rhs(const OcpQp& qp, const Row& w) const;
   bool factorize(const OcpQp& qp, double reg);
+  // The kernels at compile-time sizes NX, NU (Eigen::Dynamic: any size), dispatched on (nx, nu):
+  // coefficient-based products, no GEMM packing at these small sizes.
+  template <int NX, int NU> bool factorize_stages(const OcpQp& qp);
+  template <int NX, int NU>
+  void backward_vectors_t(const OcpQp& qp, const std::vector<Eigen::VectorXd>& gq,
+                          const std::vector<Eigen::VectorXd>& gr, bool offsets);
+  template <int NX, int NU>
+  void forward_t(const OcpQp& qp, bool offsets, std::vector<Eigen::VectorXd>& x,
+                 std::vector<Eigen::VectorXd>& u);
+  template <int NX, int NU>
+  void terminal_correction_t(const OcpQp& qp, const Eigen::VectorXd& nu,
+                             std::vector<Eigen::VectorXd>& x, std::vector<Eigen::VectorXd>& u);
+  template <int NX, int NU>
+  void dynamics_multipliers_t(const OcpQp& qp, const std::vector<Eigen::VectorXd>& gq,
+                              const std::vector<Eigen::VectorXd>& x,
+                              const std::vector<Eigen::VectorXd>& u, const Eigen::VectorXd& nu,
+                              std::vector<Eigen::VectorXd>& pi);
+  template <int NX, int NU> double control_residuals_t(const OcpQp& qp);
+  // M = Re_j^{-1} M with the stored Cholesky factor of Re_j = Rb_j + B_j^T P_{j+1} B_j.
+  void apply_re_inverse(int j, Eigen::MatrixXd& M) const;
   // Equality-constrained solve with the current factorisation and gradients qt_, rt_.
   // The barrier-modified equality QP with the current gradients qt_, rt_ -> xs_, us_, pis_, nuE_.
   void solve_kkt(const OcpQp& qp);
@@ -99,9 +119,11 @@ class RiccatiIpm {
   std::vector<Eigen::VectorXd> x_, u_, xs_, us_, qt_, rt_, p_, k_, pi_, pis_;
   std::vector<Eigen::VectorXd> cq_, cr_, dx_, du_, dpi_;  // refinement
   Eigen::VectorXd w_, re_, dnu_;
-  Eigen::MatrixXd PA_, PB_, Re_, Pt_;  // factorisation scratch
+  int kernel_ = 0;  // 1: the quadrotor's nx = 16, nu = 4 at compile time; 0: dynamic sizes
+  Eigen::MatrixXd PA_, PB_, Pt_;      // factorisation scratch
+  Eigen::MatrixXd Pm_, W_, BtW_;      // terminal basis scratch (nx x nE, nu x nE)
   std::vector<Eigen::MatrixXd> Qb_, Rb_, P_, K_, Se_;
-  std::vector<Eigen::LLT<Eigen::MatrixXd>> Rchol_;
+  std::vector<Eigen::MatrixXd> Lr_;   // Cholesky factors (lower) of Re_j = L L^T
   Eigen::LLT<Eigen::MatrixXd> P0chol_;
   Eigen::MatrixXd D_;
   Eigen::PartialPivLU<Eigen::MatrixXd> Dlu_;

@@ -62,10 +62,13 @@ OcpQp random_qp(int N, int nx, int nu, unsigned seed, bool with_bounds) {
 }
 
 // Primal conditions hold to rounding; the multipliers of active bounds come from explicit updates
-// with large barrier weights lambda / t, so stationarity holds to ~1e-5 (relative to O(1) data).
+// with large barrier weights lambda / t, so stationarity holds to ~1e-5 (relative to O(1) data):
+// over seeds 1..60 of the test below the worst |stationarity in u| has a median of 3e-6 and a
+// 90th percentile of 7.5e-5 (the same before and after the fixed-size kernels of December 2026:
+// rounding order alone moves single seeds by 2x), hence 2e-4.
 void check_kkt(const OcpQp& qp, const OcpQpSolution& s) {
   const int N = qp.N;
-  const double tol = 5e-5;
+  const double tol = 2e-4;
   for (int j = 0; j < N; ++j) {
     const Eigen::VectorXd xn = qp.A[j] * s.x[j] + qp.B[j] * s.u[j] + qp.b[j];
     EXPECT_LT((xn - s.x[j + 1]).cwiseAbs().maxCoeff(), 1e-9) << "dynamics at " << j;
@@ -134,8 +137,8 @@ TEST(RiccatiIpm, InequalityConstrainedQpsSatisfyKkt) {
 // of the same equality-constrained QP.
 // Both paths of the terminal multipliers' basis: x_0 partly free (forward matrix recursion) and
 // x_0 fixed (the terminal response accumulated in the backward pass).
-static void check_terminal_equalities_against_dense_kkt(bool x0_partly_free) {
-  const int N = 7, nx = 5, nu = 2;
+static void check_terminal_equalities_against_dense_kkt(bool x0_partly_free, int nx = 5, int nu = 2) {
+  const int N = 7;
   OcpQp qp = random_qp(N, nx, nu, 23, false);
   const double inf = std::numeric_limits<double>::infinity();
   const int n0 = x0_partly_free ? nx - 1 : nx;  // fixed components of x_0
@@ -221,6 +224,13 @@ TEST(RiccatiIpm, GeneralTerminalEqualitiesMatchTheDenseKktSolution) {
 
 TEST(RiccatiIpm, TerminalEqualitiesWithAFixedInitialStateMatchTheDenseKktSolution) {
   check_terminal_equalities_against_dense_kkt(false);
+}
+
+// nx = 16, nu = 4 (the quadrotor's sizes) run the kernels at compile-time sizes instead of the
+// dynamic ones above: the same dense-KKT comparison, both paths of the terminal basis.
+TEST(RiccatiIpm, FixedSizeKernelsMatchTheDenseKktSolution) {
+  check_terminal_equalities_against_dense_kkt(true, 16, 4);
+  check_terminal_equalities_against_dense_kkt(false, 16, 4);
 }
 
 // Elastic rows (OcpQp::gpen > 0): G x + s >= gl, s >= 0, + gpen s in the cost. One stage,
