@@ -27,9 +27,21 @@ template <int R> Eigen::Map<const Vec<R>> view(const Eigen::VectorXd& v) {
   return Eigen::Map<const Vec<R>>(v.data(), v.size());
 }
 
+// Products of the kernels: coefficient-based at compile-time sizes (Lazy), else Eigen's choice by
+// size (blocked GEMM / GEMV above about 20), which keeps the dynamic path's arithmetic as it was.
+template <bool Lazy, typename L, typename R> auto mul(const L& l, const R& r) {
+  if constexpr (Lazy) return l.lazyProduct(r);
+  else return l * r;
+}
+
 // Cholesky Re = L L^T in place (the lower triangle of re becomes L, the strict upper triangle is
 // cleared). False when Re is not positive definite (the same pivot test as Eigen's LLT).
 template <typename M> bool cholesky_in_place(M& re) {
+  if constexpr (M::RowsAtCompileTime == Eigen::Dynamic) {
+    // Eigen's LLT in place (its blocked/unblocked algorithm, as before the fixed-size kernels).
+    Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>> llt(re);
+    return llt.info() == Eigen::Success;
+  }
   const int n = static_cast<int>(re.rows());
   for (int k = 0; k < n; ++k) {
     double d = re(k, k);
@@ -50,6 +62,11 @@ template <typename M> bool cholesky_in_place(M& re) {
 // X = (L L^T)^{-1} X by forward and back substitution, column by column (at these sizes cheaper
 // than a blocked triangular solve, and as accurate: no explicit inverse).
 template <typename ML, typename MX> void llt_solve_in_place(const ML& L, MX& X) {
+  if constexpr (ML::RowsAtCompileTime == Eigen::Dynamic) {
+    L.template triangularView<Eigen::Lower>().solveInPlace(X);
+    L.transpose().template triangularView<Eigen::Upper>().solveInPlace(X);
+    return;
+  }
   const int n = static_cast<int>(L.rows());
   for (Eigen::Index c = 0; c < X.cols(); ++c) {
     for (int r = 0; r < n; ++r) {
@@ -145,6 +162,7 @@ double RiccatiIpm::row_rhs(const OcpQp& qp, const Row& w) const {
 }
 
 template <int NX, int NU> bool RiccatiIpm::factorize_stages(const OcpQp& qp) {
+  constexpr bool kLazy = NX != Eigen::Dynamic;
   // Riccati recursion P_j = Qb_j + A^T P A + Se^T K with Re = Rb + B^T P B = L L^T,
   // Se = S + B^T P A and K = -Re^{-1} Se.
   auto PA = view<NX, NX>(PA_);
@@ -159,18 +177,18 @@ template <int NX, int NU> bool RiccatiIpm::factorize_stages(const OcpQp& qp) {
     auto K = view<NU, NX>(K_[j]);
     auto L = view<NU, NU>(Lr_[j]);
     auto P = view<NX, NX>(P_[j]);
-    PA.noalias() = Pn.lazyProduct(A);
-    PB.noalias() = Pn.lazyProduct(B);
+    PA.noalias() = mul<kLazy>(Pn, A);
+    PB.noalias() = mul<kLazy>(Pn, B);
     L = view<NU, NU>(Rb_[j]);
-    L.noalias() += B.transpose().lazyProduct(PB);
+    L.noalias() += mul<kLazy>(B.transpose(), PB);
     Se = view<NU, NX>(qp.S[j]);
-    Se.noalias() += B.transpose().lazyProduct(PA);
+    Se.noalias() += mul<kLazy>(B.transpose(), PA);
     if (!cholesky_in_place(L)) return false;
     K = -Se;
     llt_solve_in_place(L, K);
     P = view<NX, NX>(Qb_[j]);
-    P.noalias() += A.transpose().lazyProduct(PA);
-    P.noalias() += Se.transpose().lazyProduct(K);
+    P.noalias() += mul<kLazy>(A.transpose(), PA);
+    P.noalias() += mul<kLazy>(Se.transpose(), K);
     Pt = P.transpose();
     P += Pt;
     P *= 0.5;
@@ -199,12 +217,12 @@ template <int NX, int NU> bool RiccatiIpm::factorize_stages(const OcpQp& qp) {
     const auto B = view<NX, NU>(qp.B[j]);
     const auto L = view<NU, NU>(Lr_[j]);
     const auto Se = view<NU, NX>(Se_[j]);
-    BtW.noalias() = B.transpose().lazyProduct(W);
+    BtW.noalias() = mul<kLazy>(B.transpose(), W);
     Kb = -BtW;
     llt_solve_in_place(L, Kb);
-    Pm.noalias() = A.transpose().lazyProduct(W);
-    Pm.noalias() += Se.transpose().lazyProduct(Kb);
-    if (x0_fixed) D.noalias() += BtW.transpose().lazyProduct(Kb);
+    Pm.noalias() = mul<kLazy>(A.transpose(), W);
+    Pm.noalias() += mul<kLazy>(Se.transpose(), Kb);
+    if (x0_fixed) D.noalias() += mul<kLazy>(BtW.transpose(), Kb);
   }
   return true;
 }
@@ -308,6 +326,7 @@ void RiccatiIpm::backward_vectors(const OcpQp& qp, const std::vector<Eigen::Vect
 template <int NX, int NU>
 void RiccatiIpm::backward_vectors_t(const OcpQp& qp, const std::vector<Eigen::VectorXd>& gq,
                                     const std::vector<Eigen::VectorXd>& gr, bool offsets) {
+  constexpr bool kLazy = NX != Eigen::Dynamic;
   auto w = view<NX>(w_);
   auto re = view<NU>(re_);
   p_[N_] = gq[N_];
@@ -319,14 +338,14 @@ void RiccatiIpm::backward_vectors_t(const OcpQp& qp, const std::vector<Eigen::Ve
     auto k = view<NU>(k_[j]);
     auto p = view<NX>(p_[j]);
     w = view<NX>(p_[j + 1]);
-    if (offsets) w.noalias() += view<NX, NX>(P_[j + 1]).lazyProduct(view<NX>(qp.b[j]));
+    if (offsets) w.noalias() += mul<kLazy>(view<NX, NX>(P_[j + 1]), view<NX>(qp.b[j]));
     re = view<NU>(gr[j]);
-    re.noalias() += B.transpose().lazyProduct(w);
+    re.noalias() += mul<kLazy>(B.transpose(), w);
     llt_solve_in_place(L, re);
     k = -re;
     p = view<NX>(gq[j]);
-    p.noalias() += A.transpose().lazyProduct(w);
-    p.noalias() += Se.transpose().lazyProduct(k);
+    p.noalias() += mul<kLazy>(A.transpose(), w);
+    p.noalias() += mul<kLazy>(Se.transpose(), k);
   }
 }
 
@@ -352,14 +371,15 @@ void RiccatiIpm::forward(const OcpQp& qp, bool offsets, std::vector<Eigen::Vecto
 template <int NX, int NU>
 void RiccatiIpm::forward_t(const OcpQp& qp, bool offsets, std::vector<Eigen::VectorXd>& x,
                            std::vector<Eigen::VectorXd>& u) {
+  constexpr bool kLazy = NX != Eigen::Dynamic;
   for (int j = 0; j < N_; ++j) {
     const auto xj = view<NX>(x[j]);
     auto uj = view<NU>(u[j]);
     auto xn = view<NX>(x[j + 1]);
     uj = view<NU>(k_[j]);
-    uj.noalias() += view<NU, NX>(K_[j]).lazyProduct(xj);
-    xn.noalias() = view<NX, NX>(qp.A[j]).lazyProduct(xj);
-    xn.noalias() += view<NX, NU>(qp.B[j]).lazyProduct(uj);
+    uj.noalias() += mul<kLazy>(view<NU, NX>(K_[j]), xj);
+    xn.noalias() = mul<kLazy>(view<NX, NX>(qp.A[j]), xj);
+    xn.noalias() += mul<kLazy>(view<NX, NU>(qp.B[j]), uj);
     if (offsets) xn += view<NX>(qp.b[j]);
   }
 }
@@ -368,6 +388,7 @@ template <int NX, int NU>
 void RiccatiIpm::terminal_correction_t(const OcpQp& qp, const Eigen::VectorXd& nu,
                                        std::vector<Eigen::VectorXd>& x,
                                        std::vector<Eigen::VectorXd>& u) {
+  constexpr bool kLazy = NX != Eigen::Dynamic;
   // The multipliers' part of the solution by a forward vector recursion from dx_0 = 0:
   // du_j = Kb_j nu + K_j dx_j, dx_{j+1} = A_j dx_j + B_j du_j.
   thread_local Eigen::VectorXd dxv, duv, dxnv;  // scratch: allocated once per thread and size
@@ -378,12 +399,12 @@ void RiccatiIpm::terminal_correction_t(const OcpQp& qp, const Eigen::VectorXd& n
   auto duj = view<NU>(duv);
   auto dxn = view<NX>(dxnv);
   for (int j = 0; j < N_; ++j) {
-    duj.noalias() = view<NU, Eigen::Dynamic>(Kb_[j]).lazyProduct(nu);
-    duj.noalias() += view<NU, NX>(K_[j]).lazyProduct(dxj);
+    duj.noalias() = mul<kLazy>(view<NU, Eigen::Dynamic>(Kb_[j]), nu);
+    duj.noalias() += mul<kLazy>(view<NU, NX>(K_[j]), dxj);
     view<NX>(x[j]) += dxj;
     view<NU>(u[j]) += duj;
-    dxn.noalias() = view<NX, NX>(qp.A[j]).lazyProduct(dxj);
-    dxn.noalias() += view<NX, NU>(qp.B[j]).lazyProduct(duj);
+    dxn.noalias() = mul<kLazy>(view<NX, NX>(qp.A[j]), dxj);
+    dxn.noalias() += mul<kLazy>(view<NX, NU>(qp.B[j]), duj);
     dxj = dxn;
   }
   view<NX>(x[N_]) += dxj;
@@ -394,14 +415,15 @@ void RiccatiIpm::dynamics_multipliers_t(const OcpQp& qp, const std::vector<Eigen
                                         const std::vector<Eigen::VectorXd>& x,
                                         const std::vector<Eigen::VectorXd>& u,
                                         const Eigen::VectorXd& nu, std::vector<Eigen::VectorXd>& pi) {
+  constexpr bool kLazy = NX != Eigen::Dynamic;
   // From the stationarity of the barrier-modified problem in x_j, j = N..1.
   auto w = view<NX>(w_);
   for (int j = N_; j >= 1; --j) {
-    w.noalias() = view<NX, NX>(Qb_[j]).lazyProduct(view<NX>(x[j]));
+    w.noalias() = mul<kLazy>(view<NX, NX>(Qb_[j]), view<NX>(x[j]));
     w += view<NX>(gq[j]);
     if (j < N_) {
-      w.noalias() += view<NU, NX>(qp.S[j]).transpose().lazyProduct(view<NU>(u[j]));
-      w.noalias() += view<NX, NX>(qp.A[j]).transpose().lazyProduct(view<NX>(pi[j]));
+      w.noalias() += mul<kLazy>(view<NU, NX>(qp.S[j]).transpose(), view<NU>(u[j]));
+      w.noalias() += mul<kLazy>(view<NX, NX>(qp.A[j]).transpose(), view<NX>(pi[j]));
     } else {
       w_.noalias() += E_.transpose() * nu;
     }
@@ -410,14 +432,15 @@ void RiccatiIpm::dynamics_multipliers_t(const OcpQp& qp, const std::vector<Eigen
 }
 
 template <int NX, int NU> double RiccatiIpm::control_residuals_t(const OcpQp& qp) {
+  constexpr bool kLazy = NX != Eigen::Dynamic;
   // cr_j = Rb_j u_j + S_j x_j + rt_j + B_j^T pi_j, the stationarity in u of the last solve.
   double worst = 0.0;
   for (int j = 0; j < N_; ++j) {
     auto cr = view<NU>(cr_[j]);
-    cr.noalias() = view<NU, NU>(Rb_[j]).lazyProduct(view<NU>(us_[j]));
-    cr.noalias() += view<NU, NX>(qp.S[j]).lazyProduct(view<NX>(xs_[j]));
+    cr.noalias() = mul<kLazy>(view<NU, NU>(Rb_[j]), view<NU>(us_[j]));
+    cr.noalias() += mul<kLazy>(view<NU, NX>(qp.S[j]), view<NX>(xs_[j]));
     cr += view<NU>(rt_[j]);
-    cr.noalias() += view<NX, NU>(qp.B[j]).transpose().lazyProduct(view<NX>(pis_[j]));
+    cr.noalias() += mul<kLazy>(view<NX, NU>(qp.B[j]).transpose(), view<NX>(pis_[j]));
     worst = std::max(worst, cr.cwiseAbs().maxCoeff());
   }
   return worst;

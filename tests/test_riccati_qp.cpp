@@ -62,13 +62,10 @@ OcpQp random_qp(int N, int nx, int nu, unsigned seed, bool with_bounds) {
 }
 
 // Primal conditions hold to rounding; the multipliers of active bounds come from explicit updates
-// with large barrier weights lambda / t, so stationarity holds to ~1e-5 (relative to O(1) data):
-// over seeds 1..60 of the test below the worst |stationarity in u| has a median of 3e-6 and a
-// 90th percentile of 7.5e-5 (the same before and after the fixed-size kernels of December 2026:
-// rounding order alone moves single seeds by 2x), hence 2e-4.
+// with large barrier weights lambda / t, so stationarity holds to ~1e-5 (relative to O(1) data).
 void check_kkt(const OcpQp& qp, const OcpQpSolution& s) {
   const int N = qp.N;
-  const double tol = 2e-4;
+  const double tol = 5e-5;
   for (int j = 0; j < N; ++j) {
     const Eigen::VectorXd xn = qp.A[j] * s.x[j] + qp.B[j] * s.u[j] + qp.b[j];
     EXPECT_LT((xn - s.x[j + 1]).cwiseAbs().maxCoeff(), 1e-9) << "dynamics at " << j;
