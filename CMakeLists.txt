@@ -17,6 +17,12 @@ option(QTRAJ_WITH_DDS "Build the DDS service (server, client library, CLI plan/s
 # -fsanitize=fuzzer,address,undefined (scripts/run-fuzzers.sh configures build-fuzz/ so).
 option(QTRAJ_FUZZ "Build only the fuzz targets (clang)" OFF)
 option(QTRAJ_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer (scripts/run-sanitized-tests.sh)" OFF)
+# Opt-in target instruction set, e.g. -DQTRAJ_MARCH=x86-64-v3 (AVX2 + FMA) or native; empty (the
+# default): the compiler's portable target. The binaries then need a CPU with those extensions.
+set(QTRAJ_MARCH "" CACHE STRING "-march= for all of qtraj (empty: portable default)")
+if(QTRAJ_MARCH)
+  add_compile_options(-march=${QTRAJ_MARCH})
+endif()
 
 add_compile_options(-Wall -Wextra -Wimplicit-fallthrough)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_GREATER_EQUAL 12)
