@@ -134,8 +134,8 @@ TEST(RiccatiIpm, InequalityConstrainedQpsSatisfyKkt) {
 // of the same equality-constrained QP.
 // Both paths of the terminal multipliers' basis: x_0 partly free (forward matrix recursion) and
 // x_0 fixed (the terminal response accumulated in the backward pass).
-static void check_terminal_equalities_against_dense_kkt(bool x0_partly_free) {
-  const int N = 7, nx = 5, nu = 2;
+static void check_terminal_equalities_against_dense_kkt(bool x0_partly_free, int nx = 5, int nu = 2) {
+  const int N = 7;
   OcpQp qp = random_qp(N, nx, nu, 23, false);
   const double inf = std::numeric_limits<double>::infinity();
   const int n0 = x0_partly_free ? nx - 1 : nx;  // fixed components of x_0
@@ -221,6 +221,13 @@ TEST(RiccatiIpm, GeneralTerminalEqualitiesMatchTheDenseKktSolution) {
 
 TEST(RiccatiIpm, TerminalEqualitiesWithAFixedInitialStateMatchTheDenseKktSolution) {
   check_terminal_equalities_against_dense_kkt(false);
+}
+
+// nx = 16, nu = 4 (the quadrotor's sizes) run the kernels at compile-time sizes instead of the
+// dynamic ones above: the same dense-KKT comparison, both paths of the terminal basis.
+TEST(RiccatiIpm, FixedSizeKernelsMatchTheDenseKktSolution) {
+  check_terminal_equalities_against_dense_kkt(true, 16, 4);
+  check_terminal_equalities_against_dense_kkt(false, 16, 4);
 }
 
 // Elastic rows (OcpQp::gpen > 0): G x + s >= gl, s >= 0, + gpen s in the cost. One stage,
