@@ -33,6 +33,14 @@ MappedRequest rejected(std::string message) {
   return m;
 }
 
+// The two limits every solving request carries; "" when they are valid.
+std::string limits_error(double time_budget_s, int32_t max_iterations) {
+  if (!std::isfinite(time_budget_s) || time_budget_s < 0)
+    return "time_budget_s: must be finite and >= 0, got " + fmt("%g", time_budget_s);
+  if (max_iterations < 0) return "max_iterations: must be >= 0";
+  return {};
+}
+
 }  // namespace
 
 double plan_budget(const ServiceOptions& opt, double requested) {
@@ -55,9 +63,7 @@ MappedRequest map_plan_request(const qtraj_msg_dds__PlanRequest_& s, const Servi
   const size_t task_bytes = unbounded_length(s.task_json);
   if (task_bytes == 0) return rejected("task_json: empty");
   if (task_bytes > kMaxTaskBytes) return rejected(task_too_large(task_bytes));
-  if (!std::isfinite(s.time_budget_s) || s.time_budget_s < 0)
-    return rejected("time_budget_s: must be finite and >= 0, got " + fmt("%g", s.time_budget_s));
-  if (s.max_iterations < 0) return rejected("max_iterations: must be >= 0");
+  if (auto e = limits_error(s.time_budget_s, s.max_iterations); !e.empty()) return rejected(std::move(e));
   MappedRequest m;
   Job& job = m.job;
   job.kind = JobKind::kPlan;
@@ -78,9 +84,7 @@ MappedRequest map_mpc_open_request(const qtraj_msg_dds__MpcOpenRequest_& s, cons
   if (task_bytes > kMaxTaskBytes) return rejected(task_too_large(task_bytes));
   if (!std::isfinite(s.time_s)) return rejected("time_s: must be finite");
   if (!finite_all(s.state)) return rejected("state: must be finite");
-  if (!std::isfinite(s.time_budget_s) || s.time_budget_s < 0)
-    return rejected("time_budget_s: must be finite and >= 0");
-  if (s.max_iterations < 0) return rejected("max_iterations: must be >= 0");
+  if (auto e = limits_error(s.time_budget_s, s.max_iterations); !e.empty()) return rejected(std::move(e));
   MappedRequest m;
   Job& job = m.job;
   job.kind = JobKind::kMpcOpen;
@@ -107,9 +111,7 @@ MappedRequest map_mpc_request(const qtraj_msg_dds__MpcRequest_& s, const Service
     if (!std::isfinite(s.time_s)) return rejected("time_s: must be finite");
     if (s.state._length == 0) return rejected("state: empty");
     if (!finite_all(s.state)) return rejected("state: must be finite");
-    if (!std::isfinite(s.time_budget_s) || s.time_budget_s < 0)
-      return rejected("time_budget_s: must be finite and >= 0");
-    if (s.max_iterations < 0) return rejected("max_iterations: must be >= 0");
+    if (auto e = limits_error(s.time_budget_s, s.max_iterations); !e.empty()) return rejected(std::move(e));
   }
   MappedRequest m;
   Job& job = m.job;
