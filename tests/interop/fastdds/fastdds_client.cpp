@@ -263,8 +263,18 @@ class FastDdsClient {
     r.want_feedback(false);
     const auto t0 = Clock::now();
     if (!request_writer_->write(&r)) return fail("DataWriter::write PlanRequest_");
+    // Matched on our side does not mean matched on the server's: a sample that reaches Cyclone's
+    // volatile reader before it has matched our writer is dropped for good (1 to 2 runs in 20 on
+    // this machine). So the same request (same id: the server ignores a repeat while in flight and
+    // resends its cached reply after) is written again every second until its reply arrives.
+    auto resend_at = t0 + std::chrono::seconds(1);
     const auto end = t0 + std::chrono::duration<double>(o_.timeout_s);
     while (Clock::now() < end) {
+      if (Clock::now() >= resend_at) {
+        if (!request_writer_->write(&r)) return fail("DataWriter::write PlanRequest_ (repeat)");
+        ++repeats_;
+        resend_at += std::chrono::seconds(1);
+      }
       reply_reader_->wait_for_unread_message(eprosima::fastrtps::Duration_t(0, 200000000));
       dds::SampleInfo info;
       while (reply_reader_->take_next_sample(reply, &info) == RC::RETCODE_OK) {
@@ -290,10 +300,10 @@ class FastDdsClient {
     if (!request(task, &reply, &round_trip)) return false;
     const double rss_reply = rss_bytes(), heap_reply = heap_in_use_bytes();
     std::printf("reply       status %s%s%s  iterations %d  objective %.9e  T %.6g s  solve %.3f s  "
-                "round trip %.3f s  trajectory %zu bytes\n",
+                "round trip %.3f s  trajectory %zu bytes  request repeated %d\n",
                 status_name(reply.status()), reply.message().size() ? ": " : "", reply.message().c_str(),
                 reply.iterations(), reply.objective(), reply.horizon_s(), reply.solve_time_s(),
-                round_trip, reply.trajectory_json().size());
+                round_trip, reply.trajectory_json().size(), repeats_);
     std::printf("check       continuity defect %.3e  dense check %.0f Hz  obstacles %zu\n",
                 reply.max_continuity_defect(), reply.dense_check_rate_hz(),
                 reply.obstacle_margin_nodes_m().size());
@@ -380,6 +390,7 @@ class FastDdsClient {
   std::string server_id_;
   uint64_t server_key_ = 0, client_id_ = 0;
   int64_t sequence_ = 0;
+  int repeats_ = 0;  // requests written again while their reply was missing
   dds::InstanceHandle_t server_instance_, server_writer_;
   double rss_before_ = 0, rss_created_ = 0, heap_before_ = 0, heap_created_ = 0;
 };
@@ -396,6 +407,7 @@ int usage(const char* why) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  std::setvbuf(stdout, nullptr, _IOLBF, 0);  // lines reach the log even when the test kills us
   mallopt(M_ARENA_MAX, 1);  // one arena, so that mallinfo2 counts the allocations of every thread
   Options o;
   for (int i = 1; i < argc; ++i) {
