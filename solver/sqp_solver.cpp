@@ -156,8 +156,14 @@ void SqpSolver::build_qp(const Eigen::VectorXd& w, HessianApproximation mode) {
     }
     for (int k = 0; k < np_; ++k) {
       const double pk = w[p_index() + k];
-      qp_.xl[j][nx_ + k] = j == 0 ? ocp_.free_parameters[k].lower - pk : -kInf;
-      qp_.xu[j][nx_ + k] = j == 0 ? ocp_.free_parameters[k].upper - pk : kInf;
+      // A trust region on the free parameters (T, event times) inside the QP: no step changes one
+      // by more than 30 % (they scale the whole time grid, so a linearisation far from the
+      // current value is meaningless). Inside the QP, not by shortening the whole step: with a
+      // linear cost in T and a Gauss-Newton Hessian (no curvature in T) the QP's step in T is
+      // otherwise unbounded in effect and drags every other variable with it.
+      const double cap = 0.3 * std::max(std::abs(pk), 1e-3);
+      qp_.xl[j][nx_ + k] = j == 0 ? std::max(ocp_.free_parameters[k].lower - pk, -cap) : -kInf;
+      qp_.xu[j][nx_ + k] = j == 0 ? std::min(ocp_.free_parameters[k].upper - pk, cap) : kInf;
     }
     // Gradient.
     qp_.q[j].head(nx_) = grad_.segment(x_index(j), nx_);
