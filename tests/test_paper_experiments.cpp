@@ -209,6 +209,32 @@ INSTANTIATE_TEST_SUITE_P(Paper, TimeOptimal,
                            return n.substr(0, n.find('.'));
                          });
 
+// The Gauss-Newton SQP on the pendulum's time-optimal swing-up, from the same cold guess: the
+// cost T is linear and Gauss-Newton gives it no curvature, so before the QP bounded the step in T
+// (a trust region of 30 % inside the QP) its steps in T were unbounded in effect and the QP
+// failed in the 6th iteration. Now it converges, and to a swing-up no slower than Ipopt's (the
+// example's method) within 2 %.
+TEST(TimeOptimalSqp, PendulumSwingUpConvergesWithGaussNewton) {
+  const Task task = load_task_file(example_path("pendulum_time_optimal_swing_up.json"));
+  const Solution ipopt = solve(task.problem);
+  ASSERT_EQ(ipopt.status, SolveStatus::kOk) << ipopt.message;
+  OcpProblem p = task.problem;
+  p.solver.method = NlpMethod::kSqp;
+  p.solver.hessian = HessianApproximation::kGaussNewton;
+  p.solver.max_iter = 300;
+  const Solution s = solve(p);
+  ASSERT_EQ(s.status, SolveStatus::kOk) << to_string(s.status) << " " << s.message;
+  const CheckReport c = check_solution(p, s);
+  ASSERT_TRUE(c.ok) << c.message;
+  EXPECT_LT(c.max_continuity_error, 1e-4);
+  EXPECT_TRUE(s.path.safe);
+  std::printf("[ topt-sqp ] pendulum swing-up: sqp-gn T %.4f s in %d iterations (%.3f s); ipopt T %.4f s "
+              "in %d (%.3f s)\n", s.horizon, s.iterations, s.solve_time_s, ipopt.horizon, ipopt.iterations,
+              ipopt.solve_time_s);
+  EXPECT_LT(s.horizon, 0.9 * task.problem.horizon);
+  EXPECT_LE(s.horizon, 1.02 * ipopt.horizon);
+}
+
 // ---------------------------------------------------------------------------------------------
 // Time-optimal flight through obstacles (paper V.C.1; video only in the paper): the V.B.1 6 m
 // displacement with spheres on the straight line. Reference: the same task without obstacles.
