@@ -82,6 +82,26 @@ template <typename ML, typename MX> void llt_solve_in_place(const ML& L, MX& X) 
   }
 }
 
+// X = L^{-1} X (forward substitution) and X = L^{-T} X (back substitution), fixed sizes.
+template <typename ML, typename MX> void lower_solve_in_place(const ML& L, MX& X) {
+  const int n = static_cast<int>(L.rows());
+  for (Eigen::Index c = 0; c < X.cols(); ++c)
+    for (int r = 0; r < n; ++r) {
+      double v = X(r, c);
+      for (int i = 0; i < r; ++i) v -= L(r, i) * X(i, c);
+      X(r, c) = v / L(r, r);
+    }
+}
+template <typename ML, typename MX> void upper_solve_in_place(const ML& L, MX& X) {
+  const int n = static_cast<int>(L.rows());
+  for (Eigen::Index c = 0; c < X.cols(); ++c)
+    for (int r = n - 1; r >= 0; --r) {
+      double v = X(r, c);
+      for (int i = r + 1; i < n; ++i) v -= L(i, r) * X(i, c);
+      X(r, c) = v / L(r, r);
+    }
+}
+
 }  // namespace
 
 void OcpQp::resize(int N_, int nx_, int nu_, const std::vector<int>& ng) {
@@ -184,14 +204,29 @@ template <int NX, int NU> bool RiccatiIpm::factorize_stages(const OcpQp& qp) {
     Se = view<NU, NX>(qp.S[j]);
     Se.noalias() += mul<kLazy>(B.transpose(), PA);
     if (!cholesky_in_place(L)) return false;
-    K = -Se;
-    llt_solve_in_place(L, K);
-    P = view<NX, NX>(Qb_[j]);
-    P.noalias() += mul<kLazy>(A.transpose(), PA);
-    P.noalias() += mul<kLazy>(Se.transpose(), K);
-    Pt = P.transpose();
-    P += Pt;
-    P *= 0.5;
+    if constexpr (kLazy) {
+      // Symmetric products, one triangle: with M = L^{-1} Se, Se^T K = -M^T M, and
+      // P = sym(Qb) + A^T P A - M^T M column by column from the diagonal down, then mirrored.
+      K = Se;
+      lower_solve_in_place(L, K);  // K holds M
+      const auto Qb = view<NX, NX>(Qb_[j]);
+      for (int c = 0; c < NX; ++c)
+        for (int r = c; r < NX; ++r)
+          P(r, c) = 0.5 * (Qb(r, c) + Qb(c, r)) + A.col(r).dot(PA.col(c)) - K.col(r).dot(K.col(c));
+      for (int c = 1; c < NX; ++c)
+        for (int r = 0; r < c; ++r) P(r, c) = P(c, r);
+      upper_solve_in_place(L, K);  // K = L^{-T} M = Re^{-1} Se
+      K = -K;
+    } else {
+      K = -Se;
+      llt_solve_in_place(L, K);
+      P = view<NX, NX>(Qb_[j]);
+      P.noalias() += mul<kLazy>(A.transpose(), PA);
+      P.noalias() += mul<kLazy>(Se.transpose(), K);
+      Pt = P.transpose();
+      P += Pt;
+      P *= 0.5;
+    }
   }
   // Basis solutions for the terminal equality multipliers: the homogeneous problem with a unit
   // terminal gradient per equality, all at once as matrix recursions.
