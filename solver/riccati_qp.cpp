@@ -102,6 +102,21 @@ template <typename ML, typename MX> void upper_solve_in_place(const ML& L, MX& X
     }
 }
 
+// C (M x n) = A (M x K) B (K x n), or C += A B (Acc), column-major, M and K at compile time:
+// one column of C in registers, the rank-1 updates in the order of k (as Eigen's lazy product).
+template <int M, int K, bool Acc>
+void gemm_nn(const double* __restrict a, const double* __restrict b, double* __restrict c, int n) {
+  // Every operand is Eigen-allocated (16-byte aligned) and M even: aligned packets.
+  const Eigen::Map<const Mat<M, K>, Eigen::Aligned16> A(a);
+  for (int j = 0; j < n; ++j) {
+    Eigen::Map<Vec<M>, Eigen::Aligned16> cj(c + j * M);
+    const double* bj = b + j * K;
+    Vec<M> acc = Acc ? Vec<M>(cj + A.col(0) * bj[0]) : Vec<M>(A.col(0) * bj[0]);
+    for (int k = 1; k < K; ++k) acc.noalias() += A.col(k) * bj[k];
+    cj = acc;
+  }
+}
+
 }  // namespace
 
 void OcpQp::resize(int N_, int nx_, int nu_, const std::vector<int>& ng) {
@@ -181,6 +196,75 @@ double RiccatiIpm::row_rhs(const OcpQp& qp, const Row& w) const {
   }
 }
 
+template <int NX, int NU> bool RiccatiIpm::factorize_fixed(const OcpQp& qp) {
+  // The recursion of factorize_stages at compile-time sizes: every product C (+)= X Y with X
+  // stored column-major (explicit transposes A^T, B^T, copied once per stage) so that a column
+  // of C stays in registers (gemm_nn), and the symmetric forms of the Schur terms: with
+  // M = L^{-1} Se, Se^T K = -M^T M; with Y = L^{-1} B^T Pm_{j+1}, the terminal rows' response
+  // D = -sum_j Y^T Y. The same arithmetic as factorize_stages up to rounding.
+  Mat<NX, NX> PA, At, P;
+  Mat<NX, NU> PB, SeT;
+  Mat<NU, NX> Bt;
+  P_[N_] = Qb_[N_];
+  const int nE = static_cast<int>(E_.rows());
+  const bool basis = nE > 0;
+  const bool x0_fixed = free0_.empty();
+  if (basis) {
+    Pm_ = E_.transpose();
+    W_.resize(nx_, nE);
+    BtW_.resize(nu_, nE);
+    if (x0_fixed) D_.setZero(nE, nE);
+  }
+  for (int j = N_ - 1; j >= 0; --j) {
+    const auto A = view<NX, NX>(qp.A[j]);
+    const auto B = view<NX, NU>(qp.B[j]);
+    const auto Pn = view<NX, NX>(P_[j + 1]);
+    auto Se = view<NU, NX>(Se_[j]);
+    auto K = view<NU, NX>(K_[j]);
+    auto L = view<NU, NU>(Lr_[j]);
+    At = A.transpose();
+    Bt = B.transpose();
+    gemm_nn<NX, NX, false>(Pn.data(), A.data(), PA.data(), NX);
+    gemm_nn<NX, NX, false>(Pn.data(), B.data(), PB.data(), NU);
+    L = view<NU, NU>(Rb_[j]);
+    gemm_nn<NU, NX, true>(Bt.data(), PB.data(), L.data(), NU);
+    Se = view<NU, NX>(qp.S[j]);
+    gemm_nn<NU, NX, true>(Bt.data(), PA.data(), Se.data(), NX);
+    if (!cholesky_in_place(L)) return false;
+    K = Se;
+    lower_solve_in_place(L, K);  // K holds M = L^{-1} Se
+    SeT = -K.transpose();         // -M^T
+    P = view<NX, NX>(Qb_[j]);
+    gemm_nn<NX, NX, true>(At.data(), PA.data(), P.data(), NX);
+    gemm_nn<NX, NU, true>(SeT.data(), K.data(), P.data(), NX);
+    view<NX, NX>(P_[j]) = 0.5 * (P + P.transpose());
+    upper_solve_in_place(L, K);  // K = L^{-T} M = Re^{-1} Se
+    K = -K;
+    if (!basis) continue;
+    // Terminal basis: Pm_j = A^T Pm_{j+1} + Se^T Kb_j, Kb_j = -Re^{-1} B^T Pm_{j+1}.
+    W_.swap(Pm_);  // W = Pm_{j+1}; Pm_ (the same size) receives Pm_j
+    auto BtW = view<NU, Eigen::Dynamic>(BtW_);
+    auto Kb = view<NU, Eigen::Dynamic>(Kb_[j]);
+    gemm_nn<NU, NX, false>(Bt.data(), W_.data(), BtW.data(), nE);
+    lower_solve_in_place(L, BtW);  // Y = L^{-1} B^T W
+    if (x0_fixed) {
+      if (nE == NX) {
+        Mat<NX, NU> YT = -BtW.transpose();
+        gemm_nn<NX, NU, true>(YT.data(), BtW.data(), D_.data(), NX);
+      } else {
+        D_.noalias() -= BtW.transpose() * BtW;
+      }
+    }
+    Kb = -BtW;
+    upper_solve_in_place(L, Kb);
+    SeT = Se.transpose();
+    gemm_nn<NX, NX, false>(At.data(), W_.data(), Pm_.data(), nE);
+    gemm_nn<NX, NU, true>(SeT.data(), Kb.data(), Pm_.data(), nE);
+  }
+  if (basis && x0_fixed) D_ = (0.5 * (D_ + D_.transpose())).eval();
+  return true;
+}
+
 template <int NX, int NU> bool RiccatiIpm::factorize_stages(const OcpQp& qp) {
   constexpr bool kLazy = NX != Eigen::Dynamic;
   // Riccati recursion P_j = Qb_j + A^T P A + Se^T K with Re = Rb + B^T P B = L L^T,
@@ -204,29 +288,14 @@ template <int NX, int NU> bool RiccatiIpm::factorize_stages(const OcpQp& qp) {
     Se = view<NU, NX>(qp.S[j]);
     Se.noalias() += mul<kLazy>(B.transpose(), PA);
     if (!cholesky_in_place(L)) return false;
-    if constexpr (kLazy) {
-      // Symmetric products, one triangle: with M = L^{-1} Se, Se^T K = -M^T M, and
-      // P = sym(Qb) + A^T P A - M^T M column by column from the diagonal down, then mirrored.
-      K = Se;
-      lower_solve_in_place(L, K);  // K holds M
-      const auto Qb = view<NX, NX>(Qb_[j]);
-      for (int c = 0; c < NX; ++c)
-        for (int r = c; r < NX; ++r)
-          P(r, c) = 0.5 * (Qb(r, c) + Qb(c, r)) + A.col(r).dot(PA.col(c)) - K.col(r).dot(K.col(c));
-      for (int c = 1; c < NX; ++c)
-        for (int r = 0; r < c; ++r) P(r, c) = P(c, r);
-      upper_solve_in_place(L, K);  // K = L^{-T} M = Re^{-1} Se
-      K = -K;
-    } else {
-      K = -Se;
-      llt_solve_in_place(L, K);
-      P = view<NX, NX>(Qb_[j]);
-      P.noalias() += mul<kLazy>(A.transpose(), PA);
-      P.noalias() += mul<kLazy>(Se.transpose(), K);
-      Pt = P.transpose();
-      P += Pt;
-      P *= 0.5;
-    }
+    K = -Se;
+    llt_solve_in_place(L, K);
+    P = view<NX, NX>(Qb_[j]);
+    P.noalias() += mul<kLazy>(A.transpose(), PA);
+    P.noalias() += mul<kLazy>(Se.transpose(), K);
+    Pt = P.transpose();
+    P += Pt;
+    P *= 0.5;
   }
   // Basis solutions for the terminal equality multipliers: the homogeneous problem with a unit
   // terminal gradient per equality, all at once as matrix recursions.
@@ -285,7 +354,7 @@ bool RiccatiIpm::factorize(const OcpQp& qp, double reg) {
     }
   }
   if (kernel_ == 1) {
-    if (!factorize_stages<16, 4>(qp)) return false;
+    if (!factorize_fixed<16, 4>(qp)) return false;
   } else if (!factorize_stages<Eigen::Dynamic, Eigen::Dynamic>(qp)) {
     return false;
   }
@@ -679,8 +748,10 @@ bool RiccatiIpm::solve(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOpti
         }
       }
     };
-    auto max_step = [&](const Eigen::VectorXd& dt, const Eigen::VectorXd& dl, const Eigen::VectorXd& ds) {
-      double a = 1.0;
+    // The largest step keeping t, lam (and s, ls) nonnegative, at most a_cap.
+    auto max_step = [&](const Eigen::VectorXd& dt, const Eigen::VectorXd& dl, const Eigen::VectorXd& ds,
+                        double a_cap) {
+      double a = a_cap;
       for (int i = 0; i < m; ++i) {
         if (dt[i] < 0) a = std::min(a, -t_[i] / dt[i]);
         if (dl[i] < 0) a = std::min(a, -lam_[i] / dl[i]);
@@ -713,7 +784,7 @@ bool RiccatiIpm::solve(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOpti
     dls_aff = -dlam_;
     for (int i = 0; i < m; ++i)
       if (!soft(i)) dls_aff[i] = 0.0;
-    const double a_aff = max_step(dt_aff, dlam_aff, ds_aff);
+    const double a_aff = max_step(dt_aff, dlam_aff, ds_aff, 1.0);
     const double mu_aff = ((t_ + a_aff * dt_aff).dot(lam_ + a_aff * dlam_aff) +
                            (s_ + a_aff * ds_aff).dot(ls_ + a_aff * dls_aff)) / (m + m_soft);
     // Mehrotra's centring, but never aiming below a tenth of the target complementarity: large
@@ -726,7 +797,13 @@ bool RiccatiIpm::solve(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOpti
       rcs_[i] = soft(i) ? s_[i] * ls_[i] + ds_aff[i] * dls_aff[i] - sigma * mu : 0.0;
     }
     step(rc_, rcs_);
-    const double alpha = std::min(1.0, 0.995 * max_step(dt_, dlam_, ds_));
+    // Fraction to the boundary: 0.995 of the largest step on the dynamic path (as before); on the
+    // fixed-size path tau = max(0.995, min(0.9999, 1 - 10 mu / mu0)), closer to the boundary as
+    // the complementarity falls (Ipopt's rule in spirit), so that a step near the solution removes
+    // more than 99.5 % of the residuals: 6.8 -> 5.8 factorisations per QP on h10. The dynamic path
+    // keeps 0.995: the pendulum's time-optimal task ends ACCEPTABLE instead of OK with the rule.
+    const double tau = kernel_ == 1 ? std::max(0.995, std::min(0.9999, 1.0 - 10.0 * mu / mu0)) : 0.995;
+    const double alpha = tau * max_step(dt_, dlam_, ds_, 1.0);
     for (int j = 0; j <= N_; ++j) x_[j] += alpha * (xs_[j] - x_[j]);
     for (int j = 0; j < N_; ++j) u_[j] += alpha * (us_[j] - u_[j]);
     t_ += alpha * dt_;

@@ -2,6 +2,7 @@
 // optimal-control QPs with bounds, general rows, a fixed initial state and terminal equalities.
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <limits>
 #include <random>
 
@@ -63,9 +64,8 @@ OcpQp random_qp(int N, int nx, int nu, unsigned seed, bool with_bounds) {
 
 // Primal conditions hold to rounding; the multipliers of active bounds come from explicit updates
 // with large barrier weights lambda / t, so stationarity holds to ~1e-5 (relative to O(1) data).
-void check_kkt(const OcpQp& qp, const OcpQpSolution& s) {
+void check_kkt(const OcpQp& qp, const OcpQpSolution& s, double tol = 5e-5) {
   const int N = qp.N;
-  const double tol = 5e-5;
   for (int j = 0; j < N; ++j) {
     const Eigen::VectorXd xn = qp.A[j] * s.x[j] + qp.B[j] * s.u[j] + qp.b[j];
     EXPECT_LT((xn - s.x[j + 1]).cwiseAbs().maxCoeff(), 1e-9) << "dynamics at " << j;
@@ -228,6 +228,95 @@ TEST(RiccatiIpm, TerminalEqualitiesWithAFixedInitialStateMatchTheDenseKktSolutio
 TEST(RiccatiIpm, FixedSizeKernelsMatchTheDenseKktSolution) {
   check_terminal_equalities_against_dense_kkt(true, 16, 4);
   check_terminal_equalities_against_dense_kkt(false, 16, 4);
+}
+
+// The fixed-size kernels with every component of x_N fixed (16 terminal equalities, the basis's
+// response D at the full 16 x 16: the Table I tasks' case), against the dense KKT solution.
+TEST(RiccatiIpm, FixedSizeKernelsWithTheWholeTerminalStateFixedMatchTheDenseKktSolution) {
+  const int N = 7, nx = 16, nu = 4;
+  OcpQp qp = random_qp(N, nx, nu, 41, false);
+  qp.xl[0][nx - 1] = qp.xu[0][nx - 1] = 0.4;  // x_0 fixed in full
+  for (int i = 0; i < nx; ++i) qp.xl[N][i] = qp.xu[N][i] = 0.05 * i - 0.2;
+  qp.G[N / 2].setZero();  // the general row made inactive: 0 >= -1e3
+  qp.gl[N / 2][0] = -1e3;
+  RiccatiIpm ipm(N, nx, nu);
+  OcpQpSolution s;
+  ASSERT_TRUE(ipm.solve(qp, s));
+  const int nz = (N + 1) * nx + N * nu;
+  auto xi = [&](int j) { return j * nx; };
+  auto ui = [&](int j) { return (N + 1) * nx + j * nu; };
+  Eigen::MatrixXd H = Eigen::MatrixXd::Zero(nz, nz);
+  Eigen::VectorXd g = Eigen::VectorXd::Zero(nz);
+  for (int j = 0; j <= N; ++j) {
+    H.block(xi(j), xi(j), nx, nx) = qp.Q[j];
+    g.segment(xi(j), nx) = qp.q[j];
+    if (j < N) {
+      H.block(ui(j), ui(j), nu, nu) = qp.R[j];
+      H.block(ui(j), xi(j), nu, nx) = qp.S[j];
+      H.block(xi(j), ui(j), nx, nu) = qp.S[j].transpose();
+      g.segment(ui(j), nu) = qp.r[j];
+    }
+  }
+  const int me = N * nx + 2 * nx;  // dynamics, x_0, x_N
+  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(me, nz);
+  Eigen::VectorXd b = Eigen::VectorXd::Zero(me);
+  int r = 0;
+  for (int j = 0; j < N; ++j, r += nx) {
+    A.block(r, xi(j), nx, nx) = qp.A[j];
+    A.block(r, ui(j), nx, nu) = qp.B[j];
+    A.block(r, xi(j + 1), nx, nx) = -Eigen::MatrixXd::Identity(nx, nx);
+    b.segment(r, nx) = -qp.b[j];
+  }
+  for (int i = 0; i < nx; ++i, ++r) {
+    A(r, xi(0) + i) = 1.0;
+    b[r] = qp.xl[0][i];
+  }
+  for (int i = 0; i < nx; ++i, ++r) {
+    A(r, xi(N) + i) = 1.0;
+    b[r] = qp.xl[N][i];
+  }
+  Eigen::MatrixXd K = Eigen::MatrixXd::Zero(nz + me, nz + me);
+  K.topLeftCorner(nz, nz) = H;
+  K.topRightCorner(nz, me) = A.transpose();
+  K.bottomLeftCorner(me, nz) = A;
+  Eigen::VectorXd rhs(nz + me);
+  rhs << -g, b;
+  const Eigen::VectorXd sol = K.fullPivLu().solve(rhs);
+  double scale = 1.0;
+  for (int j = 0; j < N; ++j) scale = std::max(scale, sol.segment(ui(j), nu).cwiseAbs().maxCoeff());
+  for (int j = 0; j <= N; ++j)
+    EXPECT_LT((s.x[j] - sol.segment(xi(j), nx)).cwiseAbs().maxCoeff(), 1e-8 * scale) << "x at " << j;
+  for (int j = 0; j < N; ++j)
+    EXPECT_LT((s.u[j] - sol.segment(ui(j), nu)).cwiseAbs().maxCoeff(), 1e-8 * scale) << "u at " << j;
+  // The dynamics' multipliers: pi_{j} is the multiplier of x_{j+1} = A x_j + B u_j + b_j, whose
+  // dense row reads A x_j + B u_j - x_{j+1} = -b_j (the same sign convention: H z + g + A^T y = 0).
+  for (int j = 0; j < N; ++j)
+    EXPECT_LT((s.pi[j] - sol.segment(nz + j * nx, nx)).cwiseAbs().maxCoeff(),
+              1e-6 * (1.0 + sol.segment(nz, N * nx).cwiseAbs().maxCoeff()))
+        << "pi at " << j;
+}
+
+// The fixed-size path's interior-point iteration (its own fraction-to-the-boundary rule) on QPs
+// with active bounds: the KKT conditions of the test above, stationarity to 5e-3 only. At 16
+// states the multipliers of active bounds, from explicit updates with barrier weights
+// lambda / t of 1e8 and more, are accurate to 1e-4 .. 2e-3 on these QPs (and to 0.17 on one
+// seed with the dynamic path's fixed 0.995 rule), the primal conditions to rounding.
+TEST(RiccatiIpm, FixedSizeInequalityConstrainedQpsSatisfyKkt) {
+  for (unsigned seed = 1; seed <= 4; ++seed) {
+    OcpQp qp = random_qp(12, 16, 4, seed, true);
+    // Dynamics as well conditioned as at the 6 x 3 size above: A = I + 0.2 randn scaled by
+    // sqrt(6 / 16) (the spectral spread of a random matrix grows with the square root of its size).
+    for (int j = 0; j < qp.N; ++j)
+      qp.A[j] = Eigen::MatrixXd::Identity(16, 16) + std::sqrt(6.0 / 16.0) * (qp.A[j] - Eigen::MatrixXd::Identity(16, 16));
+    RiccatiIpm ipm(qp.N, qp.nx, qp.nu);
+    OcpQpSolution s;
+    ASSERT_TRUE(ipm.solve(qp, s)) << "seed " << seed;
+    std::printf("[ ipm      ] 16 x 4 seed %u: %d interior-point iterations\n", seed, s.iterations);
+    check_kkt(qp, s, 5e-3);
+    double max_lam = 0;
+    for (int j = 0; j < qp.N; ++j) max_lam = std::max({max_lam, s.lam_ul[j].maxCoeff(), s.lam_uu[j].maxCoeff()});
+    EXPECT_GT(max_lam, 1e-3) << "seed " << seed;
+  }
 }
 
 // Elastic rows (OcpQp::gpen > 0): G x + s >= gl, s >= 0, + gpen s in the cost. One stage,
