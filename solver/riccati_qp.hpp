@@ -79,6 +79,8 @@ class RiccatiIpm {
   // The kernels at compile-time sizes NX, NU (Eigen::Dynamic: any size), dispatched on (nx, nu):
   // coefficient-based products, no GEMM packing at these small sizes.
   template <int NX, int NU> bool factorize_stages(const OcpQp& qp);
+  // The same recursion at the quadrotor's 16 x 4 only: register-column products on explicit
+  // transposes, the Schur terms in symmetric form (equal to factorize_stages up to rounding).
   template <int NX, int NU> bool factorize_fixed(const OcpQp& qp);
   template <int NX, int NU>
   void backward_vectors_t(const OcpQp& qp, const std::vector<Eigen::VectorXd>& gq,
