@@ -146,8 +146,10 @@ void print_legs(const std::vector<Sent>& sent, const std::string& log_path) {
       {"to_slot", "server take -> slot thread (checks, queue, thread wake-up)"},
       {"to_worker", "slot -> worker has the frame (header, pipe, worker wake-up)"},
       {"worker_parse", "worker: fields of the job, session look-up"},
-      {"update", "worker: MpcSession::update (shift, solve)"},
-      {"solve", "  of which solve() (Solution::solve_time_s)"},
+      {"update", "worker: MpcSession::update (shift, solve; prepared: feedback only)"},
+      {"solve", "  of which solve() or the feedback (Solution::solve_time_s)"},
+      {"prepare", "worker: the preparation before it, after the last reply (prepared)"},
+      {"prepare_wait", "  the job waited in the pipe for the preparation's end"},
       {"build", "worker: result serialisation (x, u, K)"},
       {"to_server", "worker -> slot has the result (pipe, wake-up, frame)"},
       {"result_parse", "slot: result fields"},
@@ -173,11 +175,12 @@ void print_legs(const std::vector<Sent>& sent, const std::string& log_path) {
       if (legs.count(row[0])) v[row[0]].push_back(legs[row[0]]);
   }
   std::printf("  legs of %zu of %zu updates (server log %s), microseconds:\n", matched, sent.size(), log_path.c_str());
-  std::printf("    %-13s %-68s %9s %9s\n", "leg", "", "p50", "p99");
+  std::printf("    %-13s %-68s %9s %9s %5s\n", "leg", "", "p50", "p99", "n");
   for (auto& row : names) {
     const auto& x = v[row[0]];
     if (x.empty()) continue;
-    std::printf("    %-13s %-68s %9.1f %9.1f\n", row[0], row[1], bench::percentile(x, 0.5), bench::percentile(x, 0.99));
+    std::printf("    %-13s %-68s %9.1f %9.1f %5zu\n", row[0], row[1], bench::percentile(x, 0.5),
+                bench::percentile(x, 0.99), x.size());
   }
 }
 

@@ -85,6 +85,66 @@ MpcSession::MpcSession(const std::string& task_text, const std::string& base_dir
   p.path_safety.max_rounds = 0;
   p.path_safety.enabled = p.path_safety.enabled && !p.obstacles.empty();
   *first = finish(solve(cold, callbacks));
+  // The persistent split real-time iteration of the updates (integrator, QP memory).
+  if (p.solver.method == NlpMethod::kSqp) {
+    try {
+      rti_ = std::make_unique<RealTimeIteration>(p);
+    } catch (const std::invalid_argument&) {
+      rti_.reset();  // then every update is solved as a whole
+    }
+  }
+}
+
+Eigen::VectorXd MpcSession::predict_state(double dt) const {
+  // RK4 on the model from the plan's x_0, the plan's controls piecewise constant on its
+  // intervals (what a vehicle applying the plan does), the task's steps per interval.
+  const OcpProblem& p = task_.problem;
+  const ModelInfo& m = *task_.model;
+  const double h = p.horizon / p.intervals;
+  Eigen::VectorXd par = p.model_parameters;
+  for (size_t k = 0; k < p.free_parameters.size() && static_cast<Eigen::Index>(k) < p_prev_.size(); ++k)
+    if (p.free_parameters[k].model_index >= 0) par[p.free_parameters[k].model_index] = p_prev_[static_cast<Eigen::Index>(k)];
+  Eigen::VectorXd x = x_prev_.row(0).transpose();
+  const int nx = static_cast<int>(x.size());
+  Eigen::VectorXd k1(nx), k2(nx), k3(nx), k4(nx), xt(nx);
+  double t = 0.0;
+  for (int j = 0; t < dt && m.dynamics; ++j) {
+    const int row = std::min(j, static_cast<int>(u_prev_.rows()) - 1);
+    const Eigen::VectorXd u = u_prev_.row(row).transpose();
+    const double t_end = std::min(dt, (j + 1) * h);
+    const int steps = std::max(1, static_cast<int>(std::ceil(p.integrator.substeps_of(row) * (t_end - t) / h - 1e-9)));
+    const double hs = (t_end - t) / steps;
+    for (int s = 0; s < steps; ++s, t += hs) {
+      m.dynamics(x.data(), u.data(), par.data(), t, k1.data());
+      xt = x + 0.5 * hs * k1;
+      m.dynamics(xt.data(), u.data(), par.data(), t + 0.5 * hs, k2.data());
+      xt = x + 0.5 * hs * k2;
+      m.dynamics(xt.data(), u.data(), par.data(), t + 0.5 * hs, k3.data());
+      xt = x + hs * k3;
+      m.dynamics(xt.data(), u.data(), par.data(), t + hs, k4.data());
+      x += hs / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+    }
+    t = t_end;
+  }
+  if (!m.dynamics || !x.allFinite()) return shift_rows(x_prev_, h, dt).row(0).transpose();
+  return x;
+}
+
+bool MpcSession::prepared() const { return rti_ && rti_->prepared(); }
+
+bool MpcSession::prepare() {
+  prepare_begin_ = std::chrono::steady_clock::now();
+  if (!rti_ || x_prev_.size() == 0 || default_iterations_ != 1) return false;
+  rti_->discard();
+  OcpProblem& p = task_.problem;
+  const double dt = last_period_ > 0.0 ? last_period_ : settings_.control_period;
+  if (!(dt > 0.0) || dt > p.horizon) return false;
+  predicted_x0_ = predict_state(dt);
+  shift_guess(dt, predicted_x0_);
+  prepared_time_ = t_prev_ + dt;
+  const bool ok = rti_->prepare(p.guess, predicted_x0_);
+  prepare_end_ = std::chrono::steady_clock::now();
+  return ok;
 }
 
 void MpcSession::shift_guess(double dt, const Eigen::VectorXd& x0) {
@@ -161,12 +221,33 @@ MpcStep MpcSession::update(double time_s, const std::vector<double>& state, int 
                                   std::to_string(p.horizon) + " s) after the previous update (" +
                                   std::to_string(t_prev_) + " s); open the session again");
   if (x_prev_.size() == 0) throw TaskError("session_id", "the session has no plan to update");
-  shift_guess(time_s - t_prev_, x0);
+  const int iterations = max_iterations > 0 ? max_iterations : default_iterations_;
+  const double period = time_s - t_prev_;
+  if (rti_ && rti_->prepared() && iterations == 1 &&
+      std::abs(time_s - prepared_time_) <= kPreparedTimeTolerance && rti_->accepts(x0)) {
+    // The feedback phase: the guess (the shifted plan) and the QP were prepared for this time.
+    p.guess.x.row(0) = x0.transpose();  // the session's problem as the whole update leaves it
+    p.initial_lower = x0;
+    p.initial_upper = x0;
+    p.solver.max_iter = 1;
+    p.solver.max_wall_time = time_budget_s > 0 ? time_budget_s : 0.0;
+    t_prev_ = time_s;
+    last_period_ = period;
+    ++updates_;
+    MpcStep step = finish(rti_->feedback(x0, time_budget_s, callbacks));
+    step.prepared = true;
+    step.prepare_begin = prepare_begin_;
+    step.prepare_end = prepare_end_;
+    return step;
+  }
+  if (rti_) rti_->discard();
+  shift_guess(period, x0);
   p.initial_lower = x0;
   p.initial_upper = x0;
-  p.solver.max_iter = max_iterations > 0 ? max_iterations : default_iterations_;
+  p.solver.max_iter = iterations;
   p.solver.max_wall_time = time_budget_s > 0 ? time_budget_s : 0.0;
   t_prev_ = time_s;
+  last_period_ = period;
   ++updates_;
   return finish(solve(p, callbacks));
 }

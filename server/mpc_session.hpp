@@ -7,6 +7,12 @@
 //      linearly between nodes, controls likewise, past the window's end held at the last node),
 //   2. fixes x_0 to the measured state,
 //   3. reuses the previous multipliers (Ipopt warm start) and runs a few NLP iterations.
+// SQP sessions with one iteration per update split that real-time iteration into acados' two
+// phases (solver/real_time_iteration.hpp): prepare(), called by the worker once a reply has been
+// sent, shifts the plan to the expected time of the next update, predicts x_0 there and builds
+// the QP; an update at that time then runs only the feedback (the measured x_0 into the QP, one QP
+// solve, the full step, the path check). Any other update (another time, more iterations, a state
+// solve() would refuse, nothing prepared) goes the way above, prepare and feedback at once.
 // The window keeps the task's horizon T and intervals J and slides with time (the paper's
 // "20 nodes over an 8 s sliding window"); the task's cost and terminal constraint stay as they
 // are, so the vehicle is driven towards the goal state and held there.
@@ -21,13 +27,16 @@
 //       {"start": 2.0, "end": 3.0, "force": [1.5, 0.0, 0.0]}      s, s, N (world frame)
 //     ]                            added to the model's fx_ext, fy_ext, fz_ext parameters; the
 //   }                              controller's model does not know them (as in the paper)
+#include <chrono>
 #include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include <Eigen/Core>
 #include <nlohmann/json.hpp>
 
+#include "solver/real_time_iteration.hpp"
 #include "solver/solve.hpp"
 #include "task/mpc_settings.hpp"
 #include "task/task.hpp"
@@ -45,6 +54,9 @@ struct MpcStep {
   double interval = 0.0;   // T / J, s
   std::vector<Eigen::MatrixXd> K;  // feedback gains of x, u (Solution::feedback_K); empty: none
   std::string message;
+  // Only the feedback phase ran, on the preparation MpcSession::prepare() made in [begin, end].
+  bool prepared = false;
+  std::chrono::steady_clock::time_point prepare_begin{}, prepare_end{};
 };
 
 class MpcSession {
@@ -60,6 +72,18 @@ class MpcSession {
   MpcStep update(double time_s, const std::vector<double>& state, int max_iterations,
                  double time_budget_s, const SolveCallbacks& callbacks);
 
+  // The preparation phase of the next update (SQP sessions whose updates run one iteration):
+  // the plan shifted by the expected time to the next update (the last interval between two
+  // updates, else the task's mpc.control_period), x_0 predicted by integrating the model from the
+  // plan's x_0 under its controls over that time, the real-time iteration prepared there. An
+  // update at prepared_time() (within kPreparedTimeTolerance) then runs only its feedback phase.
+  // Returns whether a preparation is held.
+  bool prepare();
+  bool prepared() const;
+  double prepared_time() const { return prepared_time_; }
+  const Eigen::VectorXd& predicted_state() const { return predicted_x0_; }
+  static constexpr double kPreparedTimeTolerance = 1e-6;  // s
+
   const Task& task() const { return task_; }
   const MpcSettings& settings() const { return settings_; }
   int updates() const { return updates_; }
@@ -67,6 +91,7 @@ class MpcSession {
  private:
   void shift_guess(double dt, const Eigen::VectorXd& x0);
   MpcStep finish(Solution&& s);
+  Eigen::VectorXd predict_state(double dt) const;  // the plan's x_0 integrated over dt
 
   Task task_;
   MpcSettings settings_;
@@ -75,6 +100,12 @@ class MpcSession {
   Eigen::MatrixXd x_prev_, u_prev_;
   Eigen::VectorXd p_prev_, lambda_prev_, zl_prev_, zu_prev_;
   int updates_ = 0;
+  // The split real-time iteration (SQP, one iteration per update; null otherwise).
+  std::unique_ptr<RealTimeIteration> rti_;
+  double prepared_time_ = 0.0;
+  double last_period_ = 0.0;  // s between the last two updates (0: no update yet)
+  Eigen::VectorXd predicted_x0_;
+  std::chrono::steady_clock::time_point prepare_begin_{}, prepare_end_{};
 };
 
 // Shifts a plan on the uniform grid t_j = j h by dt (>= 0): row j of the result is the plan

@@ -789,7 +789,12 @@ struct Service::Impl {
            " worker_parse=" + us(g.worker_read, g.worker_parsed) + " update=" + us(g.worker_parsed, g.worker_solved) +
            " solve=" + fmt("%.1f", 1e6 * g.solve_s) + " build=" + us(g.worker_solved, g.worker_built) +
            " to_server=" + us(g.worker_built, g.result_read) + " result_parse=" + us(g.result_read, g.result_parsed) +
-           " reply=" + us(g.result_parsed, replied);
+           " reply=" + us(g.result_parsed, replied) +
+           // the preparation of a real-time iteration (MpcSession::prepare), and how long the
+           // job waited in the pipe for its end
+           (g.prepare_end != 0 ? " prepare=" + us(g.prepare_begin, g.prepare_end) + " prepare_wait=" +
+                                     us(std::min(g.sent, g.prepare_end), g.prepare_end)
+                               : std::string());
   }
 
   // Fleet separation: a converged plan or MPC answer of a fleet vehicle becomes an obstacle for

@@ -30,6 +30,10 @@ int64_t now_ns() {  // CLOCK_MONOTONIC, as the server's stamps (JobLegs)
   return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch()).count();
 }
 
+int64_t ns_of(Clock::time_point t) {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(t.time_since_epoch()).count();
+}
+
 SharedControl* g_control = nullptr;
 
 struct JobContext {
@@ -126,6 +130,7 @@ class Worker {
       const ReadStatus rs = reader.read(&f, -1);
       if (rs != ReadStatus::kFrame) return;  // server gone or protocol error: exit quietly
       read_ns_ = now_ns();
+      to_prepare_ = nullptr;
       const uint64_t job = f.header.value("job", uint64_t{0});
       json reply;
       std::string blob;
@@ -146,6 +151,17 @@ class Worker {
       }
       if (g_control) g_control->running_job.store(0);
       if (!write_frame(kResultFd, MsgType::kResult, reply, blob)) return;
+      // The reply is out: the session just answered prepares its next update (real-time
+      // iteration, MpcSession::prepare) while the vehicle flies to it. A job that arrives
+      // meanwhile waits in the pipe until the preparation is done (its legs show it).
+      if (to_prepare_ != nullptr) {
+        try {
+          to_prepare_->prepare();
+        } catch (const std::exception& e) {  // the next update is then solved as a whole
+          std::fprintf(stderr, "qtraj-worker: MPC preparation failed: %s\n", e.what());
+        }
+        to_prepare_ = nullptr;
+      }
     }
   }
 
@@ -206,6 +222,7 @@ class Worker {
       return h;
     }
     add_step(&h, blob, first);
+    to_prepare_ = session.get();
     sessions_[key] = std::move(session);
     return h;
   }
@@ -226,7 +243,10 @@ class Worker {
     json h = solution_header(job, step.solution);
     h["task"] = it->second->task().name;
     add_step(&h, blob, step);
+    if (step.prepared)  // only the feedback ran: when its preparation ran (JobLegs::prepare_*)
+      h["prepare"] = {ns_of(step.prepare_begin), ns_of(step.prepare_end)};
     h["legs"] = {read_ns_, parsed, solved, now_ns()};  // JobLegs::worker_*
+    to_prepare_ = it->second.get();
     return h;
   }
 
@@ -244,6 +264,7 @@ class Worker {
 
   std::map<std::string, std::unique_ptr<MpcSession>> sessions_;
   int64_t read_ns_ = 0;  // when the current job's frame was read
+  MpcSession* to_prepare_ = nullptr;  // the session to prepare once the reply is written
 };
 
 }  // namespace

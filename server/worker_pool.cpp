@@ -630,6 +630,10 @@ JobResult WorkerPool::execute(Slot& s, const Job& job) {
       r.legs.worker_solved = w[2].get<int64_t>();
       r.legs.worker_built = w[3].get<int64_t>();
     }
+    if (f.header.contains("prepare") && f.header["prepare"].is_array() && f.header["prepare"].size() == 2) {
+      r.legs.prepare_begin = f.header["prepare"][0].get<int64_t>();
+      r.legs.prepare_end = f.header["prepare"][1].get<int64_t>();
+    }
     r.legs.solve_s = r.solve_time_s;
     r.legs.result_parsed = steady_ns();
     return r;

@@ -84,6 +84,9 @@ struct JobLegs {
   int64_t result_read = 0;     // the slot had read the result frame
   int64_t result_parsed = 0;   // and filled the JobResult
   double solve_s = 0.0;        // worker: inside solve() (Solution::solve_time_s)
+  // worker: the update ran only its feedback phase; the preparation ran in [begin, end] (after
+  // the previous reply; a job sent before `end` waited for it).
+  int64_t prepare_begin = 0, prepare_end = 0;
 };
 inline int64_t steady_ns(Clock::time_point t = Clock::now()) {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(t.time_since_epoch()).count();

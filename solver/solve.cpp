@@ -234,18 +234,20 @@ double violation(const OcpProblem& ocp, ShootingIntegrator& integ, const Shootin
 
 }  // namespace
 
+std::string problem_errors(const OcpProblem& problem) {
+  const ModelInfo* model = find_model(problem.model);
+  if (model == nullptr) return "unknown model '" + problem.model + "'";
+  const std::string problems = check_problem(problem, *model);
+  return problems.empty() ? problems : problems.substr(0, problems.size() - 2);
+}
+
 static Solution solve_nlp(const OcpProblem& problem, const SolveCallbacks& callbacks, Clock::time_point start) {
   Solution sol;
   const ModelInfo* model = find_model(problem.model);
-  if (model == nullptr) {
-    sol.status = SolveStatus::kInvalidRequest;
-    sol.message = "unknown model '" + problem.model + "'";
-    return sol;
-  }
-  const std::string problems = check_problem(problem, *model);
+  const std::string problems = problem_errors(problem);
   if (!problems.empty()) {
     sol.status = SolveStatus::kInvalidRequest;
-    sol.message = problems.substr(0, problems.size() - 2);
+    sol.message = problems;
     return sol;
   }
   try {
@@ -420,7 +422,11 @@ static std::string describe_unsafe(const OcpProblem& p, const PathReport& rep) {
 
 Solution solve(const OcpProblem& problem, const SolveCallbacks& callbacks) {
   const auto start = Clock::now();
-  Solution sol = solve_nlp(problem, callbacks, start);
+  return path_safety_stage(problem, callbacks, start, solve_nlp(problem, callbacks, start));
+}
+
+Solution path_safety_stage(const OcpProblem& problem, const SolveCallbacks& callbacks,
+                           std::chrono::steady_clock::time_point start, Solution sol) {
   const PathSafetyOptions& ps = problem.path_safety;
   if (!ps.enabled || !is_success(sol.status)) return sol;
   OcpProblem work = problem;

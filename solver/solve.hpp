@@ -6,6 +6,7 @@
 // solved again warm-started, until the independent check passes. A converged solution that still
 // fails it is returned as UNSAFE_PATH.
 #include <atomic>
+#include <chrono>
 #include <functional>
 #include <string>
 #include <vector>
@@ -65,5 +66,13 @@ struct Solution {
 };
 
 Solution solve(const OcpProblem& problem, const SolveCallbacks& callbacks = {});
+
+// The two stages of solve(), for a caller that runs the NLP method itself (the real-time
+// iteration of solver/real_time_iteration.hpp): the checks made before any solve ("" when the
+// problem is valid, else the INVALID_REQUEST message), and everything after the NLP method: the
+// path-safety check and refinement of `sol` (a solution of `problem` found from `start`).
+std::string problem_errors(const OcpProblem& problem);
+Solution path_safety_stage(const OcpProblem& problem, const SolveCallbacks& callbacks,
+                           std::chrono::steady_clock::time_point start, Solution sol);
 
 }  // namespace qtraj

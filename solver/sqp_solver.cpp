@@ -336,9 +336,61 @@ bool SqpSolver::feedback_gains_at(Solution& sol) {
 Solution SqpSolver::solve(const SolveCallbacks& callbacks,
                           std::chrono::steady_clock::time_point start) {
   Solution sol;
+  prepared_ = false;
+  if (!start_point(&sol)) return sol;
+  return iterate(callbacks, start, false);
+}
+
+bool SqpSolver::prepare(Solution* failure) {
+  prepared_ = false;
+  if (!start_point(failure)) return false;
+  build_qp(w_, ocp_.solver.hessian);
+  prepared_ = true;
+  return true;
+}
+
+Solution SqpSolver::feedback(const SolveCallbacks& callbacks,
+                             std::chrono::steady_clock::time_point start) {
+  Solution sol;
+  if (!prepared_) {
+    sol.status = SolveStatus::kInternalError;
+    sol.message = "SQP feedback without a preparation";
+    return sol;
+  }
+  // Only the initial state changed since the preparation: its rows of the prepared QP (x_0's
+  // bounds relative to the prepared iterate) take the problem's initial bounds now. The
+  // prepared iterate's distance to them decides whether it can count as converged as it is.
+  initial_gap_ = 0.0;
+  for (int i = 0; i < nx_; ++i) {
+    const double lo = std::max(ocp_.state_lower[i], ocp_.initial_lower[i]);
+    const double hi = std::min(ocp_.state_upper[i], ocp_.initial_upper[i]);
+    const double x = w_[x_index(0) + i];
+    qp_.xl[0][i] = lo - x;
+    qp_.xu[0][i] = hi - x;
+    if (lo == hi) qp_.xl[0][i] = qp_.xu[0][i] = lo - x;
+    initial_gap_ = std::max({initial_gap_, lo - x, x - hi});
+  }
+  prepared_ = false;
+  return iterate(callbacks, start, true);
+}
+
+void SqpSolver::clamp_initial_state(Eigen::VectorXd& w) const {
+  for (int i = 0; i < nx_; ++i)
+    w[x_index(0) + i] = std::clamp(w[x_index(0) + i], std::max(ocp_.state_lower[i], ocp_.initial_lower[i]),
+                                   std::min(ocp_.state_upper[i], ocp_.initial_upper[i]));
+}
+
+bool SqpSolver::start_point(Solution* failure) {
+  Solution& sol = *failure;
   const auto& opt = ocp_.solver;
   const HessianApproximation mode = opt.hessian;
   const bool exact = mode == HessianApproximation::kExact;
+  // Per-solve state (a solver kept across MPC updates starts each solve as a new one would).
+  elastic_qps_ = 0;
+  bfgs_scaled_ = false;
+  for (auto& v : pi_) v.setZero();
+  lam_obs_.setZero();
+  nu_tp_.setZero();
   std::vector<Eigen::MatrixXd> bfgs_start;
   if (mode == HessianApproximation::kBfgs) {
     // Start from the quadratic weights' blocks (plus a small diagonal) in [x, u, p] order,
@@ -357,15 +409,16 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
   if (mode == HessianApproximation::kLimitedMemory) {
     sol.status = SolveStatus::kInvalidRequest;
     sol.message = "the sqp method takes a gauss-newton, bfgs or exact Hessian";
-    return sol;
+    return false;
   }
   if (exact && !integ_.supports_hessian()) {
     sol.status = SolveStatus::kInvalidRequest;
     sol.message = "the exact Hessian needs the rk4 integrator";
-    return sol;
+    return false;
   }
   // Start: the guess, clamped into the bounds.
-  Eigen::VectorXd w = Eigen::VectorXd::Zero(n_);
+  Eigen::VectorXd& w = w_;
+  w.setZero(n_);
   for (int j = 0; j <= J_; ++j) w.segment(x_index(j), nx_) = ocp_.guess.x.row(j).transpose();
   for (int j = 0; j < J_; ++j) w.segment(u_index(j), nu_) = ocp_.guess.u.row(j).transpose();
   if (np_ > 0) w.segment(p_index(), np_) = ocp_.guess.free_parameters;
@@ -401,20 +454,33 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
     else bfgs_ = bfgs_start;
   }
 
-  double f = 0.0, viol = 0.0, mu = 0.0;
-  if (!evaluate(w, true, &f, &viol)) {
+  if (!evaluate(w, true, &f_, &viol_)) {
     sol.status = SolveStatus::kSolverFailure;
     sol.message = "SQP: the integration failed at the initial guess";
-    return sol;
+    return false;
   }
+  return true;
+}
+
+Solution SqpSolver::iterate(const SolveCallbacks& callbacks, std::chrono::steady_clock::time_point start,
+                            bool prepared) {
+  Solution sol;
+  const auto& opt = ocp_.solver;
+  const HessianApproximation mode = opt.hessian;
+  const bool exact = mode == HessianApproximation::kExact;
+  Eigen::VectorXd& w = w_;
+  double &f = f_, &viol = viol_, mu = 0.0;
   bool converged = false;
   SolveStatus stop = SolveStatus::kMaxIterations;
   int it = 0;
   RiccatiIpmOptions qp_opt;
-  Eigen::VectorXd dw(n_), wt(n_);
+  Eigen::VectorXd &dw = dw_, &wt = wt_;
+  dw.resize(n_);
+  wt.resize(n_);
   std::string note;
   for (; it < opt.max_iter; ++it) {
-    build_qp(w, mode);
+    const bool use_prepared = prepared && it == 0;  // the QP was built by prepare()
+    if (!use_prepared) build_qp(w, mode);
     // A hard failure (factorisation) leaves the solution untouched: clear it first, so that a
     // previous iteration's step is never taken again. (Not converged but finite: still used.)
     qps_.x.clear();
@@ -471,7 +537,9 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
     if (trace_kkt)
       std::fprintf(stderr, "it %d viol %.3e rel_step %.3e |g dw| %.3e stationarity %.3e complementarity %.3e\n",
                    it, viol, rel_step, gdw, stat, comp);
-    if (viol <= opt.constr_viol_tol &&
+    // A prepared iterate whose x_0 is not the measured state is no point of this problem: the
+    // step (which moves x_0 there) is always taken.
+    if (viol <= opt.constr_viol_tol && !(use_prepared && initial_gap_ > 0.0) &&
         (rel_step <= 1e2 * opt.tol || kkt ||
          (rel_step <= 1e-4 && gdw <= opt.tol * std::max(std::abs(f), 1e-300)))) {
       converged = true;
@@ -500,6 +568,7 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
     const bool last_iteration = it + 1 >= opt.max_iter;
     for (int ls = 0; ls < 16; ++ls) {
       wt = w + alpha * dw;
+      if (use_prepared) clamp_initial_state(wt);  // x_0 = the measured state exactly, not to rounding
       // Values only: a rejected trial costs no derivatives (they follow once a point is accepted).
       const bool ok = evaluate(wt, false, &ft, &vt);
       // Armijo on the merit function, or (a filter's second door) a clear gain in feasibility
@@ -518,6 +587,10 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
       stop = viol <= std::max(opt.constr_viol_tol, opt.acceptable_tol) ? SolveStatus::kAcceptable
                                                                          : SolveStatus::kSolverFailure;
       note = "the line search found no decrease";
+      if (use_prepared && initial_gap_ > 0.0) {  // w is still the prepared point, x_0 not measured
+        stop = SolveStatus::kSolverFailure;
+        clamp_initial_state(w);
+      }
       evaluate(w, true, &f, &viol);
       break;
     }

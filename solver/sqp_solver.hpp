@@ -42,12 +42,29 @@ class SqpSolver {
   SqpSolver(const OcpProblem& problem, ShootingIntegrator& integrator);
   // Runs up to problem.solver.max_iter SQP iterations from the problem's guess.
   Solution solve(const SolveCallbacks& callbacks, std::chrono::steady_clock::time_point start);
+  // The real-time iteration split into acados' two phases (MPC, max_iter = 1; both together
+  // give what solve() gives when the initial bounds did not change in between):
+  // prepare() does all of the first iteration that does not depend on the initial state: the
+  // start point from the problem's guess (its x_0 clamped to the initial bounds of now: the
+  // predicted state), the integration with its Jacobians, the objective's derivatives and the QP
+  // (Hessian blocks, dynamics, bounds). False (with `failure` filled) where solve() would stop at
+  // the start. feedback() takes the problem's initial bounds as they are then (the measured state;
+  // only they may have changed) into the prepared QP's x_0 rows, solves the QP, takes the step
+  // and returns as solve() does; a prepared x_0 that is not the measured one never counts as
+  // converged without the step. Each preparation serves one feedback.
+  bool prepare(Solution* failure);
+  Solution feedback(const SolveCallbacks& callbacks, std::chrono::steady_clock::time_point start);
   // Feedback gains for a solution found by another method (Ipopt): one Gauss-Newton QP at the
   // solution, solved by the Riccati interior-point method, its gains (Solution::feedback_K).
   // Returns false (gains left empty) if the evaluation or the QP fails.
   bool feedback_gains_at(Solution& sol);
 
  private:
+  // solve() = start_point() (false: `failure` filled), then iterate() (prepared: the first QP
+  // was built by prepare() and its x_0 rows set by feedback()).
+  bool start_point(Solution* failure);
+  Solution iterate(const SolveCallbacks& callbacks, std::chrono::steady_clock::time_point start, bool prepared);
+  void clamp_initial_state(Eigen::VectorXd& w) const;  // x_0 into the initial and state bounds
   bool evaluate(const Eigen::VectorXd& w, bool derivatives, double* f, double* violation);
   double merit(double f, double mu) const;
   void build_qp(const Eigen::VectorXd& w, HessianApproximation mode);
@@ -92,6 +109,12 @@ class SqpSolver {
   std::vector<Eigen::MatrixXd> bfgs_;    // J blocks over [x_j, u_j, p], interval part only
   std::vector<Eigen::VectorXd> gl_old_;  // interval gradients of the Lagrangian before a step
   bool bfgs_scaled_ = false;
+
+  // The iterate between start_point() and iterate(), its objective and violation; step scratch.
+  Eigen::VectorXd w_, dw_, wt_;
+  double f_ = 0.0, viol_ = 0.0;
+  bool prepared_ = false;
+  double initial_gap_ = 0.0;  // feedback(): max distance of the prepared x_0 to the initial bounds
 };
 
 }  // namespace qtraj

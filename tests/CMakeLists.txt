@@ -50,3 +50,8 @@ if(QTRAJ_WITH_DDS AND TARGET qtraj AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/intero
       "libfastcdr-dev and fastddsgen (scripts/setup.sh installs them)")
   endif()
 endif()
+
+# test_mpc_rti: the MPC session's real-time iteration split (server/mpc_session.cpp, no DDS).
+if(TARGET test_mpc_rti)
+  target_sources(test_mpc_rti PRIVATE ${QTRAJ_SOURCE_DIR}/server/mpc_session.cpp)
+endif()

@@ -1,0 +1,67 @@
+#pragma once
+// RealTimeIteration: the SQP real-time iteration of an MPC session split into acados' two phases,
+// with the integrator and the SQP (QP memory, Riccati solver) kept from one update to the next.
+//
+//   prepare(guess, x0_predicted)   between two updates: the start point (the shifted plan with
+//                                  x_0 the predicted state), integration and Jacobians, objective
+//                                  derivatives, the QP (Hessian blocks, dynamics, bounds); the
+//                                  checks of solve() on that problem.
+//   feedback(x0_measured, ...)     when the measured state arrives: x0 into the prepared QP's
+//                                  initial-state rows (the difference to the prediction enters
+//                                  only their right-hand side), one QP solve, the full step, the
+//                                  path-safety stage of solve(), the Solution as solve() gives it.
+//
+// When the measured state equals the predicted one, prepare + feedback is solve() with
+// max_iter = 1 from the same guess. The interior-point QP's factorisation depends on its iterate
+// and so on x_0: it is all in the feedback. Only the SQP method with one iteration per update is
+// split; anything else (and a state that solve()'s checks would refuse, accepts() false) goes
+// through solve() as before.
+#include <chrono>
+#include <memory>
+
+#include <Eigen/Core>
+
+#include "solver/ocp_problem.hpp"
+#include "solver/solve.hpp"
+
+namespace qtraj {
+
+class ShootingIntegrator;
+class SqpSolver;
+
+class RealTimeIteration {
+ public:
+  // Copies `problem` (method sqp); its guess, initial bounds and time budget are replaced at each
+  // prepare() and feedback(), the rest is the session's. Throws std::invalid_argument as
+  // make_integrator() does, and for a problem whose method is not the SQP.
+  explicit RealTimeIteration(const OcpProblem& problem);
+  ~RealTimeIteration();
+  RealTimeIteration(const RealTimeIteration&) = delete;
+  RealTimeIteration& operator=(const RealTimeIteration&) = delete;
+
+  // The preparation phase at `guess` (sizes as the problem's) with x_0 = x0_predicted. False when
+  // nothing could be prepared (solve()'s checks fail there, or the integration does): the next
+  // update then goes through solve(). Replaces any earlier preparation.
+  bool prepare(const InitialGuess& guess, const Eigen::VectorXd& x0_predicted);
+  bool prepared() const { return prepared_; }
+  void discard();  // drop the preparation (the next update was not the one prepared for)
+
+  // Whether feedback(x0) answers as solve() would: a preparation is held and x0 passes solve()'s
+  // checks of an initial state (size, finite, inside the state bounds).
+  bool accepts(const Eigen::VectorXd& x0) const;
+  // The feedback phase (accepts(x0) must hold): x_0 fixed to x0, time budget (s, 0: none),
+  // callbacks as for solve(). Consumes the preparation.
+  Solution feedback(const Eigen::VectorXd& x0, double time_budget_s, const SolveCallbacks& callbacks);
+
+  const OcpProblem& problem() const { return problem_; }
+  double preparation_time_s() const { return prepare_s_; }  // of the last prepare()
+
+ private:
+  OcpProblem problem_;
+  std::unique_ptr<ShootingIntegrator> integ_;
+  std::unique_ptr<SqpSolver> sqp_;
+  bool prepared_ = false;
+  double prepare_s_ = 0.0;
+};
+
+}  // namespace qtraj
