@@ -25,8 +25,8 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-std::string task_text(const std::string& name = "mpc_quadrotor.json") {
-  std::ifstream in(std::string(QTRAJ_SOURCE_DIR) + "/tests/dds/tasks/" + name);
+std::string task_text(const std::string& path = "tests/dds/tasks/mpc_quadrotor.json") {
+  std::ifstream in(std::string(QTRAJ_SOURCE_DIR) + "/" + path);
   std::stringstream ss;
   ss << in.rdbuf();
   return ss.str();
@@ -48,14 +48,19 @@ double plan_difference(const MpcStep& a, const MpcStep& b) {
   return d;
 }
 
-TEST(MpcRti, FeedbackAtThePredictedStateGivesTheWholeUpdatesPlan) {
-  const std::string text = task_text();
+// The paper's MPC test, and the same past two obstacles (the dense path check on OK answers).
+class MpcRtiTasks : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(MpcRtiTasks, FeedbackAtThePredictedStateGivesTheWholeUpdatesPlan) {
+  const std::string text = task_text(GetParam());
   MpcStep first_a, first_b;
   auto split = open(text, &first_a);
   auto whole = open(text, &first_b);
   ASSERT_EQ(first_a.solution.status, SolveStatus::kOk) << first_a.message;
   ASSERT_EQ(plan_difference(first_a, first_b), 0.0);  // the same cold solve
-  for (int k = 1; k <= 6; ++k) {
+  int ok = 0;
+  const int updates = 60;  // 12 s: to the goal and hovering there (converged, OK, path-checked)
+  for (int k = 1; k <= updates; ++k) {
     ASSERT_TRUE(split->prepare()) << "update " << k;
     const double t = split->prepared_time();
     EXPECT_NEAR(t, 0.2 * k, 1e-9);  // the task's control period, then the last one observed
@@ -70,15 +75,56 @@ TEST(MpcRti, FeedbackAtThePredictedStateGivesTheWholeUpdatesPlan) {
     EXPECT_TRUE(a.prepared);
     EXPECT_FALSE(b.prepared);
     EXPECT_EQ(a.solution.status, b.solution.status) << a.message << " | " << b.message;
+    EXPECT_EQ(a.solution.path.ok, b.solution.path.ok);  // the dense check ran on both or neither
+    ok += a.solution.status == SolveStatus::kOk;
     EXPECT_EQ(a.solution.iterations, b.solution.iterations);
     EXPECT_EQ(a.K.size(), 20u);
     EXPECT_LE(plan_difference(a, b), 1e-9) << "update " << k;
     EXPECT_NEAR(a.solution.objective, b.solution.objective, 1e-9 * std::max(1.0, std::abs(b.solution.objective)));
     EXPECT_LE(max_abs(a.x.row(0).transpose() - x0), 0.0);  // x_0 is the measured state exactly
-    std::printf("update %d at t = %.1f s: %s, preparation %.3f ms, feedback %.3f ms (solver %.3f ms); whole update %.3f ms\n",
+    if (k <= 3 || k % 10 == 0)
+      std::printf("update %d at t = %.1f s: %s, preparation %.3f ms, feedback %.3f ms (solver %.3f ms); whole update %.3f ms\n",
                 k, t, to_string(a.solution.status), 1e3 * std::chrono::duration<double>(a.prepare_end - a.prepare_begin).count(),
                 feedback_ms, 1e3 * a.solution.solve_time_s, whole_ms);
   }
+  std::printf("%s: %d of %d updates OK (path-checked)\n", GetParam(), ok, updates);
+}
+
+INSTANTIATE_TEST_SUITE_P(MpcRti, MpcRtiTasks,
+                         ::testing::Values("tests/dds/tasks/mpc_quadrotor.json",
+                                           "examples/paper/quadrotor_mpc_obstacles.json"));
+
+// Hovering at the goal with updates one interval apart, the shifted plan is already the
+// solution: the feedback converges (OK) and is path-checked densely, as the whole update is.
+TEST(MpcRti, AConvergedFeedbackIsPathCheckedAsTheWholeUpdate) {
+  nlohmann::json j = nlohmann::json::parse(task_text("examples/paper/quadrotor_mpc_obstacles.json"));
+  j["initial_state"]["position"] = j["terminal_state"]["position"];
+  j["mpc"]["control_period"] = j["horizon"]["T"].get<double>() / j["horizon"]["intervals"].get<double>();
+  MpcStep first_a, first_b;
+  auto split = open(j.dump(), &first_a);
+  auto whole = open(j.dump(), &first_b);
+  ASSERT_EQ(first_a.solution.status, SolveStatus::kOk) << first_a.message;
+  int ok = 0;
+  for (int k = 1; k <= 5; ++k) {
+    ASSERT_TRUE(split->prepare());
+    const Eigen::VectorXd x0 = split->predicted_state();
+    const MpcStep a = split->update(split->prepared_time(), vec(x0), 0, 0.0, {});
+    const MpcStep b = whole->update(split->prepared_time(), vec(x0), 0, 0.0, {});
+    ASSERT_TRUE(a.prepared);
+    EXPECT_EQ(a.solution.status, b.solution.status) << a.message << " | " << b.message;
+    EXPECT_LE(plan_difference(a, b), 1e-9);
+    EXPECT_EQ(a.solution.path.ok, b.solution.path.ok);
+    EXPECT_EQ(a.solution.path.safe, b.solution.path.safe);
+    EXPECT_EQ(a.solution.path.obstacles.size(), b.solution.path.obstacles.size());
+    if (a.solution.status == SolveStatus::kOk) {
+      ++ok;
+      EXPECT_TRUE(a.solution.path.ok && a.solution.path.safe);  // the dense check ran and passed
+      EXPECT_EQ(a.solution.path.obstacles.size(), 2u);
+      EXPECT_NEAR(a.solution.path.min_margin_dense_m, b.solution.path.min_margin_dense_m, 1e-9);
+    }
+  }
+  std::printf("hovering at the goal: %d of 5 feedbacks OK and path-checked\n", ok);
+  EXPECT_GE(ok, 1);
 }
 
 TEST(MpcRti, FeedbackTakesTheMeasuredStateNotThePrediction) {
