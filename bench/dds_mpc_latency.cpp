@@ -6,7 +6,7 @@
 // read from its log file (--server-log, default /tmp/qtraj-bench-mpc-<pid>.log).
 //
 //   bench_dds_mpc_latency [--domain N] [--runs N] [--iterations N] [--task FILE] [--server-log FILE]
-//                         [--workers N]
+//                         [--workers N] [--idle-ms MS]
 #include <unistd.h>
 
 #include <algorithm>
@@ -21,6 +21,7 @@
 #include <memory>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <tuple>
 
 #include "bench/dds_bench_util.hpp"
@@ -47,7 +48,7 @@ struct RunFigures {
 };
 
 RunFigures closed_loop(Client& client, const std::string& text, const Task& task, const MpcSettings& s,
-                       int iterations, const std::string& session) {
+                       int iterations, const std::string& session, double idle_s = 0.0) {
   RunFigures f;
   const ModelInfo& m = *task.model;
   const OcpProblem& p = task.problem;
@@ -73,20 +74,27 @@ RunFigures closed_loop(Client& client, const std::string& text, const Task& task
   }
   const double period = s.control_period;
   const int steps = static_cast<int>(std::floor(s.duration / period + 1e-9));
+  auto replied = std::chrono::steady_clock::now();
   for (int k = 0; k < steps; ++k) {
     const double t = k * period;
     if (k > 0) {
+      // --idle-ms: the vehicle flies on for that long after a reply (the plant's simulation
+      // included) before it sends the next update, as a loop at its control rate leaves the
+      // worker idle; 0: back to back.
+      if (idle_s > 0.0) std::this_thread::sleep_until(replied + std::chrono::duration<double>(idle_s));
       const std::vector<double> state(x.data(), x.data() + x.size());
       const int64_t sent = bench::steady_ns();
       try {
         MpcPlan up = client.mpc_update(session, t, state, 1.0);
         const int64_t received = bench::steady_ns();
+        replied = std::chrono::steady_clock::now();
         f.latency.push_back(1e-9 * static_cast<double>(received - sent));
         f.sent.push_back({session, t, sent, received});
         f.solve.push_back(up.solve_time_s);
         if (up.has_plan()) plan = std::move(up);
       } catch (const TimeoutError&) {
         ++f.missed;
+        replied = std::chrono::steady_clock::now();
       }
     }
     int j = static_cast<int>(std::floor((t - plan.time_s) / plan.interval_s + 1e-9));
@@ -188,6 +196,7 @@ void print_legs(const std::vector<Sent>& sent, const std::string& log_path) {
 
 int main(int argc, char** argv) {
   int domain = 201, runs = 3, iterations = 0, workers = 1;
+  double idle_s = 0.0;
   std::string task_path = QTRAJ_SOURCE_DIR "/tests/dds/tasks/mpc_quadrotor.json";
   std::string log_path = "/tmp/qtraj-bench-mpc-" + std::to_string(getpid()) + ".log";
   bool keep_log = false;  // the default file is removed at the end, a --server-log kept
@@ -198,6 +207,7 @@ int main(int argc, char** argv) {
     else if (!std::strcmp(argv[i], "--task")) task_path = argv[i + 1];
     else if (!std::strcmp(argv[i], "--server-log")) log_path = argv[i + 1], keep_log = true;
     else if (!std::strcmp(argv[i], "--workers")) workers = std::max(1, std::atoi(argv[i + 1]));
+    else if (!std::strcmp(argv[i], "--idle-ms")) idle_s = std::max(0.0, 1e-3 * std::atof(argv[i + 1]));
   }
   bench::default_to_loopback();
   std::ifstream in(task_path);
@@ -216,14 +226,17 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "no server\n");
     return 1;
   }
+  char pacing[64] = "updates back to back";
+  if (idle_s > 0.0) std::snprintf(pacing, sizeof pacing, "each update %g ms after the last reply", 1e3 * idle_s);
   std::printf("MPC update latency over loopback DDS: %s (%s), %d intervals over %.1f s, update every %.2f s, "
-              "%.1f s closed loop, %zu gust(s), %d worker process(es)\n",
+              "%.1f s closed loop, %zu gust(s), %d worker process(es), %s\n",
               task.name.c_str(), task.model->name.c_str(), task.problem.intervals, task.problem.horizon,
-              settings.control_period, settings.duration, settings.disturbances.size(), workers);
+              settings.control_period, settings.duration, settings.disturbances.size(), workers,
+              pacing);
   const int iters = iterations > 0 ? iterations : settings.max_iterations;
   RunFigures all;
   for (int r = 0; r < runs; ++r) {
-    RunFigures f = closed_loop(client, text, task, settings, iters, "lat" + std::to_string(r));
+    RunFigures f = closed_loop(client, text, task, settings, iters, "lat" + std::to_string(r), idle_s);
     all.latency.insert(all.latency.end(), f.latency.begin(), f.latency.end());
     all.solve.insert(all.solve.end(), f.solve.begin(), f.solve.end());
     all.sent.insert(all.sent.end(), f.sent.begin(), f.sent.end());

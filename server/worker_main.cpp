@@ -6,6 +6,7 @@
 #include <sys/mman.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <csignal>
@@ -13,6 +14,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "server/mpc_session.hpp"
 #include "server/worker_protocol.hpp"
@@ -127,10 +129,16 @@ class Worker {
     FrameReader reader(kJobFd);
     Frame f;
     for (;;) {
-      const ReadStatus rs = reader.read(&f, -1);
+      // Sessions answered wait for their preparation until the worker has been idle for
+      // kPrepareDelayMs: the reply is then on its way to the vehicle, and the preparation does
+      // not take a core from that path (2 cores: worker, server, the client's DDS threads).
+      const ReadStatus rs = reader.read(&f, to_prepare_.empty() ? -1 : kPrepareDelayMs);
+      if (rs == ReadStatus::kTimeout) {
+        prepare_next();
+        continue;
+      }
       if (rs != ReadStatus::kFrame) return;  // server gone or protocol error: exit quietly
       read_ns_ = now_ns();
-      to_prepare_ = nullptr;
       const uint64_t job = f.header.value("job", uint64_t{0});
       json reply;
       std::string blob;
@@ -151,18 +159,27 @@ class Worker {
       }
       if (g_control) g_control->running_job.store(0);
       if (!write_frame(kResultFd, MsgType::kResult, reply, blob)) return;
-      // The reply is out: the session just answered prepares its next update (real-time
-      // iteration, MpcSession::prepare) while the vehicle flies to it. A job that arrives
-      // meanwhile waits in the pipe until the preparation is done (its legs show it).
-      if (to_prepare_ != nullptr) {
-        try {
-          to_prepare_->prepare();
-        } catch (const std::exception& e) {  // the next update is then solved as a whole
-          std::fprintf(stderr, "qtraj-worker: MPC preparation failed: %s\n", e.what());
-        }
-        to_prepare_ = nullptr;
-      }
     }
+  }
+
+  // The reply is out: a session just answered prepares its next update (real-time iteration,
+  // MpcSession::prepare) while the vehicle flies to it, oldest first. A job that arrives during
+  // a preparation waits in the pipe until it is done (its legs show it); an update that arrives
+  // before its session was prepared is solved whole, as without the split.
+  void prepare_next() {
+    const std::string key = to_prepare_.front();
+    to_prepare_.erase(to_prepare_.begin());
+    auto it = sessions_.find(key);
+    if (it == sessions_.end()) return;  // closed meanwhile
+    try {
+      it->second->prepare();
+    } catch (const std::exception& e) {  // the next update is then solved as a whole
+      std::fprintf(stderr, "qtraj-worker: MPC preparation failed: %s\n", e.what());
+    }
+  }
+  void queue_preparation(const std::string& key) {
+    to_prepare_.erase(std::remove(to_prepare_.begin(), to_prepare_.end(), key), to_prepare_.end());
+    to_prepare_.push_back(key);
   }
 
  private:
@@ -222,7 +239,7 @@ class Worker {
       return h;
     }
     add_step(&h, blob, first);
-    to_prepare_ = session.get();
+    queue_preparation(key);
     sessions_[key] = std::move(session);
     return h;
   }
@@ -246,7 +263,7 @@ class Worker {
     if (step.prepared)  // only the feedback ran: when its preparation ran (JobLegs::prepare_*)
       h["prepare"] = {ns_of(step.prepare_begin), ns_of(step.prepare_end)};
     h["legs"] = {read_ns_, parsed, solved, now_ns()};  // JobLegs::worker_*
-    to_prepare_ = it->second.get();
+    queue_preparation(key);
     return h;
   }
 
@@ -264,7 +281,8 @@ class Worker {
 
   std::map<std::string, std::unique_ptr<MpcSession>> sessions_;
   int64_t read_ns_ = 0;  // when the current job's frame was read
-  MpcSession* to_prepare_ = nullptr;  // the session to prepare once the reply is written
+  std::vector<std::string> to_prepare_;  // sessions to prepare once the worker is idle
+  static constexpr int kPrepareDelayMs = 1;
 };
 
 }  // namespace
