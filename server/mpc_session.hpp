@@ -9,10 +9,10 @@
 //   3. reuses the previous multipliers (Ipopt warm start) and runs a few NLP iterations.
 // SQP sessions with one iteration per update split that real-time iteration into acados' two
 // phases (solver/real_time_iteration.hpp): prepare(), called by the worker once a reply has been
-// sent, shifts the plan to the expected time of the next update, predicts x_0 there and builds
-// the QP; an update at that time then runs only the feedback (the measured x_0 into the QP, one QP
-// solve, the full step, the path check). Any other update (another time, more iterations, a state
-// solve() would refuse, nothing prepared) goes the way above, prepare and feedback at once.
+// sent and it is idle, shifts the plan to the expected time of the next update, predicts x_0
+// there and builds the QP; an update at that time then runs only the feedback (the measured x_0
+// into the QP, one QP solve, the full step, the path check). Any other update (another time, more
+// iterations, a state solve() would refuse, nothing prepared) is solved whole as above.
 // The window keeps the task's horizon T and intervals J and slides with time (the paper's
 // "20 nodes over an 8 s sliding window"); the task's cost and terminal constraint stay as they
 // are, so the vehicle is driven towards the goal state and held there.
