@@ -129,14 +129,7 @@ class Worker {
     FrameReader reader(kJobFd);
     Frame f;
     for (;;) {
-      // Sessions answered wait for their preparation until the worker has been idle for
-      // kPrepareDelayMs: the reply is then on its way to the vehicle, and the preparation does
-      // not take a core from that path (2 cores: worker, server, the client's DDS threads).
-      const ReadStatus rs = reader.read(&f, to_prepare_.empty() ? -1 : kPrepareDelayMs);
-      if (rs == ReadStatus::kTimeout) {
-        prepare_next();
-        continue;
-      }
+      const ReadStatus rs = reader.read(&f, -1);
       if (rs != ReadStatus::kFrame) return;  // server gone or protocol error: exit quietly
       read_ns_ = now_ns();
       const uint64_t job = f.header.value("job", uint64_t{0});
@@ -159,13 +152,16 @@ class Worker {
       }
       if (g_control) g_control->running_job.store(0);
       if (!write_frame(kResultFd, MsgType::kResult, reply, blob)) return;
+      while (!to_prepare_.empty()) prepare_next();
     }
   }
 
-  // The reply is out: a session just answered prepares its next update (real-time iteration,
-  // MpcSession::prepare) while the vehicle flies to it, oldest first. A job that arrives during
-  // a preparation waits in the pipe until it is done (its legs show it); an update that arrives
-  // before its session was prepared is solved whole, as without the split.
+  // The reply is out: the session just answered prepares its next update (real-time iteration,
+  // MpcSession::prepare) while the vehicle flies to it. A job that arrives during the preparation
+  // waits in the pipe until it is done (its legs show it: prepare_wait). (Letting a job that is
+  // already waiting go first, or waiting 1 ms to leave the cores to the reply's way out, made
+  // the bench's back-to-back updates find most sessions unprepared on this loaded 2-core
+  // machine; no contention with the reply was measurable.)
   void prepare_next() {
     const std::string key = to_prepare_.front();
     to_prepare_.erase(to_prepare_.begin());
@@ -281,8 +277,7 @@ class Worker {
 
   std::map<std::string, std::unique_ptr<MpcSession>> sessions_;
   int64_t read_ns_ = 0;  // when the current job's frame was read
-  std::vector<std::string> to_prepare_;  // sessions to prepare once the worker is idle
-  static constexpr int kPrepareDelayMs = 1;
+  std::vector<std::string> to_prepare_;  // sessions to prepare once the reply is written
 };
 
 }  // namespace
