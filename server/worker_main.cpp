@@ -6,6 +6,7 @@
 #include <sys/mman.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <csignal>
@@ -13,6 +14,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "server/mpc_session.hpp"
 #include "server/worker_protocol.hpp"
@@ -28,6 +30,10 @@ using Clock = std::chrono::steady_clock;
 
 int64_t now_ns() {  // CLOCK_MONOTONIC, as the server's stamps (JobLegs)
   return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch()).count();
+}
+
+int64_t ns_of(Clock::time_point t) {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(t.time_since_epoch()).count();
 }
 
 SharedControl* g_control = nullptr;
@@ -146,7 +152,30 @@ class Worker {
       }
       if (g_control) g_control->running_job.store(0);
       if (!write_frame(kResultFd, MsgType::kResult, reply, blob)) return;
+      while (!to_prepare_.empty()) prepare_next();
     }
+  }
+
+  // The reply is out: the session just answered prepares its next update (real-time iteration,
+  // MpcSession::prepare) while the vehicle flies to it. A job that arrives during the preparation
+  // waits in the pipe until it is done (its legs show it: prepare_wait). (Letting a job that is
+  // already waiting go first, or waiting 1 ms to leave the cores to the reply's way out, made
+  // the bench's back-to-back updates find most sessions unprepared on this loaded 2-core
+  // machine; no contention with the reply was measurable.)
+  void prepare_next() {
+    const std::string key = to_prepare_.front();
+    to_prepare_.erase(to_prepare_.begin());
+    auto it = sessions_.find(key);
+    if (it == sessions_.end()) return;  // closed meanwhile
+    try {
+      it->second->prepare();
+    } catch (const std::exception& e) {  // the next update is then solved as a whole
+      std::fprintf(stderr, "qtraj-worker: MPC preparation failed: %s\n", e.what());
+    }
+  }
+  void queue_preparation(const std::string& key) {
+    to_prepare_.erase(std::remove(to_prepare_.begin(), to_prepare_.end(), key), to_prepare_.end());
+    to_prepare_.push_back(key);
   }
 
  private:
@@ -206,6 +235,7 @@ class Worker {
       return h;
     }
     add_step(&h, blob, first);
+    queue_preparation(key);
     sessions_[key] = std::move(session);
     return h;
   }
@@ -226,7 +256,10 @@ class Worker {
     json h = solution_header(job, step.solution);
     h["task"] = it->second->task().name;
     add_step(&h, blob, step);
+    if (step.prepared)  // only the feedback ran: when its preparation ran (JobLegs::prepare_*)
+      h["prepare"] = {ns_of(step.prepare_begin), ns_of(step.prepare_end)};
     h["legs"] = {read_ns_, parsed, solved, now_ns()};  // JobLegs::worker_*
+    queue_preparation(key);
     return h;
   }
 
@@ -244,6 +277,7 @@ class Worker {
 
   std::map<std::string, std::unique_ptr<MpcSession>> sessions_;
   int64_t read_ns_ = 0;  // when the current job's frame was read
+  std::vector<std::string> to_prepare_;  // sessions to prepare once the reply is written
 };
 
 }  // namespace
