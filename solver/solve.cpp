@@ -266,7 +266,9 @@ static Solution solve_nlp(const OcpProblem& problem, const SolveCallbacks& callb
     app->RethrowNonIpoptException(false);
     const bool warm = problem.solver.warm_start && problem.guess.lambda.size() > 0;
     set_options(*app, problem.solver, warm);
-    if (app->Initialize() != Ipopt::Solve_Succeeded) {
+    // No options file (""): Initialize() would read ./ipopt.opt from the process's working
+    // directory and apply whatever it holds, past the task's checked whitelist of options.
+    if (app->Initialize(std::string()) != Ipopt::Solve_Succeeded) {
       sol.status = SolveStatus::kInternalError;
       sol.message = "Ipopt failed to initialise";
       return sol;

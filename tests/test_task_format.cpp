@@ -11,6 +11,7 @@
 #include "models/aerial_manipulator.hpp"
 #include "solver/model_registry.hpp"
 #include "task/task.hpp"
+#include "solver/solve.hpp"
 #include "task/trajectory_io.hpp"
 
 namespace qtraj {
@@ -795,6 +796,25 @@ TEST(ManipulatorTask, PointTrackingAndControlReference) {
             "cost.control.reference");
   EXPECT_EQ(error_field(with(manipulator(), json::parse(R"({"cost": {"control": {"weights": 1, "reference": [1, 2]}}})"))),
             "cost.control.reference");
+}
+
+// Only the task's checked solver options reach Ipopt: an ipopt.opt in the working directory
+// (Ipopt reads it by default) is ignored. Here it would stop the solve after one iteration.
+TEST(SolverOptions, IpoptOptionsFileInTheWorkingDirectoryIsIgnored) {
+  TempDir dir;
+  {
+    std::ofstream f(dir.file("ipopt.opt"));
+    f << "max_iter 1\n";
+  }
+  Task t = load_task_file(std::string(QTRAJ_SOURCE_DIR) + "/examples/reference/h10.json");
+  t.problem.solver.method = NlpMethod::kIpopt;
+  t.problem.solver.hessian = HessianApproximation::kLimitedMemory;
+  const std::filesystem::path here = std::filesystem::current_path();
+  std::filesystem::current_path(dir.dir());
+  const Solution s = solve(t.problem);
+  std::filesystem::current_path(here);
+  EXPECT_EQ(s.status, SolveStatus::kOk) << to_string(s.status) << " " << s.message;
+  EXPECT_GT(s.iterations, 1);
 }
 
 }  // namespace
