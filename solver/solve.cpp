@@ -426,6 +426,14 @@ Solution solve(const OcpProblem& problem, const SolveCallbacks& callbacks) {
   const PathSafetyOptions& ps = problem.path_safety;
   if (!ps.enabled || !is_success(sol.status)) return sol;
   OcpProblem work = problem;
+  // A round starts at the last solution with its multipliers, where Ipopt's L-BFGS would build
+  // its curvature memory afresh (the window tasks: 74 and 119 iterations for one round); the
+  // exact Hessian (RK4) converges from there in a few (7 and 17). The task's own Hessian is
+  // kept for the first solve, which is where L-BFGS is the better global method.
+  const bool exact_rounds = work.solver.method == NlpMethod::kIpopt &&
+                            work.solver.hessian == HessianApproximation::kLimitedMemory &&
+                            work.integrator.type == IntegratorType::kRk4;
+  if (exact_rounds) work.solver.hessian = HessianApproximation::kExact;
   int iterations = sol.iterations;
   PathReport rep = scan_path(work, sol, ps.rate);
   int round = 0;
@@ -484,7 +492,8 @@ Solution solve(const OcpProblem& problem, const SolveCallbacks& callbacks) {
   if (round > 0) {
     sol.interval_substeps = work.integrator.interval_substeps;
     sol.obstacle_margins = work.obstacle_margins;
-    sol.message += "; path safety: " + std::to_string(round) + " refinement round(s)";
+    sol.message += "; path safety: " + std::to_string(round) + " refinement round(s)" +
+                   (exact_rounds ? " with the exact Hessian" : "");
   }
   if (!note.empty()) sol.message += "; " + note;
   if (is_success(sol.status) && !(rep.ok && rep.safe)) {
