@@ -193,6 +193,10 @@ struct SolverOptions {
   double max_wall_time = 0.0;   // seconds; 0 means no limit (TIME_LIMIT status when reached)
   int print_level = 0;
   std::string mu_strategy = "adaptive";
+  // Ipopt with the limited-memory Hessian (RK4): solve with L-BFGS to this tolerance, then on
+  // with the exact Hessian, warm-started, to `tol` (L-BFGS finds the basin, the exact Hessian
+  // converges in a few iterations). 0: L-BFGS to the end.
+  double switch_to_exact_tol = 0.0;
   bool warm_start = false;      // use the guess's multipliers (MPC)
 };
 

@@ -420,9 +420,60 @@ static std::string describe_unsafe(const OcpProblem& p, const PathReport& rep) {
   return m.str();
 }
 
+// The problem warm-started from a solution: its iterate and multipliers (the NLP's layout is the
+// same), no relaxation rounds.
+static OcpProblem warm_from(const OcpProblem& problem, const Solution& sol) {
+  OcpProblem p = problem;
+  p.guess.x = sol.x;
+  p.guess.u = sol.u;
+  p.guess.free_parameters = sol.free_parameters;
+  p.guess.lambda = sol.lambda;
+  p.guess.z_lower = sol.z_lower;
+  p.guess.z_upper = sol.z_upper;
+  p.solver.warm_start = sol.lambda.size() > 0;
+  p.relaxation.enabled = false;
+  return p;
+}
+
+// solve_nlp, with SolverOptions::switch_to_exact_tol: L-BFGS to that tolerance, then the exact
+// Hessian from there. Should the exact phase fail, the task is solved as written (L-BFGS to the
+// end, from the guess) and all iterations are counted.
+static Solution solve_switching(const OcpProblem& problem, const SolveCallbacks& callbacks,
+                                Clock::time_point start, std::string* note_out) {
+  const SolverOptions& o = problem.solver;
+  if (!(o.switch_to_exact_tol > 0.0) || o.method != NlpMethod::kIpopt ||
+      o.hessian != HessianApproximation::kLimitedMemory || problem.integrator.type != IntegratorType::kRk4 ||
+      !(o.switch_to_exact_tol > o.tol))
+    return solve_nlp(problem, callbacks, start);
+  OcpProblem first = problem;
+  first.solver.tol = o.switch_to_exact_tol;
+  first.solver.acceptable_tol = std::max(o.acceptable_tol, o.switch_to_exact_tol);
+  first.solver.constr_viol_tol = std::max(o.constr_viol_tol, o.switch_to_exact_tol);
+  Solution lbfgs = solve_nlp(first, callbacks, start);
+  if (!is_success(lbfgs.status)) return lbfgs;
+  OcpProblem second = warm_from(problem, lbfgs);
+  second.solver.hessian = HessianApproximation::kExact;
+  second.solver.max_iter = std::max(0, o.max_iter - lbfgs.iterations);
+  Solution sol = solve_nlp(second, callbacks, start);
+  std::ostringstream note;
+  note << "; L-BFGS to tol " << o.switch_to_exact_tol << " in " << lbfgs.iterations
+       << " iterations, then the exact Hessian in " << sol.iterations;
+  sol.iterations += lbfgs.iterations;
+  if (!is_success(sol.status) && sol.status != SolveStatus::kCanceled && sol.status != SolveStatus::kTimeLimit) {
+    note << " (" << to_string(sol.status) << "; solved again with L-BFGS to the end)";
+    const int before = sol.iterations;
+    sol = solve_nlp(problem, callbacks, start);
+    sol.iterations += before;
+  }
+  *note_out = note.str();
+  return sol;
+}
+
 Solution solve(const OcpProblem& problem, const SolveCallbacks& callbacks) {
   const auto start = Clock::now();
-  Solution sol = solve_nlp(problem, callbacks, start);
+  std::string switch_note;  // kept for the final message: a refinement round replaces sol
+  Solution sol = solve_switching(problem, callbacks, start, &switch_note);
+  sol.message += switch_note;
   const PathSafetyOptions& ps = problem.path_safety;
   if (!ps.enabled || !is_success(sol.status)) return sol;
   OcpProblem work = problem;
@@ -441,14 +492,7 @@ Solution solve(const OcpProblem& problem, const SolveCallbacks& callbacks) {
   while (rep.ok && !rep.safe && round < ps.max_rounds) {
     if (!refine(work, rep)) break;
     // Warm start from the current solution; the relaxation rounds are not needed any more.
-    work.guess.x = sol.x;
-    work.guess.u = sol.u;
-    work.guess.free_parameters = sol.free_parameters;
-    work.guess.lambda = sol.lambda;
-    work.guess.z_lower = sol.z_lower;
-    work.guess.z_upper = sol.z_upper;
-    work.solver.warm_start = sol.lambda.size() > 0;
-    work.relaxation.enabled = false;
+    work = warm_from(work, sol);
     Solution next = solve_nlp(work, callbacks, start);
     iterations += next.iterations;
     ++round;
@@ -496,6 +540,7 @@ Solution solve(const OcpProblem& problem, const SolveCallbacks& callbacks) {
                    (exact_rounds ? " with the exact Hessian" : "");
   }
   if (!note.empty()) sol.message += "; " + note;
+  if (round > 0 && sol.message.find(switch_note) == std::string::npos) sol.message += switch_note;
   if (is_success(sol.status) && !(rep.ok && rep.safe)) {
     sol.status = SolveStatus::kUnsafePath;
     sol.message = describe_unsafe(work, rep) + "; " + sol.message;

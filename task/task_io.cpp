@@ -1032,13 +1032,14 @@ class TaskParser {
   // A task that names no method gets the SQP with the Gauss-Newton Hessian, the fastest method
   // that solves every example and test task (docs/task-format.md "solver", bench/bench_methods),
   // unless it asks for something only Ipopt does: obstacle_relaxation, an Ipopt option
-  // (limited_memory_max_history, mu_strategy, print_level) or the limited-memory Hessian.
+  // (limited_memory_max_history, mu_strategy, print_level, switch_to_exact_tol) or the
+  // limited-memory Hessian.
   void parse_solver() {
     auto& s = ocp().solver;
     const json* v = find(j_, "solver");
     bool ipopt_only = ocp().relaxation.enabled;
     if (v && v->is_object())
-      for (const char* k : {"limited_memory_max_history", "mu_strategy", "print_level"})
+      for (const char* k : {"limited_memory_max_history", "mu_strategy", "print_level", "switch_to_exact_tol"})
         ipopt_only = ipopt_only || v->contains(k);
     if (v && v->is_object() && v->contains("hessian") && (*v)["hessian"] == "limited-memory") ipopt_only = true;
     s.method = ipopt_only ? NlpMethod::kIpopt : NlpMethod::kSqp;
@@ -1047,7 +1048,7 @@ class TaskParser {
     require_object(*v, "solver");
     static const std::vector<std::string> allowed{
         "method", "tol", "constr_viol_tol", "acceptable_tol", "max_iter", "hessian",
-        "limited_memory_max_history", "max_wall_time", "print_level", "mu_strategy"};
+        "limited_memory_max_history", "max_wall_time", "print_level", "mu_strategy", "switch_to_exact_tol"};
     for (auto it = v->begin(); it != v->end(); ++it) {
       const std::string f = child("solver", it.key());
       if (it.key() == "linear_solver")
@@ -1090,6 +1091,14 @@ class TaskParser {
     if (const json* t = find(*v, "max_wall_time")) s.max_wall_time = nonnegative(*t, "solver.max_wall_time");
     if (const json* t = find(*v, "print_level")) s.print_level = static_cast<int>(integer(*t, "solver.print_level", 0, 12));
     if (const json* t = find(*v, "mu_strategy")) s.mu_strategy = choice(*t, "solver.mu_strategy", {"adaptive", "monotone"});
+    if (const json* t = find(*v, "switch_to_exact_tol")) {
+      s.switch_to_exact_tol = positive(*t, "solver.switch_to_exact_tol");
+      if (s.method != NlpMethod::kIpopt || s.hessian != HessianApproximation::kLimitedMemory)
+        fail("solver.switch_to_exact_tol", "switches Ipopt's limited-memory Hessian to the exact one: "
+                                           "needs method ipopt with hessian limited-memory");
+      if (ocp().integrator.type != IntegratorType::kRk4)
+        fail("solver.switch_to_exact_tol", "the exact Hessian needs the rk4 integrator");
+    }
   }
 
   void parse_output() {

@@ -1,6 +1,7 @@
 // The task format: a valid task maps to the expected OcpProblem, every kind of bad input is a
 // TaskError naming its field, and a trajectory file reads back as an initial guess.
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -398,6 +399,43 @@ TEST(TaskFormat, DefaultMethod) {
   s = solver_of(R"({"solver": {"hessian": "exact"}})");
   EXPECT_EQ(s.method, NlpMethod::kSqp);
   EXPECT_EQ(s.hessian, HessianApproximation::kExact);
+  s = solver_of(R"({"solver": {"switch_to_exact_tol": 0.03}})");
+  EXPECT_EQ(s.method, NlpMethod::kIpopt);
+  EXPECT_EQ(s.hessian, HessianApproximation::kLimitedMemory);
+  EXPECT_DOUBLE_EQ(s.switch_to_exact_tol, 0.03);
+  EXPECT_DOUBLE_EQ(solver_of("{}").switch_to_exact_tol, 0.0);
+}
+
+// switch_to_exact_tol: Ipopt's L-BFGS, then its exact Hessian (RK4 only).
+TEST(TaskFormatErrors, SwitchToExactNeedsIpoptLimitedMemoryAndRk4) {
+  std::string msg;
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"solver": {"switch_to_exact_tol": 0}})"))),
+            "solver.switch_to_exact_tol");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"solver": {"method": "sqp", "switch_to_exact_tol": 0.1}})")), &msg),
+            "solver.switch_to_exact_tol");
+  EXPECT_NE(msg.find("limited-memory"), std::string::npos) << msg;
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"solver": {"hessian": "exact", "method": "ipopt", "switch_to_exact_tol": 0.1}})"))),
+            "solver.switch_to_exact_tol");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(
+                R"({"integrator": {"type": "cvodes"}, "solver": {"switch_to_exact_tol": 0.1}})"))),
+            "solver.switch_to_exact_tol");
+}
+
+// The switch gives the same optimum as L-BFGS alone, and says so in the message.
+TEST(SolverOptions, SwitchToExactReachesTheSameOptimum) {
+  Task t = load_task_file(std::string(QTRAJ_SOURCE_DIR) + "/examples/paper/pendulum_swing_up.json");
+  t.problem.solver.method = NlpMethod::kIpopt;
+  t.problem.solver.hessian = HessianApproximation::kLimitedMemory;
+  t.problem.solver.tol = 1e-8;
+  const Solution lbfgs = solve(t.problem);
+  t.problem.solver.switch_to_exact_tol = 1e-2;
+  const Solution both = solve(t.problem);
+  ASSERT_EQ(lbfgs.status, SolveStatus::kOk) << lbfgs.message;
+  ASSERT_EQ(both.status, SolveStatus::kOk) << both.message;
+  std::printf("[ switch   ] pendulum_swing_up: L-BFGS %d iterations, objective %.10g; switched %d, %.10g (%s)\n",
+              lbfgs.iterations, lbfgs.objective, both.iterations, both.objective, both.message.c_str());
+  EXPECT_NEAR(both.objective, lbfgs.objective, 1e-4 * std::abs(lbfgs.objective));
+  EXPECT_NE(both.message.find("then the exact Hessian"), std::string::npos) << both.message;
 }
 
 TEST(TaskFormatErrors, InconsistentProblems) {
