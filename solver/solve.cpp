@@ -498,7 +498,7 @@ Solution solve(const OcpProblem& problem, const SolveCallbacks& callbacks) {
     ++round;
     // A warm start that fails (the raised margins put the start far outside the new feasible
     // set, where the multipliers mislead): once more without the multipliers, then with Ipopt
-    // (the answer is checked all the same).
+    // (exact rounds of an L-BFGS task: with the task's L-BFGS; the answer is checked all the same).
     for (int retry = 0; retry < 2 && !is_success(next.status) && next.status != SolveStatus::kCanceled &&
                         next.status != SolveStatus::kTimeLimit;
          ++retry) {
@@ -507,7 +507,9 @@ Solution solve(const OcpProblem& problem, const SolveCallbacks& callbacks) {
       again.guess.z_lower.resize(0);
       again.guess.z_upper.resize(0);
       again.solver.warm_start = false;
-      if (retry == 1) {
+      if (retry == 1 && exact_rounds) {
+        again.solver.hessian = HessianApproximation::kLimitedMemory;
+      } else if (retry == 1) {
         if (again.solver.method == NlpMethod::kIpopt) break;
         again.solver.method = NlpMethod::kIpopt;
         again.solver.hessian = again.integrator.type == IntegratorType::kRk4 ? HessianApproximation::kExact
@@ -517,7 +519,9 @@ Solution solve(const OcpProblem& problem, const SolveCallbacks& callbacks) {
       iterations += other.iterations;
       if (is_success(other.status) || retry == 1) {
         if (is_success(other.status)) note = std::string("refinement round ") + std::to_string(round) +
-                                               (retry == 0 ? " restarted without multipliers" : " solved by Ipopt");
+                                               (retry == 0       ? " restarted without multipliers"
+                                                : exact_rounds ? " solved with L-BFGS"
+                                                               : " solved by Ipopt");
         next = std::move(other);
       }
     }
