@@ -268,7 +268,9 @@ static Solution solve_nlp(const OcpProblem& problem, const SolveCallbacks& callb
     app->RethrowNonIpoptException(false);
     const bool warm = problem.solver.warm_start && problem.guess.lambda.size() > 0;
     set_options(*app, problem.solver, warm);
-    if (app->Initialize() != Ipopt::Solve_Succeeded) {
+    // No options file (""): Initialize() would read ./ipopt.opt from the process's working
+    // directory and apply whatever it holds, past the task's checked whitelist of options.
+    if (app->Initialize(std::string()) != Ipopt::Solve_Succeeded) {
       sol.status = SolveStatus::kInternalError;
       sol.message = "Ipopt failed to initialise";
       return sol;
@@ -420,9 +422,63 @@ static std::string describe_unsafe(const OcpProblem& p, const PathReport& rep) {
   return m.str();
 }
 
+// The problem warm-started from a solution: its iterate and multipliers (the NLP's layout is the
+// same), no relaxation rounds.
+static OcpProblem warm_from(const OcpProblem& problem, const Solution& sol) {
+  OcpProblem p = problem;
+  p.guess.x = sol.x;
+  p.guess.u = sol.u;
+  p.guess.free_parameters = sol.free_parameters;
+  p.guess.lambda = sol.lambda;
+  p.guess.z_lower = sol.z_lower;
+  p.guess.z_upper = sol.z_upper;
+  p.solver.warm_start = sol.lambda.size() > 0;
+  p.relaxation.enabled = false;
+  return p;
+}
+
+// solve_nlp, with SolverOptions::switch_to_exact_tol: L-BFGS to that tolerance, then the exact
+// Hessian from there. Should the exact phase fail, the task is solved as written (L-BFGS to the
+// end, from the guess) and all iterations are counted.
+static Solution solve_switching(const OcpProblem& problem, const SolveCallbacks& callbacks,
+                                Clock::time_point start, std::string* note_out) {
+  const SolverOptions& o = problem.solver;
+  if (!(o.switch_to_exact_tol > 0.0) || o.method != NlpMethod::kIpopt ||
+      o.hessian != HessianApproximation::kLimitedMemory || problem.integrator.type != IntegratorType::kRk4 ||
+      !(o.switch_to_exact_tol > o.tol))
+    return solve_nlp(problem, callbacks, start);
+  OcpProblem first = problem;
+  first.solver.tol = o.switch_to_exact_tol;
+  first.solver.acceptable_tol = std::max(o.acceptable_tol, o.switch_to_exact_tol);
+  first.solver.constr_viol_tol = std::max(o.constr_viol_tol, o.switch_to_exact_tol);
+  Solution lbfgs = solve_nlp(first, callbacks, start);
+  if (!is_success(lbfgs.status)) return lbfgs;
+  OcpProblem second = warm_from(problem, lbfgs);
+  second.solver.hessian = HessianApproximation::kExact;
+  second.solver.max_iter = std::max(0, o.max_iter - lbfgs.iterations);
+  Solution sol = solve_nlp(second, callbacks, start);
+  std::ostringstream note;
+  note << "; L-BFGS to tol " << o.switch_to_exact_tol << " in " << lbfgs.iterations
+       << " iterations, then the exact Hessian in " << sol.iterations;
+  sol.iterations += lbfgs.iterations;
+  if (!is_success(sol.status) && sol.status != SolveStatus::kCanceled && sol.status != SolveStatus::kTimeLimit) {
+    note << " (" << to_string(sol.status) << "; solved again with L-BFGS to the end)";
+    const int before = sol.iterations;
+    sol = solve_nlp(problem, callbacks, start);
+    sol.iterations += before;
+  }
+  *note_out = note.str();
+  return sol;
+}
+
 Solution solve(const OcpProblem& problem, const SolveCallbacks& callbacks) {
   const auto start = Clock::now();
-  return path_safety_stage(problem, callbacks, start, solve_nlp(problem, callbacks, start));
+  std::string switch_note;  // kept for the final message: a refinement round replaces sol
+  Solution sol = solve_switching(problem, callbacks, start, &switch_note);
+  sol.message += switch_note;
+  Solution out = path_safety_stage(problem, callbacks, start, std::move(sol));
+  if (out.message.find(switch_note) == std::string::npos) out.message += switch_note;
+  return out;
 }
 
 Solution path_safety_stage(const OcpProblem& problem, const SolveCallbacks& callbacks,
@@ -430,6 +486,14 @@ Solution path_safety_stage(const OcpProblem& problem, const SolveCallbacks& call
   const PathSafetyOptions& ps = problem.path_safety;
   if (!ps.enabled || !is_success(sol.status)) return sol;
   OcpProblem work = problem;
+  // A round starts at the last solution with its multipliers, where Ipopt's L-BFGS would build
+  // its curvature memory afresh (the window tasks: 74 and 119 iterations for one round); the
+  // exact Hessian (RK4) converges from there in a few (7 and 17). The task's own Hessian is
+  // kept for the first solve, which is where L-BFGS is the better global method.
+  const bool exact_rounds = work.solver.method == NlpMethod::kIpopt &&
+                            work.solver.hessian == HessianApproximation::kLimitedMemory &&
+                            work.integrator.type == IntegratorType::kRk4;
+  if (exact_rounds) work.solver.hessian = HessianApproximation::kExact;
   int iterations = sol.iterations;
   PathReport rep = scan_path(work, sol, ps.rate);
   int round = 0;
@@ -437,20 +501,13 @@ Solution path_safety_stage(const OcpProblem& problem, const SolveCallbacks& call
   while (rep.ok && !rep.safe && round < ps.max_rounds) {
     if (!refine(work, rep)) break;
     // Warm start from the current solution; the relaxation rounds are not needed any more.
-    work.guess.x = sol.x;
-    work.guess.u = sol.u;
-    work.guess.free_parameters = sol.free_parameters;
-    work.guess.lambda = sol.lambda;
-    work.guess.z_lower = sol.z_lower;
-    work.guess.z_upper = sol.z_upper;
-    work.solver.warm_start = sol.lambda.size() > 0;
-    work.relaxation.enabled = false;
+    work = warm_from(work, sol);
     Solution next = solve_nlp(work, callbacks, start);
     iterations += next.iterations;
     ++round;
     // A warm start that fails (the raised margins put the start far outside the new feasible
     // set, where the multipliers mislead): once more without the multipliers, then with Ipopt
-    // (the answer is checked all the same).
+    // (exact rounds of an L-BFGS task: with the task's L-BFGS; the answer is checked all the same).
     for (int retry = 0; retry < 2 && !is_success(next.status) && next.status != SolveStatus::kCanceled &&
                         next.status != SolveStatus::kTimeLimit;
          ++retry) {
@@ -459,7 +516,9 @@ Solution path_safety_stage(const OcpProblem& problem, const SolveCallbacks& call
       again.guess.z_lower.resize(0);
       again.guess.z_upper.resize(0);
       again.solver.warm_start = false;
-      if (retry == 1) {
+      if (retry == 1 && exact_rounds) {
+        again.solver.hessian = HessianApproximation::kLimitedMemory;
+      } else if (retry == 1) {
         if (again.solver.method == NlpMethod::kIpopt) break;
         again.solver.method = NlpMethod::kIpopt;
         again.solver.hessian = again.integrator.type == IntegratorType::kRk4 ? HessianApproximation::kExact
@@ -469,7 +528,9 @@ Solution path_safety_stage(const OcpProblem& problem, const SolveCallbacks& call
       iterations += other.iterations;
       if (is_success(other.status) || retry == 1) {
         if (is_success(other.status)) note = std::string("refinement round ") + std::to_string(round) +
-                                               (retry == 0 ? " restarted without multipliers" : " solved by Ipopt");
+                                               (retry == 0       ? " restarted without multipliers"
+                                                : exact_rounds ? " solved with L-BFGS"
+                                                               : " solved by Ipopt");
         next = std::move(other);
       }
     }
@@ -488,7 +549,8 @@ Solution path_safety_stage(const OcpProblem& problem, const SolveCallbacks& call
   if (round > 0) {
     sol.interval_substeps = work.integrator.interval_substeps;
     sol.obstacle_margins = work.obstacle_margins;
-    sol.message += "; path safety: " + std::to_string(round) + " refinement round(s)";
+    sol.message += "; path safety: " + std::to_string(round) + " refinement round(s)" +
+                   (exact_rounds ? " with the exact Hessian" : "");
   }
   if (!note.empty()) sol.message += "; " + note;
   if (is_success(sol.status) && !(rep.ok && rep.safe)) {
