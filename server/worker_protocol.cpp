@@ -102,12 +102,15 @@ ReadStatus FrameReader::read(Frame* frame, int timeout_ms) {
     bool error = false;
     if (try_parse(frame, &error)) return ReadStatus::kFrame;
     if (error) return ReadStatus::kProtocolError;
+    // The wait left, rounded up to whole milliseconds: truncated, a 1 ms timeout became a 0 ms
+    // poll and the deadline could report kTimeout before it had passed. A deadline already past
+    // still polls once without waiting, so that a frame already in the pipe is read (timeout 0:
+    // a non-blocking read).
     int wait_ms = -1;
     if (timeout_ms >= 0) {
-      const auto left =
-          std::chrono::duration_cast<std::chrono::milliseconds>(deadline - clock::now()).count();
-      if (left <= 0) return ReadStatus::kTimeout;
-      wait_ms = static_cast<int>(left);
+      const auto left_us =
+          std::chrono::duration_cast<std::chrono::microseconds>(deadline - clock::now()).count();
+      wait_ms = left_us <= 0 ? 0 : static_cast<int>((left_us + 999) / 1000);
     }
     pollfd p{fd_, POLLIN, 0};
     const int r = ::poll(&p, 1, wait_ms);

@@ -2,6 +2,7 @@
 // and an MPC plan's raw doubles in the result blob, taken only when they match their sizes.
 #include <unistd.h>
 
+#include <chrono>
 #include <cstring>
 
 #include <gtest/gtest.h>
@@ -36,6 +37,28 @@ TEST(WorkerProtocol, FrameWithABinaryBlobCrossesAPipeExactly) {
   for (size_t i = 0; i < v.size(); ++i) EXPECT_EQ(std::memcmp(&back[i], &v[i], sizeof(double)), 0) << i;
   close(fds[1]);
   EXPECT_EQ(reader.read(&f, 1000), ReadStatus::kClosed);
+  close(fds[0]);
+}
+
+// A frame already in the pipe is read with timeout 0 (a non-blocking read), and an empty pipe
+// reports kTimeout only once the deadline has passed: before, the wait left was truncated to
+// whole milliseconds, so timeout 0 never looked at the pipe and a 1 ms timeout did not wait.
+TEST(WorkerProtocol, ShortTimeoutsWaitTheirTimeAndZeroReadsWhatIsThere) {
+  int fds[2];
+  ASSERT_EQ(pipe(fds), 0);
+  FrameReader reader(fds[0]);
+  Frame f;
+  ASSERT_TRUE(write_frame(fds[1], MsgType::kResult, {{"job", 1}}, ""));
+  EXPECT_EQ(reader.read(&f, 0), ReadStatus::kFrame);
+  EXPECT_EQ(f.header.value("job", 0), 1);
+  for (int timeout_ms : {1, 2, 5}) {
+    const auto t0 = std::chrono::steady_clock::now();
+    EXPECT_EQ(reader.read(&f, timeout_ms), ReadStatus::kTimeout);
+    const double waited_ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    EXPECT_GE(waited_ms, timeout_ms) << "kTimeout before the deadline";  // a lower bound only
+  }
+  close(fds[1]);
   close(fds[0]);
 }
 
