@@ -12,6 +12,27 @@ using namespace qtraj;
 
 namespace {
 
+// The QP's cost from stage j0 on as one dense Hessian H (and gradient g, when asked) over
+// z = [x_j0 .. x_N, u_j0 .. u_{N-1}], the order of the dense KKT comparisons below.
+void dense_cost(const OcpQp& qp, int N, int nx, int nu, int j0, Eigen::MatrixXd* H, Eigen::VectorXd* g) {
+  const int n = N - j0;
+  const int nz = (n + 1) * nx + n * nu;
+  auto xi = [&](int j) { return (j - j0) * nx; };
+  auto ui = [&](int j) { return (n + 1) * nx + (j - j0) * nu; };
+  H->setZero(nz, nz);
+  if (g) g->setZero(nz);
+  for (int j = j0; j <= N; ++j) {
+    H->block(xi(j), xi(j), nx, nx) = qp.Q[j];
+    if (g) g->segment(xi(j), nx) = qp.q[j];
+    if (j < N) {
+      H->block(ui(j), ui(j), nu, nu) = qp.R[j];
+      H->block(ui(j), xi(j), nu, nx) = qp.S[j];
+      H->block(xi(j), ui(j), nx, nu) = qp.S[j].transpose();
+      if (g) g->segment(ui(j), nu) = qp.r[j];
+    }
+  }
+}
+
 OcpQp random_qp(int N, int nx, int nu, unsigned seed, bool with_bounds) {
   std::mt19937 rng(seed);
   std::normal_distribution<double> n01(0.0, 1.0);
@@ -165,18 +186,9 @@ static void check_terminal_equalities_against_dense_kkt(bool x0_partly_free, int
   const int nz = (N + 1) * nx + N * nu;
   auto xi = [&](int j) { return j * nx; };
   auto ui = [&](int j) { return (N + 1) * nx + j * nu; };
-  Eigen::MatrixXd H = Eigen::MatrixXd::Zero(nz, nz);
-  Eigen::VectorXd g = Eigen::VectorXd::Zero(nz);
-  for (int j = 0; j <= N; ++j) {
-    H.block(xi(j), xi(j), nx, nx) = qp.Q[j];
-    g.segment(xi(j), nx) = qp.q[j];
-    if (j < N) {
-      H.block(ui(j), ui(j), nu, nu) = qp.R[j];
-      H.block(ui(j), xi(j), nu, nx) = qp.S[j];
-      H.block(xi(j), ui(j), nx, nu) = qp.S[j].transpose();
-      g.segment(ui(j), nu) = qp.r[j];
-    }
-  }
+  Eigen::MatrixXd H;
+  Eigen::VectorXd g;
+  dense_cost(qp, N, nx, nu, 0, &H, &g);
   const int me = N * nx + n0 + 2 + 2;  // dynamics, fixed x_0, fixed x_N[0..1], CN
   Eigen::MatrixXd A = Eigen::MatrixXd::Zero(me, nz);
   Eigen::VectorXd b = Eigen::VectorXd::Zero(me);
@@ -245,18 +257,9 @@ TEST(RiccatiIpm, FixedSizeKernelsWithTheWholeTerminalStateFixedMatchTheDenseKktS
   const int nz = (N + 1) * nx + N * nu;
   auto xi = [&](int j) { return j * nx; };
   auto ui = [&](int j) { return (N + 1) * nx + j * nu; };
-  Eigen::MatrixXd H = Eigen::MatrixXd::Zero(nz, nz);
-  Eigen::VectorXd g = Eigen::VectorXd::Zero(nz);
-  for (int j = 0; j <= N; ++j) {
-    H.block(xi(j), xi(j), nx, nx) = qp.Q[j];
-    g.segment(xi(j), nx) = qp.q[j];
-    if (j < N) {
-      H.block(ui(j), ui(j), nu, nu) = qp.R[j];
-      H.block(ui(j), xi(j), nu, nx) = qp.S[j];
-      H.block(xi(j), ui(j), nx, nu) = qp.S[j].transpose();
-      g.segment(ui(j), nu) = qp.r[j];
-    }
-  }
+  Eigen::MatrixXd H;
+  Eigen::VectorXd g;
+  dense_cost(qp, N, nx, nu, 0, &H, &g);
   const int me = N * nx + 2 * nx;  // dynamics, x_0, x_N
   Eigen::MatrixXd A = Eigen::MatrixXd::Zero(me, nz);
   Eigen::VectorXd b = Eigen::VectorXd::Zero(me);
@@ -409,15 +412,8 @@ TEST(RiccatiIpm, FeedbackGainsMatchTheDenseTailSensitivity) {
     const int nz = (n + 1) * nx + n * nu;
     auto xi = [&](int j) { return (j - j0) * nx; };
     auto ui = [&](int j) { return (n + 1) * nx + (j - j0) * nu; };
-    Eigen::MatrixXd H = Eigen::MatrixXd::Zero(nz, nz);
-    for (int j = j0; j <= N; ++j) {
-      H.block(xi(j), xi(j), nx, nx) = qp.Q[j];
-      if (j < N) {
-        H.block(ui(j), ui(j), nu, nu) = qp.R[j];
-        H.block(ui(j), xi(j), nu, nx) = qp.S[j];
-        H.block(xi(j), ui(j), nx, nu) = qp.S[j].transpose();
-      }
-    }
+    Eigen::MatrixXd H;
+    dense_cost(qp, N, nx, nu, j0, &H, nullptr);
     const int me = n * nx + nx + nE;  // dynamics, x_j0 given, terminal rows
     Eigen::MatrixXd A = Eigen::MatrixXd::Zero(me, nz);
     int r = 0;
