@@ -155,6 +155,15 @@ int main(int argc, char** argv) {
   app.add_option("--client-queue", po.per_client_queue,
                  "queued requests of one client at most; beyond it BUSY (0: half the queue)")
       ->check(CLI::Range(0, 100000));
+  app.add_option("--max-sessions", po.max_sessions,
+                 "MPC sessions the server holds at most (each costs worker memory); beyond it BUSY")
+      ->check(CLI::Range(1, 1000000));
+  app.add_option("--client-sessions", po.per_client_sessions,
+                 "MPC sessions one client holds at most; beyond it BUSY (0: half of --max-sessions)")
+      ->check(CLI::Range(0, 1000000));
+  app.add_option("--session-idle-timeout", po.session_idle_s,
+                 "s without a request before an MPC session is closed (0: never)")
+      ->check(CLI::Range(0.0, 1e7));
   app.add_option("--allow-client-paths", so.allow_client_paths,
                  "true: honour a request's base_dir and let tasks read any file this user can (a private "
                  "server only); false (default): only files inside task-dir and models/urdf");

@@ -535,7 +535,8 @@ struct Service::Impl {
       inflight.erase(key);
     }
     if (a == WorkerPool::Admit::kNoSession || a == WorkerPool::Admit::kLostSession ||
-        (kind == JobKind::kMpcOpen && a == WorkerPool::Admit::kBusy)) {
+        a == WorkerPool::Admit::kExpiredSession || a == WorkerPool::Admit::kSessionsFull ||
+        a == WorkerPool::Admit::kClientSessionsFull || (kind == JobKind::kMpcOpen && a == WorkerPool::Admit::kBusy)) {
       std::lock_guard<std::mutex> lk(mu);
       open_sessions.erase(session_key(key.client, sid, f.lane));
     }
@@ -560,6 +561,24 @@ struct Service::Impl {
       case WorkerPool::Admit::kLostSession:
         answer_now(key, kind, sid, t, SolveStatus::kInternalError,
                    "session_id: the session was lost when its worker process crashed; open it again",
+                   f, "rejected");
+        break;
+      case WorkerPool::Admit::kExpiredSession:
+        answer_now(key, kind, sid, t, SolveStatus::kInvalidRequest,
+                   "session_id: the session was closed after " + fmt("%g", pool.load().session_idle_s) +
+                       " s without a request (--session-idle-timeout); open it again",
+                   f, "rejected");
+        break;
+      case WorkerPool::Admit::kSessionsFull:
+        answer_now(key, kind, sid, t, SolveStatus::kBusy,
+                   "the server holds its most MPC sessions (" + std::to_string(pool.load().max_sessions) +
+                       ", --max-sessions); close one, retry later or use another server",
+                   f, "rejected");
+        break;
+      case WorkerPool::Admit::kClientSessionsFull:
+        answer_now(key, kind, sid, t, SolveStatus::kBusy,
+                   "this client already holds " + std::to_string(pool.load().per_client_sessions) +
+                       " MPC sessions (the per-client share, --client-sessions); close one first",
                    f, "rejected");
         break;
       case WorkerPool::Admit::kQueued: break;
@@ -728,6 +747,17 @@ struct Service::Impl {
   // ---- results from the pool (slot threads) ----
 
   void on_done(const Job& job, JobResult&& r) {
+    if (job.expiry) {  // the pool closed an idle session: nobody to answer
+      {
+        std::lock_guard<std::mutex> lk(mu);
+        open_sessions.erase(job.session);
+      }
+      Inflight none{job.kind, job.session_id, {}, false, {}, {}, 0, 0};
+      share_with_fleet(job, none, r);  // the closed session is no longer a fleet obstacle
+      log_line("mpc-close session=" + job.session + " expired after " + fmt("%g", pool.load().session_idle_s) +
+               " s without a request (status " + qtraj::to_string(r.status) + ")");
+      return;
+    }
     // What the reply cannot carry is neither sent nor cached: the error that says so is.
     const size_t bound = plan_reply_bound(opt);
     if (job.kind == JobKind::kPlan && r.trajectory_json.size() > bound) {
@@ -911,6 +941,7 @@ struct Service::Impl {
              std::to_string(l0.queue_capacity));
     publish_status(true);
     auto next_beat = Clock::now();
+    auto next_expiry = Clock::now();
     auto last_beat = Clock::now();
     WorkerPool::Load last{};
     Clock::time_point drain_started{};
@@ -950,6 +981,10 @@ struct Service::Impl {
         publish_status(false);
       }
       const auto now = Clock::now();
+      if (now >= next_expiry) {  // idle MPC sessions (their clients left or forgot to close)
+        pool.expire_idle_sessions(now);
+        next_expiry = now + std::chrono::milliseconds(200);
+      }
       const WorkerPool::Load l = pool.load();
       const bool changed = l.busy != last.busy || l.queued != last.queued || l.sessions != last.sessions;
       if (now >= next_beat || (changed && now - last_beat > std::chrono::milliseconds(100))) {

@@ -90,6 +90,9 @@ WorkerPool::WorkerPool(PoolOptions options, LogFn log) : opt_(std::move(options)
   if (opt_.reserved_mpc_workers >= opt_.workers) opt_.reserved_mpc_workers = opt_.workers - 1;
   if (opt_.reserved_mpc_workers < 0) opt_.reserved_mpc_workers = 0;
   if (opt_.per_client_queue <= 0) opt_.per_client_queue = std::max(1, opt_.plan_queue_capacity / 2);
+  if (opt_.max_sessions < 1) opt_.max_sessions = 1;
+  if (opt_.per_client_sessions <= 0) opt_.per_client_sessions = std::max(1, opt_.max_sessions / 2);
+  if (!(opt_.session_idle_s >= 0.0)) opt_.session_idle_s = 0.0;
   for (int i = 0; i < opt_.workers; ++i) {
     auto s = std::make_unique<Slot>();
     s->index = i;
@@ -233,12 +236,19 @@ WorkerPool::Admit WorkerPool::submit(Job job) {
             }
         if (queued_opens >= opt_.plan_queue_capacity) return Admit::kBusy;
         if (mine >= opt_.per_client_queue) return Admit::kClientBusy;
-        lost_sessions_.erase(job.session);
         int slot;
-        auto it = session_slot_.find(job.session);
-        if (it != session_slot_.end()) {
-          slot = it->second;  // re-open on the slot that holds it (the worker replaces it)
+        auto it = sessions_.find(job.session);
+        if (it != sessions_.end()) {
+          slot = it->second.slot;  // re-open on the slot that holds it (the worker replaces it)
+          ++it->second.pending;
+          it->second.last_used = Clock::now();
         } else {
+          // A new session: bounded in all and per owner (each holds memory in its worker).
+          if (static_cast<int>(sessions_.size()) >= opt_.max_sessions) return Admit::kSessionsFull;
+          if (client_sessions_[job.owner] >= opt_.per_client_sessions) {
+            if (client_sessions_[job.owner] == 0) client_sessions_.erase(job.owner);
+            return Admit::kClientSessionsFull;
+          }
           const int first = opt_.reserved_mpc_workers > 0 ? 0 : 0;
           const int last = opt_.reserved_mpc_workers > 0 ? opt_.reserved_mpc_workers : opt_.workers;
           slot = first;
@@ -247,20 +257,31 @@ WorkerPool::Admit WorkerPool::submit(Job job) {
             const auto& b = *slots_[slot];
             if (a.sessions < b.sessions || (a.sessions == b.sessions && a.busy < b.busy)) slot = i;
           }
-          session_slot_[job.session] = slot;
+          SessionEntry& e = sessions_[job.session];
+          e.slot = slot;
+          e.owner = job.owner;
+          e.last_used = Clock::now();
+          e.pending = 1;
+          ++client_sessions_[job.owner];
           ++slots_[slot]->sessions;
         }
+        lost_sessions_.erase(job.session);
+        expired_sessions_.erase(job.session);
         slots_[slot]->mpc.push_back(std::move(job));
         wake = slot;
         break;
       }
       case JobKind::kMpcUpdate:
       case JobKind::kMpcClose: {
-        auto it = session_slot_.find(job.session);
-        if (it == session_slot_.end())
-          return lost_sessions_.count(job.session) ? Admit::kLostSession : Admit::kNoSession;
-        auto& q = slots_[it->second]->mpc;
-        wake = it->second;
+        auto it = sessions_.find(job.session);
+        if (it == sessions_.end()) {
+          if (lost_sessions_.count(job.session)) return Admit::kLostSession;
+          if (expired_sessions_.count(job.session)) return Admit::kExpiredSession;
+          return Admit::kNoSession;
+        }
+        it->second.last_used = Clock::now();
+        auto& q = slots_[it->second.slot]->mpc;
+        wake = it->second.slot;
         if (job.kind == JobKind::kMpcUpdate) {
           // A newer measurement makes a queued update of the same session pointless.
           for (auto& j : q)
@@ -270,9 +291,13 @@ WorkerPool::Admit WorkerPool::submit(Job job) {
               have_superseded = true;
               break;
             }
-          if (!have_superseded) q.push_back(std::move(job));
+          if (!have_superseded) {
+            q.push_back(std::move(job));
+            ++it->second.pending;
+          }
         } else {
           q.push_back(std::move(job));
+          ++it->second.pending;
         }
         break;
       }
@@ -291,6 +316,55 @@ WorkerPool::Admit WorkerPool::submit(Job job) {
     done_(superseded, std::move(r));
   }
   return Admit::kQueued;
+}
+
+void WorkerPool::forget_session(std::map<std::string, SessionEntry>::iterator it) {
+  auto c = client_sessions_.find(it->second.owner);
+  if (c != client_sessions_.end() && --c->second <= 0) client_sessions_.erase(c);
+  Slot& s = *slots_[static_cast<size_t>(it->second.slot)];
+  if (s.sessions > 0) --s.sessions;
+  sessions_.erase(it);
+}
+
+// The sets of sessions that are gone (lost, expired) only sharpen an error message: bounded, so
+// that a client cycling through session ids cannot grow them without end.
+void WorkerPool::remember_bounded(std::set<std::string>& set, const std::string& key) {
+  if (set.size() >= 4096) set.clear();
+  set.insert(key);
+}
+
+int WorkerPool::expire_idle_sessions(Clock::time_point now) {
+  if (opt_.session_idle_s <= 0.0) return 0;
+  const auto idle = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(opt_.session_idle_s));
+  std::vector<int> wake;
+  int n = 0;
+  {
+    std::lock_guard<std::mutex> lk(mu_);
+    if (stop_) return 0;
+    for (auto it = sessions_.begin(); it != sessions_.end();) {
+      if (it->second.pending > 0 || now - it->second.last_used <= idle) {
+        ++it;
+        continue;
+      }
+      Job close;
+      close.kind = JobKind::kMpcClose;
+      close.job_id = next_job_++;
+      close.session = it->first;
+      close.owner = it->second.owner;
+      close.expiry = true;
+      close.received = now;
+      const int slot = it->second.slot;
+      slots_[static_cast<size_t>(slot)]->mpc.push_back(std::move(close));
+      wake.push_back(slot);
+      remember_bounded(expired_sessions_, it->first);
+      auto gone = it++;
+      forget_session(gone);  // at once: a later update is told it expired, a re-open starts anew
+      ++expired_;
+      ++n;
+    }
+  }
+  for (int slot : wake) slots_[static_cast<size_t>(slot)]->cv.notify_one();
+  return n;
 }
 
 bool WorkerPool::cancel(const RequestKey& key) {
@@ -392,7 +466,11 @@ WorkerPool::Load WorkerPool::load() const {
     l.busy += s->busy;
     l.queued += static_cast<int>(s->mpc.size());
   }
-  l.sessions = static_cast<int>(session_slot_.size());
+  l.sessions = static_cast<int>(sessions_.size());
+  l.max_sessions = opt_.max_sessions;
+  l.per_client_sessions = opt_.per_client_sessions;
+  l.session_idle_s = opt_.session_idle_s;
+  l.expired = expired_;
   l.queue_capacity = opt_.plan_queue_capacity;
   l.per_client_queue = opt_.per_client_queue;
   l.solved = solved_;
@@ -446,9 +524,9 @@ void WorkerPool::run_slot(int i) {
     }
     JobResult r;
     bool lost = false;
-    if (job.kind == JobKind::kMpcUpdate || job.kind == JobKind::kMpcClose) {
+    if ((job.kind == JobKind::kMpcUpdate || job.kind == JobKind::kMpcClose) && !job.expiry) {
       std::lock_guard<std::mutex> lk(mu_);
-      lost = session_slot_.count(job.session) == 0;  // its worker crashed while this was queued
+      lost = sessions_.count(job.session) == 0;  // its worker crashed while this was queued
     }
     if (lost) {
       r.status = SolveStatus::kInternalError;
@@ -493,11 +571,13 @@ void WorkerPool::run_slot(int i) {
     r.worker = i;
     {
       std::lock_guard<std::mutex> lk(mu_);
-      if (job.kind == JobKind::kMpcClose || (job.kind == JobKind::kMpcOpen && r.controls.empty())) {
-        auto it = session_slot_.find(job.session);
-        if (it != session_slot_.end() && it->second == i) {
-          session_slot_.erase(it);
-          --s.sessions;
+      auto it = sessions_.find(job.session);
+      if (job.kind != JobKind::kPlan && !job.expiry && it != sessions_.end() && it->second.slot == i) {
+        if (job.kind == JobKind::kMpcClose || (job.kind == JobKind::kMpcOpen && r.controls.empty())) {
+          forget_session(it);
+        } else {
+          if (it->second.pending > 0) --it->second.pending;
+          it->second.last_used = Clock::now();
         }
       }
     }
@@ -663,11 +743,12 @@ JobResult WorkerPool::execute(Slot& s, const Job& job) {
   {
     std::lock_guard<std::mutex> lk(mu_);
     ++restarts_;
-    for (auto it = session_slot_.begin(); it != session_slot_.end();) {
-      if (it->second == s.index) {
+    for (auto it = sessions_.begin(); it != sessions_.end();) {
+      if (it->second.slot == s.index) {
         lost.push_back(it->first);
-        lost_sessions_.insert(it->first);
-        it = session_slot_.erase(it);
+        remember_bounded(lost_sessions_, it->first);
+        auto gone = it++;
+        forget_session(gone);
       } else {
         ++it;
       }

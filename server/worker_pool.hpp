@@ -69,6 +69,9 @@ struct Job {
   Clock::time_point taken{};   // MPC: when the service took the request from DDS (leg figures)
   uint64_t tag = 0;            // opaque to the pool (the service's reply routing)
   uint64_t owner = 0;          // who sent it (participant, else client id): per-client fairness
+  // The pool's own close of an idle session (expire_idle_sessions): nobody asked, nobody is
+  // answered; the service only logs it.
+  bool expiry = false;
 };
 
 // Where one job spent its time (the legs of an MPC update): steady-clock stamps, ns since the
@@ -133,6 +136,15 @@ struct PoolOptions {
   int per_client_queue = 0;
   FilePolicy files = FilePolicy::confined_to({});  // what tasks may read (sent with every job)
   std::size_t max_reply_bytes = 0;  // a plan's trajectory beyond it is refused before solving
+  // MPC sessions held at once by the whole pool (each costs its worker memory: about 0.4 MB for
+  // the quadrotor's 20-interval SQP session); an open beyond it gets BUSY.
+  int max_sessions = 2048;
+  // Sessions one owner may hold; beyond it that owner's opens get BUSY while others still find
+  // room. 0: half of max_sessions (at least 1).
+  int per_client_sessions = 0;
+  // A session with no request for this long (and none queued or running) is closed by the pool
+  // (expire_idle_sessions); a later update is told it expired. 0: sessions never expire.
+  double session_idle_s = 120.0;
 };
 
 class WorkerPool {
@@ -151,11 +163,21 @@ class WorkerPool {
   // Starts the slot threads; results and progress are delivered on them.
   void start(DoneFn done, ProgressFn progress);
 
-  enum class Admit { kQueued, kBusy, kClientBusy, kNoSession, kLostSession };
+  enum class Admit {
+    kQueued, kBusy, kClientBusy, kNoSession, kLostSession,
+    kSessionsFull,        // an open of a new session while max_sessions are held (BUSY)
+    kClientSessionsFull,  // an open of a new session while its owner holds per_client_sessions (BUSY)
+    kExpiredSession       // an update/close of a session the pool closed for idleness
+  };
   // Queues a job. kBusy: the plan queue is full (the caller answers BUSY). kClientBusy: this
   // owner already has per_client_queue plans (or opens) queued (BUSY too). kNoSession /
   // kLostSession: an MPC update/close for a session this server does not (any longer) hold.
   Admit submit(Job job);
+
+  // Closes every session idle for longer than session_idle_s (nothing queued or running for it):
+  // a close job is queued on its slot and answered to nobody. Returns how many. The caller
+  // (the service's loop) calls it now and then; cheap when nothing expires.
+  int expire_idle_sessions(Clock::time_point now = Clock::now());
 
   // Cancels a plan by request key: a queued plan is answered CANCELED at once (through done),
   // a running one is asked to stop at its next iteration. False when unknown.
@@ -172,6 +194,9 @@ class WorkerPool {
 
   struct Load {
     int workers = 0, busy = 0, queued = 0, sessions = 0, queue_capacity = 0, per_client_queue = 0;
+    int max_sessions = 0, per_client_sessions = 0;
+    double session_idle_s = 0.0;
+    uint64_t expired = 0;  // sessions closed for idleness so far
     uint64_t solved = 0, restarts = 0;
   };
   Load load() const;
@@ -194,8 +219,19 @@ class WorkerPool {
   mutable std::mutex mu_;
   std::condition_variable idle_cv_;  // a job finished
   std::deque<Job> plans_;
-  std::map<std::string, int> session_slot_;
-  std::set<std::string> lost_sessions_;
+  struct SessionEntry {
+    int slot = 0;
+    uint64_t owner = 0;
+    Clock::time_point last_used;  // the last request's arrival or end
+    int pending = 0;              // its jobs queued or running
+  };
+  void forget_session(std::map<std::string, SessionEntry>::iterator it);  // with mu_ held
+  static void remember_bounded(std::set<std::string>& set, const std::string& key);
+  std::map<std::string, SessionEntry> sessions_;
+  std::map<uint64_t, int> client_sessions_;  // owner -> sessions it holds
+  std::set<std::string> lost_sessions_;      // their worker crashed (bounded)
+  std::set<std::string> expired_sessions_;   // closed for idleness (bounded)
+  uint64_t expired_ = 0;
   uint64_t next_job_ = 1;
   uint64_t solved_ = 0, restarts_ = 0;
   bool stop_ = false;

@@ -1,8 +1,9 @@
 // Integration tests of the server's confinement and limits over loopback DDS
-// (deploy/cyclonedds-loopback.xml), each on its own domain (QTRAJ_TEST_DOMAIN_BASE + 40..46):
+// (deploy/cyclonedds-loopback.xml), each on its own domain (QTRAJ_TEST_DOMAIN_BASE + 40..47):
 // files outside the task folder refused, a reused request id never answered with another task's
 // result, one client's flood not starving another, an oversized result refused before solving,
-// deep JSON answered with an error, and a drain that ends although a worker is stuck.
+// deep JSON answered with an error, a drain that ends although a worker is stuck, and MPC
+// sessions bounded per server and per client, idle ones closed.
 // Each test prints its figures ("[ figures ]").
 #include <gtest/gtest.h>
 
@@ -336,6 +337,52 @@ TEST(DdsLimits, OneClientsFloodDoesNotStarveAnother) {
             << to_string(mine.status) << " (queue " << mine.queue_time_s << " s), answered when "
             << flood_done << " of the flood's " << kFlood << " were answered (" << flood_solved_before
             << " of its plans solved before it)\n";
+}
+
+TEST(DdsLimits, MpcSessionsAreBoundedPerServerAndClientAndIdleOnesExpire) {
+  const int d = test::domain_for(47);
+  // At most 3 sessions, 2 per client; 2 s without a request closes a session.
+  ServerProcess server(d, "sessions", {"--workers", "1", "--max-sessions", "3", "--client-sessions", "2",
+                                       "--session-idle-timeout", "2"});
+  Client a(on_domain(d)), b(on_domain(d));
+  ASSERT_EQ(a.wait_for_servers(1, 10.0), 1);
+  ASSERT_EQ(b.wait_for_servers(1, 10.0), 1);
+  const std::string task = task_text("mpc_quadrotor.json");
+  auto open = [&](Client& c, const std::string& sid) { return c.mpc_open(sid, task, 0.0); };
+  ASSERT_TRUE(open(a, "a1").has_plan());
+  ASSERT_TRUE(open(a, "a2").has_plan());
+  const MpcPlan a3 = open(a, "a3");  // a's share (2) is held
+  EXPECT_EQ(a3.status, SolveStatus::kBusy) << a3.message;
+  EXPECT_NE(a3.message.find("per-client share"), std::string::npos) << a3.message;
+  EXPECT_TRUE(open(a, "a1").has_plan());  // re-opening a held session is always admitted
+  MpcPlan b1 = open(b, "b1");
+  ASSERT_TRUE(b1.has_plan()) << b1.message;
+  const MpcPlan b2 = open(b, "b2");  // the server's 3 are held
+  EXPECT_EQ(b2.status, SolveStatus::kBusy) << b2.message;
+  EXPECT_NE(b2.message.find("most MPC sessions"), std::string::npos) << b2.message;
+  // b1 stays busy for 3.5 s while a1 and a2 idle past the timeout.
+  const auto t0 = Clock::now();
+  int updates = 0;
+  for (int k = 1; since(t0) < 3.5; ++k) {
+    std::vector<double> x(16);
+    for (int i = 0; i < 16; ++i) x[i] = 0.5 * (b1.states[i] + b1.states[16 + i]);
+    b1 = b.mpc_update("b1", 0.2 * k, x);
+    ASSERT_TRUE(b1.has_plan()) << to_string(b1.status) << ": " << b1.message;
+    ++updates;
+    std::this_thread::sleep_for(std::chrono::milliseconds(400));
+  }
+  std::vector<double> x0(16, 0.0);
+  const MpcPlan late = a.mpc_update("a1", 0.2, x0);
+  EXPECT_EQ(late.status, SolveStatus::kInvalidRequest) << late.message;
+  EXPECT_NE(late.message.find("without a request"), std::string::npos) << late.message;
+  EXPECT_TRUE(test::log_contains(server, "expired after 2 s"));
+  // Their places are free again: a's share and the server's total.
+  EXPECT_TRUE(open(a, "a3").has_plan());
+  EXPECT_TRUE(open(a, "a4").has_plan());
+  const MpcPlan a5 = open(a, "a5");
+  EXPECT_EQ(a5.status, SolveStatus::kBusy) << a5.message;
+  std::cout << "[ figures ] sessions: 3 at most, 2 per client; a 3rd open of one client and a 4th in all got BUSY; "
+            << updates << " updates kept b1 alive for 3.5 s while a1, a2 expired after 2 s idle\n";
 }
 
 TEST(DdsLimits, AnOversizedResultIsRefusedBeforeSolving) {
