@@ -400,7 +400,8 @@ void RiccatiIpm::feedback_gains(const OcpQp& qp, std::vector<Eigen::MatrixXd>& K
   // nu = -D_j^{-1} Pm_j^T dx_j and K_full = K_j - Kb_j D_j^{-1} Pm_j^T.
   K.assign(N_, Eigen::MatrixXd::Zero(nu_, nx_));
   const int nE = static_cast<int>(E_.rows());
-  Eigen::MatrixXd Pm = E_.transpose(), W, Kb, M = Eigen::MatrixXd::Zero(nE, nE);
+  Eigen::MatrixXd Pm = E_.transpose(), W, Kb, M = Eigen::MatrixXd::Zero(nE, nE), Ms;
+  Eigen::LLT<Eigen::MatrixXd> llt(nE);
   for (int j = N_ - 1; j >= 0; --j) {
     K[j] = K_[j];
     if (nE == 0) continue;
@@ -411,7 +412,17 @@ void RiccatiIpm::feedback_gains(const OcpQp& qp, std::vector<Eigen::MatrixXd>& K
     M.noalias() -= W.transpose() * qp.B[j] * Kb;  // M = -D_j
     Pm = qp.A[j].transpose() * W;
     Pm.noalias() += Se_[j].transpose() * Kb;
-    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(0.5 * (M + M.transpose()));
+    // M is positive semidefinite; where the tail controls every terminal row (all stages but the
+    // last few) it is well conditioned and its Cholesky factor gives M^-1 at a tenth of the
+    // eigendecomposition's cost. An estimated condition number beyond 1e8 (eigenvalues within
+    // a factor nE of the pseudo-inverse's cut, 1e-10 of the largest) takes the pseudo-inverse.
+    Ms = 0.5 * (M + M.transpose());
+    llt.compute(Ms);
+    if (llt.info() == Eigen::Success && llt.rcond() > 1e-8) {
+      K[j].noalias() += Kb * llt.solve(Pm.transpose());
+      continue;
+    }
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(Ms);
     const Eigen::VectorXd& ev = es.eigenvalues();
     const double cut = 1e-10 * std::max(ev.cwiseAbs().maxCoeff(), 1e-300);
     Eigen::VectorXd inv(nE);

@@ -1,0 +1,72 @@
+// bench_mpc_rti: the MPC session's real-time iteration in-process (no DDS, no pipe): the
+// preparation and the feedback phase of each update of the paper's MPC task, closed loop on the
+// model's own prediction (the plant is the plan), the gusts' task by default. Prints medians and
+// p99 of each phase; asserts nothing.
+//
+//   build/bench/bench_mpc_rti [--task tests/dds/tasks/mpc_quadrotor.json] [--updates 60] [--rounds 10]
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "server/mpc_session.hpp"
+
+using Clock = std::chrono::steady_clock;
+
+static double pct(std::vector<double> v, double p) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<size_t>(p * static_cast<double>(v.size())))];
+}
+
+int main(int argc, char** argv) {
+  std::string task = "tests/dds/tasks/mpc_quadrotor.json";
+  int updates = 60, rounds = 10;
+  for (int i = 1; i + 1 < argc; i += 2) {
+    if (!std::strcmp(argv[i], "--task")) task = argv[i + 1];
+    else if (!std::strcmp(argv[i], "--updates")) updates = std::atoi(argv[i + 1]);
+    else if (!std::strcmp(argv[i], "--rounds")) rounds = std::atoi(argv[i + 1]);
+  }
+  std::ifstream in(task[0] == '/' ? task : std::string(QTRAJ_SOURCE_DIR) + "/" + task);
+  if (!in) {
+    std::fprintf(stderr, "cannot read %s\n", task.c_str());
+    return 2;
+  }
+  std::stringstream ss;
+  ss << in.rdbuf();
+  std::vector<double> prep_ms, feed_ms;
+  int ok = 0, prepared = 0, total = 0;
+  std::map<std::string, int> statuses;
+  for (int r = 0; r < rounds; ++r) {
+    qtraj::MpcStep first;
+    qtraj::MpcSession s(ss.str(), "", 0.0, {}, 0.0, 0, {}, &first);
+    for (int k = 1; k <= updates; ++k) {
+      const auto t0 = Clock::now();
+      const bool p = s.prepare();
+      const auto t1 = Clock::now();
+      const double t = p ? s.prepared_time() : 0.2 * k;
+      const Eigen::VectorXd x0 = s.predicted_state();
+      const std::vector<double> x(x0.data(), x0.data() + x0.size());
+      const auto t2 = Clock::now();
+      const qtraj::MpcStep step = s.update(t, x, 0, 0.0, {});
+      const auto t3 = Clock::now();
+      prep_ms.push_back(1e3 * std::chrono::duration<double>(t1 - t0).count());
+      feed_ms.push_back(1e3 * std::chrono::duration<double>(t3 - t2).count());
+      ok += step.solution.status == qtraj::SolveStatus::kOk;
+      ++statuses[qtraj::to_string(step.solution.status)];
+      prepared += step.prepared;
+      ++total;
+    }
+  }
+  std::printf("bench_mpc_rti %s: %d updates (%d prepared, %d OK)\n", task.c_str(), total, prepared, ok);
+  for (const auto& [name, n] : statuses) std::printf("  status %s: %d\n", name.c_str(), n);
+  std::printf("  preparation  p50 %.3f ms  p99 %.3f ms\n", pct(prep_ms, 0.5), pct(prep_ms, 0.99));
+  std::printf("  feedback     p50 %.3f ms  p99 %.3f ms\n", pct(feed_ms, 0.5), pct(feed_ms, 0.99));
+  return 0;
+}
