@@ -26,6 +26,9 @@ constexpr int kMaxIntervals = 500;
 constexpr double kMaxHorizon = 3600.0;   // s, fixed T or the upper bound of a free T
 constexpr double kMaxSampleRate = 10000.0;
 constexpr double kMaxSamples = 1e6;      // T_max * sample_rate
+// Obstacle rows at the nodes, (J + 1) x obstacles: each costs a constraint row with its gradient
+// and a dense check along the path; beyond it a task could make a worker allocate gigabytes.
+constexpr double kMaxObstacleNodes = 2e5;
 
 [[noreturn]] void fail(const std::string& field, const std::string& problem) {
   throw TaskError(field, problem);
@@ -959,6 +962,11 @@ class TaskParser {
       }
       ocp().obstacles.push_back(el);
     }
+    const double rows = static_cast<double>(ocp().intervals + 1) * static_cast<double>(ocp().obstacles.size());
+    if (rows > kMaxObstacleNodes)
+      fail("obstacles", std::to_string(ocp().obstacles.size()) + " obstacles at " + std::to_string(ocp().intervals + 1) +
+                            " nodes make " + num(rows) + " constraints, more than the limit of " +
+                            num(kMaxObstacleNodes) + " ((intervals + 1) x obstacles)");
   }
 
   // The fleet section is the server's (server/fleet.hpp): checked here, used there.

@@ -301,6 +301,21 @@ TEST(TaskFormatErrors, NonFiniteHugeAndNonNumbers) {
             "initial_state.values.x");
 }
 
+// (intervals + 1) x obstacles is bounded (2e5): past it a task is refused before any allocation
+// in the solver, at the limit it parses.
+TEST(TaskFormatErrors, TooManyObstacleRowsAreRefused) {
+  auto with_obstacles = [](int intervals, int n) {
+    json obs = json::array();
+    for (int k = 0; k < n; ++k) obs.push_back({{"center", {100.0 + k, 0, 0}}, {"radius", 0.5}});
+    return with(minimal(), {{"horizon", {{"T", 8.0}, {"intervals", intervals}}}, {"obstacles", obs}});
+  };
+  std::string msg;
+  EXPECT_EQ(error_field(with_obstacles(500, 400), &msg), "obstacles");
+  EXPECT_NE(msg.find("more than the limit of 200000"), std::string::npos) << msg;
+  const Task ok = parse_task(with_obstacles(499, 400), ".");  // 500 x 400 = 2e5: at the limit
+  EXPECT_EQ(ok.problem.obstacles.size(), 400u);
+}
+
 TEST(TaskFormatErrors, LowerAboveUpper) {
   EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"bounds": {"state": {"roll": [1, -1]}}})"))),
             "bounds.state.roll");
