@@ -155,6 +155,9 @@ int main(int argc, char** argv) {
   app.add_option("--client-queue", po.per_client_queue,
                  "queued requests of one client at most; beyond it BUSY (0: half the queue)")
       ->check(CLI::Range(0, 100000));
+  app.add_option("--worker-memory", po.worker_memory_mb,
+                 "MB of address space per worker process (RLIMIT_AS); a task needing more gets INTERNAL_ERROR (0: no limit)")
+      ->check(CLI::Range(0, 1 << 24));
   app.add_option("--max-sessions", po.max_sessions,
                  "MPC sessions the server holds at most (each costs worker memory); beyond it BUSY")
       ->check(CLI::Range(1, 1000000));

@@ -4,6 +4,7 @@
 // sessions. Bad input never ends it; a crash ends only it (the server answers and respawns).
 #include <execinfo.h>
 #include <sys/mman.h>
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -11,6 +12,9 @@
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <new>
 #include <map>
 #include <memory>
 #include <string>
@@ -37,6 +41,7 @@ int64_t ns_of(Clock::time_point t) {
 }
 
 SharedControl* g_control = nullptr;
+long g_memory_limit_mb = 0;  // RLIMIT_AS of this process, MB (0: none)
 
 struct JobContext {
   uint64_t job = 0;
@@ -67,10 +72,17 @@ SolveCallbacks make_callbacks(JobContext* ctx) {
   return cb;
 }
 
+std::string out_of_memory_message() {
+  return "worker: out of memory (std::bad_alloc): the task needs more than this server's worker memory limit (" +
+         std::to_string(g_memory_limit_mb) + " MB, --worker-memory)";
+}
+
 json solution_header(uint64_t job, const Solution& s) {
+  // solve() answers any exception of its method as INTERNAL_ERROR with what(): name the limit.
+  const bool oom = s.status == SolveStatus::kInternalError && s.message == std::bad_alloc().what();
   return {{"job", job},
           {"status", static_cast<int>(s.status)},
-          {"message", s.message},
+          {"message", oom ? out_of_memory_message() : s.message},
           {"iterations", s.iterations},
           {"objective", std::isfinite(s.objective) ? s.objective : 0.0},
           {"constraint_violation",
@@ -145,6 +157,9 @@ class Worker {
         }
       } catch (const TaskError& e) {
         reply = error_header(job, SolveStatus::kInvalidRequest, e.what());
+        blob.clear();
+      } catch (const std::bad_alloc&) {
+        reply = error_header(job, SolveStatus::kInternalError, out_of_memory_message());
         blob.clear();
       } catch (const std::exception& e) {
         reply = error_header(job, SolveStatus::kInternalError, std::string("worker: ") + e.what());
@@ -296,8 +311,20 @@ void on_fatal_signal(int sig) {
 }
 }  // namespace
 
-int main() {
+int main(int argc, char** argv) {
   using namespace qtraj::worker;
+  // --memory-limit-mb=N (the server's --worker-memory): the address space this process may use.
+  // AddressSanitizer reserves terabytes of shadow memory up front, so no limit there.
+  for (int i = 1; i < argc; ++i)
+    if (std::strncmp(argv[i], "--memory-limit-mb=", 18) == 0) g_memory_limit_mb = std::atol(argv[i] + 18);
+#if defined(__SANITIZE_ADDRESS__)
+  g_memory_limit_mb = 0;
+#endif
+  if (g_memory_limit_mb > 0) {
+    const rlim_t bytes = static_cast<rlim_t>(g_memory_limit_mb) << 20;
+    const struct rlimit lim{bytes, bytes};
+    if (setrlimit(RLIMIT_AS, &lim) != 0) std::perror("qtraj-worker: setrlimit(RLIMIT_AS)");
+  }
   closefrom(kControlFd + 1);  // nothing of the server's (DDS sockets, other workers' pipes)
   for (int sig : {SIGSEGV, SIGBUS, SIGFPE, SIGILL, SIGABRT}) std::signal(sig, on_fatal_signal);
   // The server manages this process: terminal signals are for the server, which drains and then

@@ -151,7 +151,8 @@ bool WorkerPool::spawn(Slot& s) {
   posix_spawnattr_setsigdefault(&attr, &defaults);
   posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSIGMASK | POSIX_SPAWN_SETSIGDEF);
   std::string path = opt_.worker_path;
-  char* argv[] = {path.data(), nullptr};
+  std::string limit_arg = "--memory-limit-mb=" + std::to_string(std::max(0, opt_.worker_memory_mb));
+  char* argv[] = {path.data(), limit_arg.data(), nullptr};
   pid_t pid = -1;
   const int rc = posix_spawn(&pid, path.c_str(), &fa, &attr, argv, environ);
   posix_spawn_file_actions_destroy(&fa);

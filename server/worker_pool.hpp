@@ -145,6 +145,10 @@ struct PoolOptions {
   // A session with no request for this long (and none queued or running) is closed by the pool
   // (expire_idle_sessions); a later update is told it expired. 0: sessions never expire.
   double session_idle_s = 120.0;
+  // Address space of each worker process (RLIMIT_AS, MB; 0: unlimited): a task that needs more
+  // is answered INTERNAL_ERROR ("out of memory") by its worker, which goes on serving, instead of
+  // pushing the host into the OOM killer. Not applied in AddressSanitizer builds.
+  int worker_memory_mb = 4096;
 };
 
 class WorkerPool {

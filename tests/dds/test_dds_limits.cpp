@@ -1,9 +1,10 @@
 // Integration tests of the server's confinement and limits over loopback DDS
-// (deploy/cyclonedds-loopback.xml), each on its own domain (QTRAJ_TEST_DOMAIN_BASE + 40..47):
+// (deploy/cyclonedds-loopback.xml), each on its own domain (QTRAJ_TEST_DOMAIN_BASE + 40..48):
 // files outside the task folder refused, a reused request id never answered with another task's
 // result, one client's flood not starving another, an oversized result refused before solving,
 // deep JSON answered with an error, a drain that ends although a worker is stuck, and MPC
-// sessions bounded per server and per client, idle ones closed.
+// sessions bounded per server and per client, idle ones closed, and a task beyond the worker's
+// memory limit failing alone.
 // Each test prints its figures ("[ figures ]").
 #include <gtest/gtest.h>
 
@@ -14,6 +15,7 @@
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <map>
 #include <sstream>
@@ -383,6 +385,55 @@ TEST(DdsLimits, MpcSessionsAreBoundedPerServerAndClientAndIdleOnesExpire) {
   EXPECT_EQ(a5.status, SolveStatus::kBusy) << a5.message;
   std::cout << "[ figures ] sessions: 3 at most, 2 per client; a 3rd open of one client and a 4th in all got BUSY; "
             << updates << " updates kept b1 alive for 3.5 s while a1, a2 expired after 2 s idle\n";
+}
+
+// A task that needs more memory than the worker's limit (--worker-memory, RLIMIT_AS) is answered
+// INTERNAL_ERROR "out of memory" by its worker, which goes on: no respawn, an MPC session of
+// another client on the same worker survives, the next plan is solved.
+TEST(DdsLimits, ATaskBeyondTheWorkerMemoryLimitFailsAloneAndTheWorkerGoesOn) {
+  const int d = test::domain_for(48);
+  ServerProcess server(d, "memory", {"--workers", "1", "--worker-memory", "64"});
+  Client a(on_domain(d)), b(on_domain(d));
+  ASSERT_EQ(a.wait_for_servers(1, 10.0), 1);
+  ASSERT_EQ(b.wait_for_servers(1, 10.0), 1);
+#if !defined(__SANITIZE_ADDRESS__)
+  {  // the limit is the worker's (the server's main thread spawned it)
+    std::ifstream children("/proc/" + std::to_string(server.pid()) + "/task/" + std::to_string(server.pid()) +
+                           "/children");
+    long worker = 0;
+    ASSERT_TRUE(children >> worker) << "no worker process found";
+    std::ifstream limits("/proc/" + std::to_string(worker) + "/limits");
+    std::string line, as_line;
+    while (std::getline(limits, line))
+      if (line.rfind("Max address space", 0) == 0) as_line = line;
+    EXPECT_NE(as_line.find(std::to_string(64L << 20)), std::string::npos) << as_line;
+  }
+#endif
+  MpcPlan s = b.mpc_open("b1", task_text("mpc_quadrotor.json"), 0.0);
+  ASSERT_TRUE(s.has_plan()) << s.message;
+  // 400 intervals and 402 obstacles: about 120 MB of address space in the worker (28 MB idle).
+  json big = json::parse(task_text("quick.json"));
+  big["horizon"]["intervals"] = 400;
+  for (int k = 0; k < 400; ++k) big["obstacles"].push_back({{"center", {100.0 + k, 50.0, 0.0}}, {"radius", 0.5}});
+  PlanOptions once;
+  once.retries = 0;
+  const PlanResult r = a.plan(big.dump(), once);
+#if defined(__SANITIZE_ADDRESS__)
+  GTEST_SKIP() << "AddressSanitizer build: the worker runs without an address-space limit (shadow memory)";
+#endif
+  EXPECT_EQ(r.status, SolveStatus::kInternalError) << r.message;
+  EXPECT_NE(r.message.find("out of memory"), std::string::npos) << r.message;
+  EXPECT_NE(r.message.find("64 MB"), std::string::npos) << r.message;
+  const PlanResult q = a.plan(task_text("quick.json"), once);
+  EXPECT_EQ(q.status, SolveStatus::kOk) << q.message;
+  std::vector<double> x(16);
+  for (int i = 0; i < 16; ++i) x[i] = 0.5 * (s.states[i] + s.states[16 + i]);
+  s = b.mpc_update("b1", 0.2, x);
+  EXPECT_TRUE(s.has_plan()) << to_string(s.status) << ": " << s.message;  // the session survived
+  EXPECT_EQ(server.log().find("respawning"), std::string::npos) << server.log();
+  std::cout << "[ figures ] worker memory 64 MB: the 400 x 402-obstacle plan got " << to_string(r.status)
+            << " in " << r.solve_time_s << " s; the next plan " << to_string(q.status)
+            << ", the other client's MPC session updated, no respawn\n";
 }
 
 TEST(DdsLimits, AnOversizedResultIsRefusedBeforeSolving) {
