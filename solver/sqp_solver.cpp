@@ -136,6 +136,20 @@ double SqpSolver::merit(double f, double mu) const {
   return f + mu * (cont_l1_ + obs_l1_ + tp_l1_ + pc_l1_);
 }
 
+void SqpSolver::update_damping(double alpha) {
+  // A full step: the Gauss-Newton model is good, damp less (off once below the floor). A step the
+  // line search cut: damp more, at least by the floor. Not with free parameters (T, event times),
+  // whose steps the QP's trust region limits already: measured, the damping slowed the
+  // time-optimal pendulum tasks there (swing-up 109 -> 2581 iterations).
+  const double floor = kLmFloor * lm_scale_;
+  if (!(floor > 0.0) || np_ > 0) {
+    lm_ = 0.0;
+    return;
+  }
+  if (alpha >= 1.0) lm_ = lm_ <= floor ? 0.0 : lm_ / kLmFactor;
+  else lm_ = std::max(floor, lm_ * kLmFactor);
+}
+
 void SqpSolver::build_qp(const Eigen::VectorXd& w, HessianApproximation mode) {
   const bool exact = mode != HessianApproximation::kGaussNewton;
   const auto& c = ocp_.cost;
@@ -280,6 +294,20 @@ void SqpSolver::build_qp(const Eigen::VectorXd& w, HessianApproximation mode) {
     if (nobs_ > 0 || ntp_ > 0) make_positive_definite(HN, 0.0);
     qp_.Q[J_].topLeftCorner(nx_, nx_) = HN;
   }
+  if (!exact) {
+    // Levenberg-Marquardt damping (Gauss-Newton only): the task's own control curvature, the
+    // largest diagonal entry of the Gauss-Newton control blocks R (control and control-sum
+    // weights, 2 h W or 2 W), sets the damping's floor; lm_ itself follows the line search
+    // (update_damping). On the diagonal of the state part of Q (terminal node included) and of R.
+    lm_scale_ = 0.0;
+    for (int j = 0; j < J_; ++j)
+      lm_scale_ = std::max(lm_scale_, qp_.R[j].diagonal().maxCoeff());
+    if (lm_ > 0.0)
+      for (int j = 0; j <= J_; ++j) {
+        qp_.Q[j].diagonal().head(nx_).array() += lm_;
+        if (j < J_) qp_.R[j].diagonal().array() += lm_;
+      }
+  }
   if (!exact && c.terminal_weights.size() == nx_)
     qp_.Q[J_].diagonal().head(nx_) += 2.0 * c.terminal_weights;
   for (int j = 0; j <= J_; ++j) {
@@ -332,6 +360,7 @@ bool SqpSolver::feedback_gains_at(Solution& sol) {
   if (np_ > 0) w.segment(p_index(), np_) = sol.free_parameters;
   double f = 0.0, viol = 0.0;
   if (!evaluate(w, true, &f, &viol)) return false;
+  lm_ = 0.0;  // the gains of the undamped Gauss-Newton QP
   build_qp(w, HessianApproximation::kGaussNewton);
   OcpQpSolution qps;
   if (!ipm_->solve(qp_, qps, RiccatiIpmOptions{}) && qps.x.empty()) return false;
@@ -394,6 +423,7 @@ bool SqpSolver::start_point(Solution* failure) {
   // Per-solve state (a solver kept across MPC updates starts each solve as a new one would).
   elastic_qps_ = 0;
   bfgs_scaled_ = false;
+  lm_ = 0.0;
   for (auto& v : pi_) v.setZero();
   lam_obs_.setZero();
   nu_tp_.setZero();
@@ -545,11 +575,20 @@ Solution SqpSolver::iterate(const SolveCallbacks& callbacks, std::chrono::steady
                    it, viol, rel_step, gdw, stat, comp);
     // A prepared iterate whose x_0 is not the measured state is no point of this problem: the
     // step (which moves x_0 there) is always taken.
-    if (viol <= opt.constr_viol_tol && !(use_prepared && initial_gap_ > 0.0) &&
-        (rel_step <= 1e2 * opt.tol || kkt ||
-         (rel_step <= 1e-4 && gdw <= opt.tol * std::max(std::abs(f), 1e-300)))) {
-      converged = true;
-      break;
+    if (viol <= opt.constr_viol_tol && !(use_prepared && initial_gap_ > 0.0)) {
+      const bool short_step =
+          rel_step <= 1e2 * opt.tol || (rel_step <= 1e-4 && gdw <= opt.tol * std::max(std::abs(f), 1e-300));
+      if (short_step && !kkt && lm_ > 0.0) {
+        // A damped step is short because of the damping: the step tests judge the undamped
+        // step, so the same iterate's QP again without damping (not counted as an iteration).
+        lm_ = 0.0;
+        --it;
+        continue;
+      }
+      if (short_step || kkt) {
+        converged = true;
+        break;
+      }
     }
     Eigen::VectorXd wpi(nx_ + 1);
     if (mode == HessianApproximation::kBfgs)
@@ -569,6 +608,7 @@ Solution SqpSolver::iterate(const SolveCallbacks& callbacks, std::chrono::steady
       const double cap = 0.3 * std::max(std::abs(pk), 1e-3);
       if (dk > cap) alpha = std::min(alpha, cap / dk);
     }
+    const double alpha_cap = alpha;  // the free parameters' cap: the longest step tried
     bool accepted = false;
     // The last iteration (a real-time iteration in MPC) needs no derivatives at its end point.
     const bool last_iteration = it + 1 >= opt.max_iter;
@@ -603,6 +643,7 @@ Solution SqpSolver::iterate(const SolveCallbacks& callbacks, std::chrono::steady
     static const bool trace = std::getenv("QTRAJ_SQP_TRACE") != nullptr;
     if (trace)
       std::fprintf(stderr, "it %d alpha %.3g mu %.3g f %.6e viol %.3e -> %.6e %.3e qp %d\n", it, alpha, mu, f, viol, ft, vt, qps_.iterations);
+    if (mode == HessianApproximation::kGaussNewton) update_damping(alpha / alpha_cap);
     w = wt;
     f = ft;
     viol = vt;

@@ -67,6 +67,7 @@ class SqpSolver {
   void clamp_initial_state(Eigen::VectorXd& w) const;  // x_0 into the initial and state bounds
   bool evaluate(const Eigen::VectorXd& w, bool derivatives, double* f, double* violation);
   double merit(double f, double mu) const;
+  void update_damping(double alpha);  // Levenberg-Marquardt: lm_ after a step of length alpha
   void build_qp(const Eigen::VectorXd& w, HessianApproximation mode);
   void bfgs_update(int j, const Eigen::VectorXd& s, const Eigen::VectorXd& y);
   bool hessian_blocks(const Eigen::VectorXd& w);
@@ -94,6 +95,13 @@ class SqpSolver {
   Eigen::VectorXd grad_;                  // n (objective gradient)
   Eigen::VectorXd obs_h_;                 // (J + 1) * nobs
   int elastic_qps_ = 0;                   // QPs solved in elastic mode (obstacle rows relaxed)
+  // Levenberg-Marquardt damping of the Gauss-Newton Hessian (sqp-gn only): lm_ on the diagonal
+  // of the state and control blocks, raised on a cut step and lowered on a full one; its floor
+  // kLmFloor lm_scale_, lm_scale_ the largest diagonal entry of the Gauss-Newton control blocks R
+  // at the last QP (0: no damping). Reset per solve (start_point), so RTI's prepare/feedback and
+  // solve() build the same first QP (undamped).
+  static constexpr double kLmFloor = 0.5, kLmFactor = 4.0;
+  double lm_ = 0.0, lm_scale_ = 0.0;
   std::vector<Eigen::MatrixXd> obs_G_;    // J + 1: obstacle gradients dh/dx (nobs x nx)
   Eigen::VectorXd tp_c_;                  // terminal point residuals
   Eigen::MatrixXd tp_C_;                  // and their Jacobian in x_J
