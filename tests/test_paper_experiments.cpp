@@ -235,6 +235,23 @@ TEST(TimeOptimalSqp, PendulumSwingUpConvergesWithGaussNewton) {
   EXPECT_LE(s.horizon, 1.02 * ipopt.horizon);
 }
 
+// The Levenberg-Marquardt damping of the Gauss-Newton SQP (solver/sqp_solver.cpp): the vertical
+// 10 m flight past the obstacles (its example names sqp gauss-newton) has only a small control
+// weight (R = 2e-6 on the diagonal, no state cost), so the undamped Gauss-Newton QP's step is
+// long along the flat directions and the line search cut it for 57 iterations; damped (floor
+// half the largest R entry, raised on a cut step, lowered on a full one) it converges in 26.
+// The bound 40 lies well below the undamped count; the answer passes the independent check.
+TEST(GaussNewtonSqp, DampingConvergesOnTheVerticalFlightPastObstacles) {
+  Solved r;
+  ASSERT_NO_FATAL_FAILURE(solve_and_check("quadrotor_vertical_10m_obstacles.json", &r));
+  ASSERT_EQ(r.task.problem.solver.method, NlpMethod::kSqp);
+  ASSERT_EQ(r.task.problem.solver.hessian, HessianApproximation::kGaussNewton);
+  std::printf("[ sqp-lm   ] vertical 10 m past obstacles: %d SQP iterations (undamped: 57), objective %.9e\n",
+              r.s.iterations, r.s.objective);
+  EXPECT_LE(r.s.iterations, 40);
+  ASSERT_GE(r.task.problem.obstacles.size(), 1u);
+}
+
 // ---------------------------------------------------------------------------------------------
 // Time-optimal flight through obstacles (paper V.C.1; video only in the paper): the V.B.1 6 m
 // displacement with spheres on the straight line. Reference: the same task without obstacles.
