@@ -197,6 +197,10 @@ struct SolverOptions {
   // with the exact Hessian, warm-started, to `tol` (L-BFGS finds the basin, the exact Hessian
   // converges in a few iterations). 0: L-BFGS to the end.
   double switch_to_exact_tol = 0.0;
+  // SQP with the Gauss-Newton Hessian: Levenberg-Marquardt damping of the QP's Hessian blocks,
+  // raised when the line search cuts a step, lowered after full steps (sqp_solver.hpp). Off by
+  // default: it halves the iterations past obstacles but doubles them on other tasks.
+  bool levenberg_marquardt = false;
   bool warm_start = false;      // use the guess's multipliers (MPC)
 };
 

@@ -142,7 +142,7 @@ void SqpSolver::update_damping(double alpha) {
   // whose steps the QP's trust region limits already: measured, the damping slowed the
   // time-optimal pendulum tasks there (swing-up 109 -> 2581 iterations).
   const double floor = kLmFloor * lm_scale_;
-  if (!(floor > 0.0) || np_ > 0) {
+  if (!ocp_.solver.levenberg_marquardt || !(floor > 0.0) || np_ > 0) {
     lm_ = 0.0;
     return;
   }

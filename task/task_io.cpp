@@ -1056,7 +1056,8 @@ class TaskParser {
     require_object(*v, "solver");
     static const std::vector<std::string> allowed{
         "method", "tol", "constr_viol_tol", "acceptable_tol", "max_iter", "hessian",
-        "limited_memory_max_history", "max_wall_time", "print_level", "mu_strategy", "switch_to_exact_tol"};
+        "limited_memory_max_history", "max_wall_time", "print_level", "mu_strategy", "switch_to_exact_tol",
+        "damping"};
     for (auto it = v->begin(); it != v->end(); ++it) {
       const std::string f = child("solver", it.key());
       if (it.key() == "linear_solver")
@@ -1099,6 +1100,12 @@ class TaskParser {
     if (const json* t = find(*v, "max_wall_time")) s.max_wall_time = nonnegative(*t, "solver.max_wall_time");
     if (const json* t = find(*v, "print_level")) s.print_level = static_cast<int>(integer(*t, "solver.print_level", 0, 12));
     if (const json* t = find(*v, "mu_strategy")) s.mu_strategy = choice(*t, "solver.mu_strategy", {"adaptive", "monotone"});
+    if (const json* t = find(*v, "damping")) {
+      s.levenberg_marquardt = choice(*t, "solver.damping", {"none", "levenberg-marquardt"}) == "levenberg-marquardt";
+      if (s.levenberg_marquardt && (s.method != NlpMethod::kSqp || s.hessian != HessianApproximation::kGaussNewton))
+        fail("solver.damping", "levenberg-marquardt damps the Gauss-Newton Hessian: needs method sqp with hessian "
+                               "gauss-newton");
+    }
     if (const json* t = find(*v, "switch_to_exact_tol")) {
       s.switch_to_exact_tol = positive(*t, "solver.switch_to_exact_tol");
       if (s.method != NlpMethod::kIpopt || s.hessian != HessianApproximation::kLimitedMemory)

@@ -246,9 +246,16 @@ TEST(GaussNewtonSqp, DampingConvergesOnTheVerticalFlightPastObstacles) {
   ASSERT_NO_FATAL_FAILURE(solve_and_check("quadrotor_vertical_10m_obstacles.json", &r));
   ASSERT_EQ(r.task.problem.solver.method, NlpMethod::kSqp);
   ASSERT_EQ(r.task.problem.solver.hessian, HessianApproximation::kGaussNewton);
-  std::printf("[ sqp-lm   ] vertical 10 m past obstacles: %d SQP iterations (undamped: 57), objective %.9e\n",
-              r.s.iterations, r.s.objective);
+  ASSERT_TRUE(r.task.problem.solver.levenberg_marquardt);  // the example's solver.damping
+  OcpProblem undamped = r.task.problem;
+  undamped.solver.levenberg_marquardt = false;
+  const Solution u = solve(undamped);
+  ASSERT_EQ(u.status, SolveStatus::kOk) << u.message;
+  std::printf("[ sqp-lm   ] vertical 10 m past obstacles: %d SQP iterations damped, %d undamped; objectives "
+              "%.9e, %.9e\n", r.s.iterations, u.iterations, r.s.objective, u.objective);
   EXPECT_LE(r.s.iterations, 40);
+  EXPECT_LT(r.s.iterations, u.iterations);
+  EXPECT_NEAR(r.s.objective, u.objective, 1e-6 * std::abs(u.objective));  // the same optimum
   ASSERT_GE(r.task.problem.obstacles.size(), 1u);
 }
 
