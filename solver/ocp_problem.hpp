@@ -197,6 +197,11 @@ struct SolverOptions {
   // with the exact Hessian, warm-started, to `tol` (L-BFGS finds the basin, the exact Hessian
   // converges in a few iterations). 0: L-BFGS to the end.
   double switch_to_exact_tol = 0.0;
+  // Internal, not in the task format: Ipopt's absolute complementarity and dual-infeasibility
+  // tolerances (0: Ipopt's defaults, 1e-4 and 1). The L-BFGS phase of switch_to_exact_tol sets
+  // them to that tolerance, so that the phase ends when the scaled error reaches it.
+  double compl_inf_tol = 0.0;
+  double dual_inf_tol = 0.0;
   bool warm_start = false;      // use the guess's multipliers (MPC)
 };
 

@@ -168,6 +168,8 @@ void set_options(Ipopt::IpoptApplication& app, const SolverOptions& o, bool warm
   opt.SetNumericValue("tol", o.tol);
   opt.SetNumericValue("constr_viol_tol", o.constr_viol_tol);
   opt.SetNumericValue("acceptable_tol", o.acceptable_tol);
+  opt.SetNumericValue("compl_inf_tol", o.compl_inf_tol > 0.0 ? o.compl_inf_tol : 1e-4);
+  opt.SetNumericValue("dual_inf_tol", o.dual_inf_tol > 0.0 ? o.dual_inf_tol : 1.0);
   opt.SetIntegerValue("max_iter", o.max_iter);
   opt.SetStringValue("mu_strategy", o.mu_strategy);
   opt.SetStringValue("hessian_approximation",
@@ -441,7 +443,7 @@ static OcpProblem warm_from(const OcpProblem& problem, const Solution& sol) {
 // Hessian from there. Should the exact phase fail, the task is solved as written (L-BFGS to the
 // end, from the guess) and all iterations are counted.
 static Solution solve_switching(const OcpProblem& problem, const SolveCallbacks& callbacks,
-                                Clock::time_point start, std::string* note_out) {
+                                Clock::time_point start, std::string* note_out, OcpProblem* used) {
   const SolverOptions& o = problem.solver;
   if (!(o.switch_to_exact_tol > 0.0) || o.method != NlpMethod::kIpopt ||
       o.hessian != HessianApproximation::kLimitedMemory || problem.integrator.type != IntegratorType::kRk4 ||
@@ -451,21 +453,38 @@ static Solution solve_switching(const OcpProblem& problem, const SolveCallbacks&
   first.solver.tol = o.switch_to_exact_tol;
   first.solver.acceptable_tol = std::max(o.acceptable_tol, o.switch_to_exact_tol);
   first.solver.constr_viol_tol = std::max(o.constr_viol_tol, o.switch_to_exact_tol);
+  // Ipopt's absolute tests (complementarity 1e-4, dual infeasibility 1) would otherwise hold the
+  // L-BFGS phase past the switching tolerance (the window's running-cost task: 122 L-BFGS
+  // iterations instead of 92, to the same optimum).
+  first.solver.compl_inf_tol = std::max(1e-4, o.switch_to_exact_tol);
+  first.solver.dual_inf_tol = std::max(1.0, o.switch_to_exact_tol);
   Solution lbfgs = solve_nlp(first, callbacks, start);
   if (!is_success(lbfgs.status)) return lbfgs;
   OcpProblem second = warm_from(problem, lbfgs);
+  // Path safety already on the L-BFGS point: where its dense path cuts an obstacle, the node
+  // margins are raised before the exact phase, which then converges to a safe path in one solve
+  // instead of converging, being checked and solved again (the window's terminal-cost task: 5
+  // exact iterations instead of 5 + 18 in a refinement round). path_safety_stage checks the
+  // answer all the same and goes on from these margins.
+  bool pre_refined = false;
+  if (problem.path_safety.enabled) {
+    const PathReport rep = scan_path(second, lbfgs, problem.path_safety.rate);
+    pre_refined = rep.ok && !rep.safe && refine(second, rep);
+  }
   second.solver.hessian = HessianApproximation::kExact;
   second.solver.max_iter = std::max(0, o.max_iter - lbfgs.iterations);
   Solution sol = solve_nlp(second, callbacks, start);
   std::ostringstream note;
   note << "; L-BFGS to tol " << o.switch_to_exact_tol << " in " << lbfgs.iterations
-       << " iterations, then the exact Hessian in " << sol.iterations;
+       << " iterations, then the exact Hessian in " << sol.iterations << (pre_refined ? " (node margins raised where the L-BFGS path cut an obstacle)" : "");
   sol.iterations += lbfgs.iterations;
   if (!is_success(sol.status) && sol.status != SolveStatus::kCanceled && sol.status != SolveStatus::kTimeLimit) {
     note << " (" << to_string(sol.status) << "; solved again with L-BFGS to the end)";
     const int before = sol.iterations;
     sol = solve_nlp(problem, callbacks, start);
     sol.iterations += before;
+  } else if (used != nullptr) {
+    *used = second;
   }
   *note_out = note.str();
   return sol;
@@ -474,9 +493,14 @@ static Solution solve_switching(const OcpProblem& problem, const SolveCallbacks&
 Solution solve(const OcpProblem& problem, const SolveCallbacks& callbacks) {
   const auto start = Clock::now();
   std::string switch_note;  // kept for the final message: a refinement round replaces sol
-  Solution sol = solve_switching(problem, callbacks, start, &switch_note);
+  OcpProblem used = problem;
+  Solution sol = solve_switching(problem, callbacks, start, &switch_note, &used);
   sol.message += switch_note;
-  Solution out = path_safety_stage(problem, callbacks, start, std::move(sol));
+  // The margins and substeps the exact phase was solved with are where the refinement goes on.
+  OcpProblem checked = problem;
+  checked.obstacle_margins = used.obstacle_margins;
+  checked.integrator.interval_substeps = used.integrator.interval_substeps;
+  Solution out = path_safety_stage(checked, callbacks, start, std::move(sol));
   if (out.message.find(switch_note) == std::string::npos) out.message += switch_note;
   return out;
 }
@@ -546,9 +570,11 @@ Solution path_safety_stage(const OcpProblem& problem, const SolveCallbacks& call
   }
   sol.iterations = iterations;
   rep.refinement_rounds = round;
-  if (round > 0) {
+  if (round > 0 || work.obstacle_margins.size() != 0 || !work.integrator.interval_substeps.empty()) {
     sol.interval_substeps = work.integrator.interval_substeps;
     sol.obstacle_margins = work.obstacle_margins;
+  }
+  if (round > 0) {
     sol.message += "; path safety: " + std::to_string(round) + " refinement round(s)" +
                    (exact_rounds ? " with the exact Hessian" : "");
   }
