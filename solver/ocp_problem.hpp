@@ -201,6 +201,11 @@ struct SolverOptions {
   // raised when the line search cuts a step, lowered after full steps (sqp_solver.hpp). Off by
   // default: it halves the iterations past obstacles but doubles them on other tasks.
   bool levenberg_marquardt = false;
+  // Internal, not in the task format: Ipopt's absolute complementarity and dual-infeasibility
+  // tolerances (0: Ipopt's defaults, 1e-4 and 1). The L-BFGS phase of switch_to_exact_tol sets
+  // them to that tolerance, so that the phase ends when the scaled error reaches it.
+  double compl_inf_tol = 0.0;
+  double dual_inf_tol = 0.0;
   bool warm_start = false;      // use the guess's multipliers (MPC)
 };
 
