@@ -1,5 +1,5 @@
 // Integration tests of the server's confinement and limits over loopback DDS
-// (deploy/cyclonedds-loopback.xml), each on its own domain (QTRAJ_TEST_DOMAIN_BASE + 40..48):
+// (deploy/cyclonedds-loopback.xml), each on its own domain (QTRAJ_TEST_DOMAIN_BASE + 40..49):
 // files outside the task folder refused, a reused request id never answered with another task's
 // result, one client's flood not starving another, an oversized result refused before solving,
 // deep JSON answered with an error, a drain that ends although a worker is stuck, and MPC
@@ -341,11 +341,12 @@ TEST(DdsLimits, OneClientsFloodDoesNotStarveAnother) {
             << " of its plans solved before it)\n";
 }
 
-TEST(DdsLimits, MpcSessionsAreBoundedPerServerAndClientAndIdleOnesExpire) {
+// Sessions are bounded per server and per client. No idle timeout here (0), so that slow opens
+// (a sanitizer build) cannot expire the ones the bounds count.
+TEST(DdsLimits, MpcSessionsAreBoundedPerServerAndPerClient) {
   const int d = test::domain_for(47);
-  // At most 3 sessions, 2 per client; 2 s without a request closes a session.
   ServerProcess server(d, "sessions", {"--workers", "1", "--max-sessions", "3", "--client-sessions", "2",
-                                       "--session-idle-timeout", "2"});
+                                       "--session-idle-timeout", "0"});
   Client a(on_domain(d)), b(on_domain(d));
   ASSERT_EQ(a.wait_for_servers(1, 10.0), 1);
   ASSERT_EQ(b.wait_for_servers(1, 10.0), 1);
@@ -357,46 +358,64 @@ TEST(DdsLimits, MpcSessionsAreBoundedPerServerAndClientAndIdleOnesExpire) {
   EXPECT_EQ(a3.status, SolveStatus::kBusy) << a3.message;
   EXPECT_NE(a3.message.find("per-client share"), std::string::npos) << a3.message;
   EXPECT_TRUE(open(a, "a1").has_plan());  // re-opening a held session is always admitted
-  MpcPlan b1 = open(b, "b1");
-  ASSERT_TRUE(b1.has_plan()) << b1.message;
+  ASSERT_TRUE(open(b, "b1").has_plan());
   const MpcPlan b2 = open(b, "b2");  // the server's 3 are held
   EXPECT_EQ(b2.status, SolveStatus::kBusy) << b2.message;
   EXPECT_NE(b2.message.find("most MPC sessions"), std::string::npos) << b2.message;
-  // b1 stays busy for 3.5 s while a1 and a2 idle past the timeout.
+  ASSERT_EQ(a.mpc_close("a2").status, SolveStatus::kOk);  // a close frees a place
+  EXPECT_TRUE(open(b, "b2").has_plan());
+  const MpcPlan a4 = open(a, "a4");
+  EXPECT_EQ(a4.status, SolveStatus::kBusy) << a4.message;
+  std::cout << "[ figures ] sessions: 3 at most, 2 per client: a 3rd open of one client and a 4th in all got BUSY, "
+               "a re-open and an open after a close were admitted\n";
+}
+
+// A session without requests for --session-idle-timeout is closed: a later update is told so,
+// while a session kept busy survives; the closed one's place is free again.
+TEST(DdsLimits, IdleMpcSessionsExpire) {
+  const int d = test::domain_for(49);
+  ServerProcess server(d, "idle", {"--workers", "1", "--max-sessions", "2", "--session-idle-timeout", "3"});
+  Client a(on_domain(d)), b(on_domain(d));
+  ASSERT_EQ(a.wait_for_servers(1, 10.0), 1);
+  ASSERT_EQ(b.wait_for_servers(1, 10.0), 1);
+  const std::string task = task_text("mpc_quadrotor.json");
+  ASSERT_TRUE(a.mpc_open("a1", task, 0.0).has_plan());
+  MpcPlan b1 = b.mpc_open("b1", task, 0.0);  // then at once busy: however long opens take here
+  ASSERT_TRUE(b1.has_plan()) << b1.message;
+  // b1 is updated back to back (0.2 s apart) for 5 s while a1 idles past the 3 s timeout.
   const auto t0 = Clock::now();
   int updates = 0;
-  for (int k = 1; since(t0) < 3.5; ++k) {
+  for (int k = 1; since(t0) < 5.0; ++k) {
     std::vector<double> x(16);
     for (int i = 0; i < 16; ++i) x[i] = 0.5 * (b1.states[i] + b1.states[16 + i]);
-    b1 = b.mpc_update("b1", 0.2 * k, x);
+    b1 = b.mpc_update("b1", 0.2 * k, x, 30.0);
     ASSERT_TRUE(b1.has_plan()) << to_string(b1.status) << ": " << b1.message;
     ++updates;
-    std::this_thread::sleep_for(std::chrono::milliseconds(400));
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
   }
-  std::vector<double> x0(16, 0.0);
-  const MpcPlan late = a.mpc_update("a1", 0.2, x0);
+  const MpcPlan late = a.mpc_update("a1", 0.2, std::vector<double>(16, 0.0), 30.0);
   EXPECT_EQ(late.status, SolveStatus::kInvalidRequest) << late.message;
   EXPECT_NE(late.message.find("without a request"), std::string::npos) << late.message;
-  EXPECT_TRUE(test::log_contains(server, "expired after 2 s"));
-  // Their places are free again: a's share and the server's total.
-  EXPECT_TRUE(open(a, "a3").has_plan());
-  EXPECT_TRUE(open(a, "a4").has_plan());
-  const MpcPlan a5 = open(a, "a5");
-  EXPECT_EQ(a5.status, SolveStatus::kBusy) << a5.message;
-  std::cout << "[ figures ] sessions: 3 at most, 2 per client; a 3rd open of one client and a 4th in all got BUSY; "
-            << updates << " updates kept b1 alive for 3.5 s while a1, a2 expired after 2 s idle\n";
+  EXPECT_TRUE(test::log_contains(server, "expired after 3 s"));
+  const MpcPlan again = a.mpc_open("a2", task, 0.0);  // the server's 2: a1's place is free
+  EXPECT_TRUE(again.has_plan()) << again.message;
+  std::cout << "[ figures ] idle sessions: " << updates << " updates kept b1 alive for 5 s while a1 expired after 3 s "
+            << "idle; its place was taken again\n";
 }
 
 // A task that needs more memory than the worker's limit (--worker-memory, RLIMIT_AS) is answered
 // INTERNAL_ERROR "out of memory" by its worker, which goes on: no respawn, an MPC session of
 // another client on the same worker survives, the next plan is solved.
 TEST(DdsLimits, ATaskBeyondTheWorkerMemoryLimitFailsAloneAndTheWorkerGoesOn) {
+#if defined(__SANITIZE_ADDRESS__)
+  GTEST_SKIP() << "AddressSanitizer build: its workers run without an address-space limit (the shadow memory "
+                  "needs terabytes), so the big task would only run long";
+#endif
   const int d = test::domain_for(48);
   ServerProcess server(d, "memory", {"--workers", "1", "--worker-memory", "64"});
   Client a(on_domain(d)), b(on_domain(d));
   ASSERT_EQ(a.wait_for_servers(1, 10.0), 1);
   ASSERT_EQ(b.wait_for_servers(1, 10.0), 1);
-#if !defined(__SANITIZE_ADDRESS__)
   {  // the limit is the worker's (the server's main thread spawned it)
     std::ifstream children("/proc/" + std::to_string(server.pid()) + "/task/" + std::to_string(server.pid()) +
                            "/children");
@@ -408,7 +427,6 @@ TEST(DdsLimits, ATaskBeyondTheWorkerMemoryLimitFailsAloneAndTheWorkerGoesOn) {
       if (line.rfind("Max address space", 0) == 0) as_line = line;
     EXPECT_NE(as_line.find(std::to_string(64L << 20)), std::string::npos) << as_line;
   }
-#endif
   MpcPlan s = b.mpc_open("b1", task_text("mpc_quadrotor.json"), 0.0);
   ASSERT_TRUE(s.has_plan()) << s.message;
   // 400 intervals and 402 obstacles: about 120 MB of address space in the worker (28 MB idle).
@@ -418,9 +436,6 @@ TEST(DdsLimits, ATaskBeyondTheWorkerMemoryLimitFailsAloneAndTheWorkerGoesOn) {
   PlanOptions once;
   once.retries = 0;
   const PlanResult r = a.plan(big.dump(), once);
-#if defined(__SANITIZE_ADDRESS__)
-  GTEST_SKIP() << "AddressSanitizer build: the worker runs without an address-space limit (shadow memory)";
-#endif
   EXPECT_EQ(r.status, SolveStatus::kInternalError) << r.message;
   EXPECT_NE(r.message.find("out of memory"), std::string::npos) << r.message;
   EXPECT_NE(r.message.find("64 MB"), std::string::npos) << r.message;
