@@ -436,6 +436,22 @@ TEST(TaskFormatErrors, SwitchToExactNeedsIpoptLimitedMemoryAndRk4) {
             "solver.switch_to_exact_tol");
 }
 
+// solver.damping: Gauss-Newton SQP only; off unless named.
+TEST(TaskFormatErrors, DampingNeedsTheGaussNewtonSqp) {
+  std::string msg;
+  EXPECT_FALSE(parse_task(minimal(), ".").problem.solver.levenberg_marquardt);
+  EXPECT_TRUE(parse_task(with(minimal(), json::parse(R"({"solver": {"damping": "levenberg-marquardt"}})")), ".")
+                  .problem.solver.levenberg_marquardt);
+  EXPECT_FALSE(parse_task(with(minimal(), json::parse(R"({"solver": {"damping": "none"}})")), ".")
+                   .problem.solver.levenberg_marquardt);
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"solver": {"method": "ipopt", "damping": "levenberg-marquardt"}})")), &msg),
+            "solver.damping");
+  EXPECT_NE(msg.find("gauss-newton"), std::string::npos) << msg;
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"solver": {"hessian": "bfgs", "damping": "levenberg-marquardt"}})"))),
+            "solver.damping");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"solver": {"damping": "trust-region"}})"))), "solver.damping");
+}
+
 // The switch gives the same optimum as L-BFGS alone, and says so in the message.
 TEST(SolverOptions, SwitchToExactReachesTheSameOptimum) {
   Task t = load_task_file(std::string(QTRAJ_SOURCE_DIR) + "/examples/paper/pendulum_swing_up.json");
