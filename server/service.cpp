@@ -540,49 +540,42 @@ struct Service::Impl {
       std::lock_guard<std::mutex> lk(mu);
       open_sessions.erase(session_key(key.client, sid, f.lane));
     }
+    // Each refusal's status and message; one reply for all.
+    const WorkerPool::Load l = pool.load();
+    SolveStatus st = SolveStatus::kBusy;
+    std::string why;
     switch (a) {
       case WorkerPool::Admit::kBusy:
-        answer_now(key, kind, sid, t, SolveStatus::kBusy,
-                   "the queue is full (" + std::to_string(pool.load().queue_capacity) +
-                       " waiting); retry later or on another server",
-                   f, "rejected");
+        why = "the queue is full (" + std::to_string(l.queue_capacity) + " waiting); retry later or on another server";
         break;
       case WorkerPool::Admit::kClientBusy:
-        answer_now(key, kind, sid, t, SolveStatus::kBusy,
-                   "this client already has " + std::to_string(pool.load().per_client_queue) +
-                       " requests waiting (the per-client share of the queue); retry later or on another server",
-                   f, "rejected");
+        why = "this client already has " + std::to_string(l.per_client_queue) +
+              " requests waiting (the per-client share of the queue); retry later or on another server";
         break;
       case WorkerPool::Admit::kNoSession:
-        answer_now(key, kind, sid, t, SolveStatus::kInvalidRequest,
-                   "session_id: no open session '" + sid + "' of this client on this server", f,
-                   "rejected");
+        st = SolveStatus::kInvalidRequest;
+        why = "session_id: no open session '" + sid + "' of this client on this server";
         break;
       case WorkerPool::Admit::kLostSession:
-        answer_now(key, kind, sid, t, SolveStatus::kInternalError,
-                   "session_id: the session was lost when its worker process crashed; open it again",
-                   f, "rejected");
+        st = SolveStatus::kInternalError;
+        why = "session_id: the session was lost when its worker process crashed; open it again";
         break;
       case WorkerPool::Admit::kExpiredSession:
-        answer_now(key, kind, sid, t, SolveStatus::kInvalidRequest,
-                   "session_id: the session was closed after " + fmt("%g", pool.load().session_idle_s) +
-                       " s without a request (--session-idle-timeout); open it again",
-                   f, "rejected");
+        st = SolveStatus::kInvalidRequest;
+        why = "session_id: the session was closed after " + fmt("%g", l.session_idle_s) +
+              " s without a request (--session-idle-timeout); open it again";
         break;
       case WorkerPool::Admit::kSessionsFull:
-        answer_now(key, kind, sid, t, SolveStatus::kBusy,
-                   "the server holds its most MPC sessions (" + std::to_string(pool.load().max_sessions) +
-                       ", --max-sessions); close one, retry later or use another server",
-                   f, "rejected");
+        why = "the server holds its most MPC sessions (" + std::to_string(l.max_sessions) +
+              ", --max-sessions); close one, retry later or use another server";
         break;
       case WorkerPool::Admit::kClientSessionsFull:
-        answer_now(key, kind, sid, t, SolveStatus::kBusy,
-                   "this client already holds " + std::to_string(pool.load().per_client_sessions) +
-                       " MPC sessions (the per-client share, --client-sessions); close one first",
-                   f, "rejected");
+        why = "this client already holds " + std::to_string(l.per_client_sessions) +
+              " MPC sessions (the per-client share, --client-sessions); close one first";
         break;
-      case WorkerPool::Admit::kQueued: break;
+      case WorkerPool::Admit::kQueued: return;
     }
+    answer_now(key, kind, sid, t, st, why, f, "rejected");
   }
 
   // ---- requests ----

@@ -246,10 +246,9 @@ WorkerPool::Admit WorkerPool::submit(Job job) {
         } else {
           // A new session: bounded in all and per owner (each holds memory in its worker).
           if (static_cast<int>(sessions_.size()) >= opt_.max_sessions) return Admit::kSessionsFull;
-          if (client_sessions_[job.owner] >= opt_.per_client_sessions) {
-            if (client_sessions_[job.owner] == 0) client_sessions_.erase(job.owner);
+          const auto held = client_sessions_.find(job.owner);
+          if (held != client_sessions_.end() && held->second >= opt_.per_client_sessions)
             return Admit::kClientSessionsFull;
-          }
           const int first = opt_.reserved_mpc_workers > 0 ? 0 : 0;
           const int last = opt_.reserved_mpc_workers > 0 ? opt_.reserved_mpc_workers : opt_.workers;
           slot = first;
