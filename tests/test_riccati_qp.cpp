@@ -33,6 +33,23 @@ void dense_cost(const OcpQp& qp, int N, int nx, int nu, int j0, Eigen::MatrixXd*
   }
 }
 
+// The dynamics from stage j0 on as the first (N - j0) nx rows of a dense constraint matrix A
+// (and right-hand side b, when asked) over dense_cost's z: A x_j + B u_j - x_{j+1} = -b_j.
+// Returns the first row after them.
+int dense_dynamics(const OcpQp& qp, int N, int nx, int nu, int j0, Eigen::MatrixXd* A, Eigen::VectorXd* b) {
+  const int n = N - j0;
+  auto xi = [&](int j) { return (j - j0) * nx; };
+  auto ui = [&](int j) { return (n + 1) * nx + (j - j0) * nu; };
+  int r = 0;
+  for (int j = j0; j < N; ++j, r += nx) {
+    A->block(r, xi(j), nx, nx) = qp.A[j];
+    A->block(r, ui(j), nx, nu) = qp.B[j];
+    A->block(r, xi(j + 1), nx, nx) = -Eigen::MatrixXd::Identity(nx, nx);
+    if (b) b->segment(r, nx) = -qp.b[j];
+  }
+  return r;
+}
+
 OcpQp random_qp(int N, int nx, int nu, unsigned seed, bool with_bounds) {
   std::mt19937 rng(seed);
   std::normal_distribution<double> n01(0.0, 1.0);
@@ -192,13 +209,7 @@ static void check_terminal_equalities_against_dense_kkt(bool x0_partly_free, int
   const int me = N * nx + n0 + 2 + 2;  // dynamics, fixed x_0, fixed x_N[0..1], CN
   Eigen::MatrixXd A = Eigen::MatrixXd::Zero(me, nz);
   Eigen::VectorXd b = Eigen::VectorXd::Zero(me);
-  int r = 0;
-  for (int j = 0; j < N; ++j, r += nx) {  // A x_j + B u_j - x_{j+1} = -b_j
-    A.block(r, xi(j), nx, nx) = qp.A[j];
-    A.block(r, ui(j), nx, nu) = qp.B[j];
-    A.block(r, xi(j + 1), nx, nx) = -Eigen::MatrixXd::Identity(nx, nx);
-    b.segment(r, nx) = -qp.b[j];
-  }
+  int r = dense_dynamics(qp, N, nx, nu, 0, &A, &b);
   for (int i = 0; i < n0; ++i, ++r) {
     A(r, xi(0) + i) = 1.0;
     b[r] = qp.xl[0][i];
@@ -263,13 +274,7 @@ TEST(RiccatiIpm, FixedSizeKernelsWithTheWholeTerminalStateFixedMatchTheDenseKktS
   const int me = N * nx + 2 * nx;  // dynamics, x_0, x_N
   Eigen::MatrixXd A = Eigen::MatrixXd::Zero(me, nz);
   Eigen::VectorXd b = Eigen::VectorXd::Zero(me);
-  int r = 0;
-  for (int j = 0; j < N; ++j, r += nx) {
-    A.block(r, xi(j), nx, nx) = qp.A[j];
-    A.block(r, ui(j), nx, nu) = qp.B[j];
-    A.block(r, xi(j + 1), nx, nx) = -Eigen::MatrixXd::Identity(nx, nx);
-    b.segment(r, nx) = -qp.b[j];
-  }
+  int r = dense_dynamics(qp, N, nx, nu, 0, &A, &b);
   for (int i = 0; i < nx; ++i, ++r) {
     A(r, xi(0) + i) = 1.0;
     b[r] = qp.xl[0][i];
@@ -416,12 +421,7 @@ TEST(RiccatiIpm, FeedbackGainsMatchTheDenseTailSensitivity) {
     dense_cost(qp, N, nx, nu, j0, &H, nullptr);
     const int me = n * nx + nx + nE;  // dynamics, x_j0 given, terminal rows
     Eigen::MatrixXd A = Eigen::MatrixXd::Zero(me, nz);
-    int r = 0;
-    for (int j = j0; j < N; ++j, r += nx) {
-      A.block(r, xi(j), nx, nx) = qp.A[j];
-      A.block(r, ui(j), nx, nu) = qp.B[j];
-      A.block(r, xi(j + 1), nx, nx) = -Eigen::MatrixXd::Identity(nx, nx);
-    }
+    int r = dense_dynamics(qp, N, nx, nu, j0, &A, nullptr);
     const int r_x0 = r;
     for (int i = 0; i < nx; ++i, ++r) A(r, xi(j0) + i) = 1.0;
     for (int i = 0; i < 2; ++i, ++r) A(r, xi(N) + i) = 1.0;
