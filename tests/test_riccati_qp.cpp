@@ -50,6 +50,19 @@ int dense_dynamics(const OcpQp& qp, int N, int nx, int nu, int j0, Eigen::Matrix
   return r;
 }
 
+// The equality-constrained QP min 1/2 z^T H z + g^T z s.t. A z = b, by its dense KKT system.
+Eigen::VectorXd dense_kkt_solution(const Eigen::MatrixXd& H, const Eigen::VectorXd& g, const Eigen::MatrixXd& A,
+                                   const Eigen::VectorXd& b) {
+  const Eigen::Index nz = H.rows(), me = A.rows();
+  Eigen::MatrixXd K = Eigen::MatrixXd::Zero(nz + me, nz + me);
+  K.topLeftCorner(nz, nz) = H;
+  K.topRightCorner(nz, me) = A.transpose();
+  K.bottomLeftCorner(me, nz) = A;
+  Eigen::VectorXd rhs(nz + me);
+  rhs << -g, b;
+  return K.fullPivLu().solve(rhs);
+}
+
 OcpQp random_qp(int N, int nx, int nu, unsigned seed, bool with_bounds) {
   std::mt19937 rng(seed);
   std::normal_distribution<double> n01(0.0, 1.0);
@@ -222,13 +235,7 @@ static void check_terminal_equalities_against_dense_kkt(bool x0_partly_free, int
     for (int c = 0; c < nx; ++c) A(r + e, xi(N) + c) = qp.CN(e, c);
     b[r + e] = qp.dN[e];
   }
-  Eigen::MatrixXd K = Eigen::MatrixXd::Zero(nz + me, nz + me);
-  K.topLeftCorner(nz, nz) = H;
-  K.topRightCorner(nz, me) = A.transpose();
-  K.bottomLeftCorner(me, nz) = A;
-  Eigen::VectorXd rhs(nz + me);
-  rhs << -g, b;
-  const Eigen::VectorXd sol = K.fullPivLu().solve(rhs);
+  const Eigen::VectorXd sol = dense_kkt_solution(H, g, A, b);
   for (int j = 0; j <= N; ++j)
     EXPECT_LT((s.x[j] - sol.segment(xi(j), nx)).cwiseAbs().maxCoeff(), 1e-7) << "x at " << j;
   for (int j = 0; j < N; ++j)
@@ -283,13 +290,7 @@ TEST(RiccatiIpm, FixedSizeKernelsWithTheWholeTerminalStateFixedMatchTheDenseKktS
     A(r, xi(N) + i) = 1.0;
     b[r] = qp.xl[N][i];
   }
-  Eigen::MatrixXd K = Eigen::MatrixXd::Zero(nz + me, nz + me);
-  K.topLeftCorner(nz, nz) = H;
-  K.topRightCorner(nz, me) = A.transpose();
-  K.bottomLeftCorner(me, nz) = A;
-  Eigen::VectorXd rhs(nz + me);
-  rhs << -g, b;
-  const Eigen::VectorXd sol = K.fullPivLu().solve(rhs);
+  const Eigen::VectorXd sol = dense_kkt_solution(H, g, A, b);
   double scale = 1.0;
   for (int j = 0; j < N; ++j) scale = std::max(scale, sol.segment(ui(j), nu).cwiseAbs().maxCoeff());
   for (int j = 0; j <= N; ++j)
