@@ -2,8 +2,12 @@
 // preparation and the feedback phase of each update of the paper's MPC task, closed loop on the
 // model's own prediction (the plant is the plan), the gusts' task by default. Prints medians and
 // p99 of each phase; asserts nothing.
+//   --disturb V     the measured state is the prediction plus V m/s sideways and V/2 up (a gust's
+//                   difference, so that the feedback has something to answer; default 0.02)
+//   --feedback F    the task's mpc.feedback: advanced-step (its default) or qp
 //
 //   build/bench/bench_mpc_rti [--task tests/dds/tasks/mpc_quadrotor.json] [--updates 60] [--rounds 10]
+//                             [--disturb 0.02] [--feedback advanced-step|qp]
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -28,10 +32,14 @@ static double pct(std::vector<double> v, double p) {
 int main(int argc, char** argv) {
   std::string task = "tests/dds/tasks/mpc_quadrotor.json";
   int updates = 60, rounds = 10;
+  double disturb = 0.02;
+  std::string feedback;
   for (int i = 1; i + 1 < argc; i += 2) {
     if (!std::strcmp(argv[i], "--task")) task = argv[i + 1];
     else if (!std::strcmp(argv[i], "--updates")) updates = std::atoi(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--rounds")) rounds = std::atoi(argv[i + 1]);
+    else if (!std::strcmp(argv[i], "--disturb")) disturb = std::atof(argv[i + 1]);
+    else if (!std::strcmp(argv[i], "--feedback")) feedback = argv[i + 1];
   }
   std::ifstream in(task[0] == '/' ? task : std::string(QTRAJ_SOURCE_DIR) + "/" + task);
   if (!in) {
@@ -40,18 +48,25 @@ int main(int argc, char** argv) {
   }
   std::stringstream ss;
   ss << in.rdbuf();
+  nlohmann::json j = nlohmann::json::parse(ss.str());
+  if (!feedback.empty()) j["mpc"]["feedback"] = feedback;
+  const std::string text = j.dump();
   std::vector<double> prep_ms, feed_ms;
-  int ok = 0, prepared = 0, total = 0;
+  int ok = 0, prepared = 0, sensitivity = 0, total = 0;
   std::map<std::string, int> statuses;
   for (int r = 0; r < rounds; ++r) {
     qtraj::MpcStep first;
-    qtraj::MpcSession s(ss.str(), "", 0.0, {}, 0.0, 0, {}, &first);
+    qtraj::MpcSession s(text, "", 0.0, {}, 0.0, 0, {}, &first);
     for (int k = 1; k <= updates; ++k) {
       const auto t0 = Clock::now();
       const bool p = s.prepare();
       const auto t1 = Clock::now();
       const double t = p ? s.prepared_time() : 0.2 * k;
-      const Eigen::VectorXd x0 = s.predicted_state();
+      Eigen::VectorXd x0 = s.predicted_state();
+      if (x0.size() > 8) {  // the quadrotor's vy, vz
+        x0[7] += disturb;
+        x0[8] += 0.5 * disturb;
+      }
       const std::vector<double> x(x0.data(), x0.data() + x0.size());
       const auto t2 = Clock::now();
       const qtraj::MpcStep step = s.update(t, x, 0, 0.0, {});
@@ -61,10 +76,13 @@ int main(int argc, char** argv) {
       ok += step.solution.status == qtraj::SolveStatus::kOk;
       ++statuses[qtraj::to_string(step.solution.status)];
       prepared += step.prepared;
+      sensitivity += step.sensitivity;
       ++total;
     }
   }
-  std::printf("bench_mpc_rti %s: %d updates (%d prepared, %d OK)\n", task.c_str(), total, prepared, ok);
+  std::printf("bench_mpc_rti %s (mpc.feedback %s, measured = predicted + %.3g m/s): %d updates (%d prepared, "
+              "%d by the advanced step, %d OK)\n",
+              task.c_str(), feedback.empty() ? "as the task" : feedback.c_str(), disturb, total, prepared, sensitivity, ok);
   for (const auto& [name, n] : statuses) std::printf("  status %s: %d\n", name.c_str(), n);
   std::printf("  preparation  p50 %.3f ms  p99 %.3f ms\n", pct(prep_ms, 0.5), pct(prep_ms, 0.99));
   std::printf("  feedback     p50 %.3f ms  p99 %.3f ms\n", pct(feed_ms, 0.5), pct(feed_ms, 0.99));

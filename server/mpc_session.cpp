@@ -88,7 +88,7 @@ MpcSession::MpcSession(const std::string& task_text, const std::string& base_dir
   // The persistent split real-time iteration of the updates (integrator, QP memory).
   if (p.solver.method == NlpMethod::kSqp) {
     try {
-      rti_ = std::make_unique<RealTimeIteration>(p);
+      rti_ = std::make_unique<RealTimeIteration>(p, settings_.advanced_step);
     } catch (const std::invalid_argument&) {
       rti_.reset();  // then every update is solved as a whole
     }
@@ -132,7 +132,7 @@ Eigen::VectorXd MpcSession::predict_state(double dt) const {
 
 bool MpcSession::prepared() const { return rti_ && rti_->prepared(); }
 
-bool MpcSession::prepare() {
+bool MpcSession::prepare(const std::function<bool()>& interrupted) {
   prepare_begin_ = std::chrono::steady_clock::now();
   if (!rti_ || x_prev_.size() == 0 || default_iterations_ != 1) return false;
   rti_->discard();
@@ -142,7 +142,7 @@ bool MpcSession::prepare() {
   predicted_x0_ = predict_state(dt);
   shift_guess(dt, predicted_x0_);
   prepared_time_ = t_prev_ + dt;
-  const bool ok = rti_->prepare(p.guess, predicted_x0_);
+  const bool ok = rti_->prepare(p.guess, predicted_x0_, interrupted);
   prepare_end_ = std::chrono::steady_clock::now();
   return ok;
 }
@@ -236,6 +236,7 @@ MpcStep MpcSession::update(double time_s, const std::vector<double>& state, int 
     ++updates_;
     MpcStep step = finish(rti_->feedback(x0, time_budget_s, callbacks));
     step.prepared = true;
+    step.sensitivity = rti_->last_feedback_by_sensitivity();
     step.prepare_begin = prepare_begin_;
     step.prepare_end = prepare_end_;
     return step;

@@ -28,6 +28,7 @@
 //     ]                            added to the model's fx_ext, fy_ext, fz_ext parameters; the
 //   }                              controller's model does not know them (as in the paper)
 #include <chrono>
+#include <functional>
 #include <map>
 #include <memory>
 #include <string>
@@ -56,6 +57,8 @@ struct MpcStep {
   std::string message;
   // Only the feedback phase ran, on the preparation MpcSession::prepare() made in [begin, end].
   bool prepared = false;
+  // And it took the prepared QP's solution along its sensitivity (the advanced step), no QP solve.
+  bool sensitivity = false;
   std::chrono::steady_clock::time_point prepare_begin{}, prepare_end{};
 };
 
@@ -77,8 +80,10 @@ class MpcSession {
   // updates, else the task's mpc.control_period), x_0 predicted by integrating the model from the
   // plan's x_0 under its controls over that time, the real-time iteration prepared there. An
   // update at prepared_time() (within kPreparedTimeTolerance) then runs only its feedback phase.
-  // Returns whether a preparation is held.
-  bool prepare();
+  // With the advanced step (mpc.feedback, the default) the preparation also solves the QP at the
+  // predicted state; `interrupted` (optional) is asked between its iterations, and true (an
+  // update waiting) leaves the QP to the feedback. Returns whether a preparation is held.
+  bool prepare(const std::function<bool()>& interrupted = {});
   bool prepared() const;
   double prepared_time() const { return prepared_time_; }
   const Eigen::VectorXd& predicted_state() const { return predicted_x0_; }

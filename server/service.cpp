@@ -817,7 +817,8 @@ struct Service::Impl {
            // job waited in the pipe for its end
            (g.prepare_end != 0 ? " prepare=" + us(g.prepare_begin, g.prepare_end) + " prepare_wait=" +
                                      us(std::min(g.sent, g.prepare_end), g.prepare_end)
-                               : std::string());
+                               : std::string()) +
+           (g.feedback.empty() ? std::string() : " feedback=" + g.feedback);
   }
 
   // Fleet separation: a converged plan or MPC answer of a fleet vehicle becomes an obstacle for

@@ -139,6 +139,7 @@ class Worker {
   void run() {
     write_frame(kResultFd, MsgType::kReady, {{"pid", static_cast<long>(getpid())}});
     FrameReader reader(kJobFd);
+    reader_ = &reader;
     Frame f;
     for (;;) {
       const ReadStatus rs = reader.read(&f, -1);
@@ -183,7 +184,8 @@ class Worker {
     auto it = sessions_.find(key);
     if (it == sessions_.end()) return;  // closed meanwhile
     try {
-      it->second->prepare();
+      // The advanced step's QP yields to a job already waiting: that update then solves its QP.
+      it->second->prepare([this] { return reader_ != nullptr && reader_->has_input(); });
     } catch (const std::exception& e) {  // the next update is then solved as a whole
       std::fprintf(stderr, "qtraj-worker: MPC preparation failed: %s\n", e.what());
     }
@@ -273,6 +275,7 @@ class Worker {
     add_step(&h, blob, step);
     if (step.prepared)  // only the feedback ran: when its preparation ran (JobLegs::prepare_*)
       h["prepare"] = {ns_of(step.prepare_begin), ns_of(step.prepare_end)};
+    if (step.prepared) h["feedback"] = step.sensitivity ? "advanced-step" : "qp";
     h["legs"] = {read_ns_, parsed, solved, now_ns()};  // JobLegs::worker_*
     queue_preparation(key);
     return h;
@@ -292,6 +295,7 @@ class Worker {
 
   std::map<std::string, std::unique_ptr<MpcSession>> sessions_;
   int64_t read_ns_ = 0;  // when the current job's frame was read
+  const FrameReader* reader_ = nullptr;  // the job pipe's (a preparation yields to a waiting job)
   std::vector<std::string> to_prepare_;  // sessions to prepare once the reply is written
 };
 

@@ -714,6 +714,8 @@ JobResult WorkerPool::execute(Slot& s, const Job& job) {
       r.legs.prepare_begin = f.header["prepare"][0].get<int64_t>();
       r.legs.prepare_end = f.header["prepare"][1].get<int64_t>();
     }
+    if (f.header.contains("feedback") && f.header["feedback"].is_string())
+      r.legs.feedback = f.header["feedback"].get<std::string>();
     r.legs.solve_s = r.solve_time_s;
     r.legs.result_parsed = steady_ns();
     return r;

@@ -90,6 +90,8 @@ struct JobLegs {
   // worker: the update ran only its feedback phase; the preparation ran in [begin, end] (after
   // the previous reply; a job sent before `end` waited for it).
   int64_t prepare_begin = 0, prepare_end = 0;
+  // and its step: "advanced-step" (the prepared QP moved along its sensitivity) or "qp"
+  std::string feedback;
 };
 inline int64_t steady_ns(Clock::time_point t = Clock::now()) {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(t.time_since_epoch()).count();

@@ -94,6 +94,12 @@ bool FrameReader::try_parse(Frame* frame, bool* error) {
   return true;
 }
 
+bool FrameReader::has_input() const {
+  if (!buffer_.empty()) return true;
+  pollfd p{fd_, POLLIN, 0};
+  return ::poll(&p, 1, 0) > 0;
+}
+
 ReadStatus FrameReader::read(Frame* frame, int timeout_ms) {
   using clock = std::chrono::steady_clock;
   const auto deadline = clock::now() + std::chrono::milliseconds(timeout_ms < 0 ? 0 : timeout_ms);

@@ -82,6 +82,8 @@ class FrameReader {
   explicit FrameReader(int fd) : fd_(fd) {}
   // timeout_ms < 0 waits forever.
   ReadStatus read(Frame* frame, int timeout_ms);
+  // Whether input waits: bytes already buffered, or the pipe is readable now (no wait).
+  bool has_input() const;
   void reset(int fd) {
     fd_ = fd;
     buffer_.clear();

@@ -12,7 +12,8 @@ using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 }  // namespace
 
-RealTimeIteration::RealTimeIteration(const OcpProblem& problem) : problem_(problem) {
+RealTimeIteration::RealTimeIteration(const OcpProblem& problem, bool advanced_step)
+    : problem_(problem), advanced_step_(advanced_step) {
   if (problem_.solver.method != NlpMethod::kSqp)
     throw std::invalid_argument("the real-time iteration split needs the sqp method");
   problem_.solver.max_iter = 1;
@@ -22,7 +23,8 @@ RealTimeIteration::RealTimeIteration(const OcpProblem& problem) : problem_(probl
 
 RealTimeIteration::~RealTimeIteration() = default;
 
-bool RealTimeIteration::prepare(const InitialGuess& guess, const Eigen::VectorXd& x0_predicted) {
+bool RealTimeIteration::prepare(const InitialGuess& guess, const Eigen::VectorXd& x0_predicted,
+                                const std::function<bool()>& interrupted) {
   const auto t0 = Clock::now();
   discard();
   const int nx = integ_->nx();
@@ -37,12 +39,16 @@ bool RealTimeIteration::prepare(const InitialGuess& guess, const Eigen::VectorXd
     ok = problem_errors(problem_).empty();  // what solve() would refuse is left to solve()
   }
   Solution failure;
-  prepared_ = ok && sqp_->prepare(&failure);
+  prepared_ = ok && sqp_->prepare(&failure, advanced_step_, interrupted);
   prepare_s_ = since(t0);
   return prepared_;
 }
 
 void RealTimeIteration::discard() { prepared_ = false; }
+
+bool RealTimeIteration::last_feedback_by_sensitivity() const {
+  return sqp_->last_feedback_step() == SqpSolver::FeedbackStep::kSensitivity;
+}
 
 bool RealTimeIteration::accepts(const Eigen::VectorXd& x0) const {
   if (!prepared_ || x0.size() != integ_->nx() || !x0.allFinite()) return false;

@@ -719,6 +719,10 @@ bool RiccatiIpm::solve(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOpti
   int it = 0;
   double res_scale = 1.0;  // residual of the stationarity and dynamics, relative to the start
   for (; it < opt.max_iter; ++it) {
+    if (opt.interrupted && opt.interrupted()) {
+      sol.iterations = it;
+      return false;
+    }
     for (int i = 0; i < m; ++i) {
       a0_[i] = row_value(qp, rows_[i], x_, u_);
       rp_[i] = a0_[i] - d[i] + s_[i] - t_[i];

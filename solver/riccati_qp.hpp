@@ -15,6 +15,7 @@
 // multipliers (a Schur complement over Riccati solutions, together with the rows of CN);
 // elsewhere they stay narrow boxes.
 // All memory is sized in the constructor.
+#include <functional>
 #include <vector>
 
 #include <Eigen/Dense>
@@ -50,6 +51,9 @@ struct RiccatiIpmOptions {
   int max_iter = 60;
   double tol = 1e-10;  // complementarity relative to its start, and primal residual
   double regularization = 1e-12;
+  // Asked before each iteration when set: true stops the solve (returns false, not converged),
+  // e.g. an MPC preparation that a waiting update interrupts.
+  std::function<bool()> interrupted;
 };
 
 class RiccatiIpm {

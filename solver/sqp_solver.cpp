@@ -372,15 +372,67 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
                           std::chrono::steady_clock::time_point start) {
   Solution sol;
   prepared_ = false;
+  advanced_ = false;
+  last_feedback_ = FeedbackStep::kNone;
   if (!start_point(&sol)) return sol;
   return iterate(callbacks, start, false);
 }
 
-bool SqpSolver::prepare(Solution* failure) {
+bool SqpSolver::prepare(Solution* failure, bool advanced_step, const std::function<bool()>& interrupted) {
   prepared_ = false;
+  advanced_ = false;
   if (!start_point(failure)) return false;
   build_qp(w_, ocp_.solver.hessian);
   prepared_ = true;
+  bool fixed_x0 = np_ == 0;
+  for (int i = 0; i < nx_ && fixed_x0; ++i) fixed_x0 = ocp_.initial_lower[i] == ocp_.initial_upper[i];
+  if (advanced_step && fixed_x0 && !(interrupted && interrupted())) {
+    // The QP at the predicted x_0 and its gains. A QP that needs the elastic mode, fails or is
+    // interrupted is left to the feedback, which solves it as without the advanced step.
+    qps_.x.clear();
+    RiccatiIpmOptions opt;
+    opt.interrupted = interrupted;
+    if (ipm_->solve(qp_, qps_, opt)) {
+      ipm_->feedback_gains(qp_, adv_K_);
+      advanced_ = true;
+    }
+  }
+  return true;
+}
+
+bool SqpSolver::sensitivity_step() {
+  // The prepared solution at x_0 = qp_.xl[0] (the measured state's rows; x_0 is fixed), moved
+  // along the tail gains: du_j = K_j dx_j, dx_{j+1} = A_j dx_j + B_j du_j.
+  adv_d_ = qp_.xl[0] - qps_.x[0];
+  for (int j = 0; j < J_; ++j) {
+    adv_du_.noalias() = adv_K_[j] * adv_d_;
+    adv_dn_.noalias() = qp_.A[j] * adv_d_;
+    adv_dn_.noalias() += qp_.B[j] * adv_du_;
+    qps_.x[j] += adv_d_;
+    qps_.u[j] += adv_du_;
+    adv_d_.swap(adv_dn_);
+  }
+  qps_.x[J_] += adv_d_;
+  qps_.x[0] = qp_.xl[0];
+  // Every row of the QP must still hold. Within rounding of the bound (1e-9 relative) a box
+  // component is put back onto its bound; beyond it, or a general row or terminal equality
+  // left, the active set has changed and the QP must be solved.
+  auto box = [](Eigen::VectorXd& v, const Eigen::VectorXd& lo, const Eigen::VectorXd& hi) {
+    for (Eigen::Index i = 0; i < v.size(); ++i) {
+      const double tl = 1e-9 * (1.0 + std::abs(lo[i])), tu = 1e-9 * (1.0 + std::abs(hi[i]));
+      if (!std::isfinite(v[i]) || v[i] < lo[i] - tl || v[i] > hi[i] + tu) return false;
+      v[i] = std::clamp(v[i], lo[i], std::max(lo[i], hi[i]));
+    }
+    return true;
+  };
+  for (int j = 0; j <= J_; ++j) {
+    if (!box(qps_.x[j], qp_.xl[j], qp_.xu[j])) return false;
+    if (j < J_ && !box(qps_.u[j], qp_.ul[j], qp_.uu[j])) return false;
+    for (Eigen::Index r = 0; r < qp_.G[j].rows(); ++r)
+      if (qp_.G[j].row(r).dot(qps_.x[j]) < qp_.gl[j][r] - 1e-9 * (1.0 + std::abs(qp_.gl[j][r]))) return false;
+  }
+  for (Eigen::Index r = 0; r < qp_.CN.rows(); ++r)
+    if (std::abs(qp_.CN.row(r).dot(qps_.x[J_]) - qp_.dN[r]) > 1e-9 * (1.0 + std::abs(qp_.dN[r]))) return false;
   return true;
 }
 
@@ -406,7 +458,19 @@ Solution SqpSolver::feedback(const SolveCallbacks& callbacks,
     initial_gap_ = std::max({initial_gap_, lo - x, x - hi});
   }
   prepared_ = false;
-  return iterate(callbacks, start, true);
+  // The advanced step where every x_0 row is fixed (lo == hi) and the moved solution keeps to
+  // the QP's rows; otherwise (qps_ may be half moved) the QP is solved at the measured x_0.
+  step_given_ = false;
+  if (advanced_) {
+    bool fixed = true;
+    for (int i = 0; i < nx_ && fixed; ++i) fixed = qp_.xl[0][i] == qp_.xu[0][i];
+    step_given_ = fixed && sensitivity_step();
+  }
+  advanced_ = false;
+  last_feedback_ = step_given_ ? FeedbackStep::kSensitivity : FeedbackStep::kQp;
+  sol = iterate(callbacks, start, true);
+  step_given_ = false;
+  return sol;
 }
 
 void SqpSolver::clamp_initial_state(Eigen::VectorXd& w) const {
@@ -517,10 +581,12 @@ Solution SqpSolver::iterate(const SolveCallbacks& callbacks, std::chrono::steady
   for (; it < opt.max_iter; ++it) {
     const bool use_prepared = prepared && it == 0;  // the QP was built by prepare()
     if (!use_prepared) build_qp(w, mode);
+    // The advanced step's first QP solution is given (feedback()); its gains are the prepared ones.
+    const bool given = use_prepared && step_given_;
     // A hard failure (factorisation) leaves the solution untouched: clear it first, so that a
     // previous iteration's step is never taken again. (Not converged but finite: still used.)
-    qps_.x.clear();
-    bool qp_converged = ipm_->solve(qp_, qps_, qp_opt);
+    if (!given) qps_.x.clear();
+    bool qp_converged = given || ipm_->solve(qp_, qps_, qp_opt);
     if (!qp_converged && nobs_ > 0) {
       // Elastic mode: the linearised obstacle rows cannot all be met (a guess through an
       // obstacle, a node deep inside one): relax them with l1 slacks inside the QP, penalised
@@ -714,11 +780,17 @@ Solution SqpSolver::iterate(const SolveCallbacks& callbacks, std::chrono::steady
   sol.constraint_violation = viol;  // bounds hold by construction (steps stay inside them)
   sol.lambda.resize(J_ * nx_);
   for (int j = 0; j < J_; ++j) sol.lambda.segment(j * nx_, nx_) = pi_[j];
-  if (!qps_.x.empty()) store_gains(sol);  // the last QP's factorisation
+  if (step_given_ && it <= 1) {  // one iteration on the advanced step: the prepared gains
+    sol.feedback_K.resize(J_);
+    for (int j = 0; j < J_; ++j) sol.feedback_K[j] = adv_K_[j].leftCols(nx_);
+  } else if (!qps_.x.empty()) {
+    store_gains(sol);  // the last QP's factorisation
+  }
   sol.message = std::string("SQP (") +
                 (exact ? "exact Hessian" : mode == HessianApproximation::kBfgs ? "block BFGS" : "Gauss-Newton") +
                 ", Riccati interior-point QP)" + (note.empty() ? "" : ": " + note) +
-                (elastic_qps_ > 0 ? "; elastic mode in " + std::to_string(elastic_qps_) + " QP(s)" : "");
+                (elastic_qps_ > 0 ? "; elastic mode in " + std::to_string(elastic_qps_) + " QP(s)" : "") +
+                (step_given_ ? "; feedback by the prepared QP's sensitivity (advanced step)" : "");
   return sol;
 }
 

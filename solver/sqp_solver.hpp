@@ -24,6 +24,7 @@
 // (step length, merit weight, objective and violation before and after, QP iterations).
 #include <chrono>
 #include <cstdlib>
+#include <functional>
 #include <memory>
 #include <utility>
 #include <vector>
@@ -52,8 +53,20 @@ class SqpSolver {
   // only they may have changed) into the prepared QP's x_0 rows, solves the QP, takes the step
   // and returns as solve() does; a prepared x_0 that is not the measured one never counts as
   // converged without the step. Each preparation serves one feedback.
-  bool prepare(Solution* failure);
+  // Advanced step (advanced_step true; acados' AS-RTI, Zavala and Biegler's advanced-step NMPC in
+  // spirit): prepare() also solves the QP at the predicted x_0 and keeps its factorisation's tail
+  // gains; feedback() then moves that solution to the measured x_0 along its sensitivity (one
+  // forward recursion dx_{j+1} = (A_j + B_j K_j) dx_j, no QP solve), which is the QP's solution at
+  // the measured x_0 as long as no inactive bound or row becomes active. It is checked against
+  // every row of the QP (bounds, general rows, terminal equalities); where one would be left,
+  // the QP is solved at the measured x_0 as without the advanced step. Only with a fixed x_0 and
+  // no free parameters; otherwise prepare() prepares as without it.
+  // interrupted (optional, asked between the QP's iterations): true leaves the QP to the feedback.
+  bool prepare(Solution* failure, bool advanced_step = false, const std::function<bool()>& interrupted = {});
   Solution feedback(const SolveCallbacks& callbacks, std::chrono::steady_clock::time_point start);
+  // How the last feedback() found its step.
+  enum class FeedbackStep { kNone, kQp, kSensitivity };
+  FeedbackStep last_feedback_step() const { return last_feedback_; }
   // Feedback gains for a solution found by another method (Ipopt): one Gauss-Newton QP at the
   // solution, solved by the Riccati interior-point method, its gains (Solution::feedback_K).
   // Returns false (gains left empty) if the evaluation or the QP fails.
@@ -123,6 +136,15 @@ class SqpSolver {
   double f_ = 0.0, viol_ = 0.0;
   bool prepared_ = false;
   double initial_gap_ = 0.0;  // feedback(): max distance of the prepared x_0 to the initial bounds
+  // The advanced step: prepare() solved the QP (qps_ at the predicted x_0) and kept its gains.
+  bool advanced_ = false;
+  bool step_given_ = false;  // iterate(): qps_ already holds the first QP's solution
+  FeedbackStep last_feedback_ = FeedbackStep::kNone;
+  std::vector<Eigen::MatrixXd> adv_K_;  // the prepared QP's tail gains (nu x nx per stage)
+  Eigen::VectorXd adv_d_, adv_dn_, adv_du_;  // scratch of the sensitivity step
+  // qps_ moved along the prepared gains to x_0 rows qp_.xl[0]; false (qps_ unusable) where the
+  // moved solution leaves a row of the QP by more than rounding.
+  bool sensitivity_step();
 };
 
 }  // namespace qtraj

@@ -36,6 +36,10 @@ MpcSettings parse_mpc_settings(const nlohmann::json& m) {
     } else if (k == "warm_start_multipliers") {
       if (!it->is_boolean()) throw TaskError(f, "expected true or false");
       s.warm_start_multipliers = it->get<bool>();
+    } else if (k == "feedback") {
+      if (!it->is_string() || (*it != "advanced-step" && *it != "qp"))
+        throw TaskError(f, "expected \"advanced-step\" or \"qp\"");
+      s.advanced_step = *it == "advanced-step";
     } else if (k == "disturbances") {
       if (!it->is_array()) throw TaskError(f, "expected an array");
       for (size_t i = 0; i < it->size(); ++i) {
@@ -59,7 +63,7 @@ MpcSettings parse_mpc_settings(const nlohmann::json& m) {
       }
     } else {
       throw TaskError(f, "unknown key (mpc accepts max_iterations, control_period, duration, "
-                         "warm_start_multipliers, disturbances)");
+                         "warm_start_multipliers, feedback, disturbances)");
     }
   }
   return s;

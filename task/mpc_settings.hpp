@@ -20,6 +20,10 @@ struct MpcSettings {
   double control_period = 0.2;   // s between updates
   double duration = 10.0;        // s of closed loop (qtraj mpc)
   bool warm_start_multipliers = true;
+  // The real-time iteration's feedback (sqp, max_iterations 1): "advanced-step" (true) moves the
+  // QP solved at the predicted state to the measured one along its sensitivity, solving the QP
+  // only where that leaves one of its rows; "qp" (false) solves the QP at the measured state.
+  bool advanced_step = true;
   std::vector<Disturbance> disturbances;  // piecewise-constant forces (wind gusts)
 };
 

@@ -160,6 +160,121 @@ TEST(MpcRti, FeedbackTakesTheMeasuredStateNotThePrediction) {
   EXPECT_LT(max_abs(a.x - b.x), 0.1 * max_abs(b.x - c.x));
 }
 
+// The advanced step (mpc.feedback "advanced-step", the default): the QP solved at the predicted
+// state in the preparation, moved to the measured state along its sensitivity, is the QP's
+// solution there while the active set holds; where it would leave a bound the QP is solved.
+TEST(MpcRti, TheAdvancedStepIsTheQpSolutionAtTheMeasuredState) {
+  nlohmann::json j = nlohmann::json::parse(task_text());
+  j["mpc"]["feedback"] = "qp";
+  const std::string qp_text = j.dump();
+  j["mpc"]["feedback"] = "advanced-step";
+  const std::string adv_text = j.dump();
+  MpcStep first;
+  auto adv = open(adv_text, &first);
+  auto qp = open(qp_text, &first);
+  auto unperturbed = open(qp_text, &first);
+  for (auto* s : {adv.get(), qp.get(), unperturbed.get()}) ASSERT_TRUE(s->prepare());
+  const double t = adv->prepared_time();
+  const Eigen::VectorXd predicted = adv->predicted_state();
+  ASSERT_LE(max_abs(predicted - qp->predicted_state()), 0.0);
+  // A small gust's difference: 1 cm and 2 cm/s sideways, 1 cm/s up.
+  Eigen::VectorXd measured = predicted;
+  measured[1] += 0.01;
+  measured[7] += 0.02;
+  measured[8] += 0.01;
+  const MpcStep a = adv->update(t, vec(measured), 0, 0.0, {});
+  const MpcStep b = qp->update(t, vec(measured), 0, 0.0, {});
+  const MpcStep c = unperturbed->update(t, vec(predicted), 0, 0.0, {});
+  ASSERT_TRUE(a.prepared && b.prepared && c.prepared);
+  EXPECT_TRUE(a.sensitivity) << a.message;
+  EXPECT_FALSE(b.sensitivity);
+  EXPECT_NE(a.message.find("advanced step"), std::string::npos) << a.message;
+  EXPECT_EQ(a.solution.status, b.solution.status);
+  EXPECT_LE(max_abs(a.x.row(0).transpose() - measured), 0.0);
+  // The controls' weights (1e-6) leave the QP nearly flat along them: two interior-point
+  // answers of it agree to about 1e-4 of a control's response, not to rounding. So: the advanced
+  // step's plan is the QP's to 1e-3 of the response to the difference (a step along a wrong or no
+  // sensitivity is off by the whole response), the objective to 1e-6.
+  const double response_u = max_abs(b.u - c.u), response_x = max_abs(b.x - c.x);
+  double gains = 0.0;
+  ASSERT_EQ(a.K.size(), b.K.size());
+  for (size_t k = 0; k < a.K.size(); ++k) gains = std::max(gains, max_abs(a.K[k] - b.K[k]) / max_abs(b.K[k]));
+  std::printf("small difference: response of the controls %.4g, of the states %.4g; advanced step vs QP solve: "
+              "controls %.3g, states %.3g, gains %.3g (relative)\n",
+              response_u, response_x, max_abs(a.u - b.u), max_abs(a.x - b.x), gains);
+  EXPECT_GT(response_u, 1e-2);  // the difference matters
+  EXPECT_GT(response_x, 1e-3);
+  EXPECT_LT(max_abs(a.u - b.u), 1e-3 * response_u);
+  EXPECT_LT(max_abs(a.x - b.x), 1e-3 * response_x);
+  EXPECT_LT(gains, 1e-2);  // the prepared gains, a neighbouring QP's
+  EXPECT_NEAR(a.solution.objective, b.solution.objective, 1e-6 * std::max(1.0, std::abs(b.solution.objective)));
+
+  // A rotor speed measured at its upper bound: the prediction's plan keeps it inside, moved to
+  // the measured state it would leave the bound, so the QP is solved, exactly as the "qp" session.
+  const OcpProblem& p = adv->task().problem;
+  const int v1 = adv->task().model->state_index("V1");
+  ASSERT_GE(v1, 0);
+  ASSERT_TRUE(std::isfinite(p.state_upper[v1]));
+  adv = open(adv_text, &first);  // the same history for both
+  qp = open(qp_text, &first);
+  for (auto* s : {adv.get(), qp.get()}) ASSERT_TRUE(s->prepare());
+  Eigen::VectorXd at_bound = adv->predicted_state();
+  at_bound[v1] = p.state_upper[v1];
+  const MpcStep d = adv->update(adv->prepared_time(), vec(at_bound), 0, 0.0, {});
+  const MpcStep e = qp->update(qp->prepared_time(), vec(at_bound), 0, 0.0, {});
+  ASSERT_TRUE(d.prepared && e.prepared);
+  EXPECT_FALSE(d.sensitivity) << d.message;
+  EXPECT_EQ(plan_difference(d, e), 0.0);
+  for (int r = 0; r < d.x.rows(); ++r)
+    for (int i = 0; i < d.x.cols(); ++i) {
+      EXPECT_GE(d.x(r, i), p.state_lower[i]);
+      EXPECT_LE(d.x(r, i), p.state_upper[i]);
+    }
+  for (int r = 0; r < d.u.rows(); ++r)
+    for (int i = 0; i < d.u.cols(); ++i) {
+      EXPECT_GE(d.u(r, i), p.control_lower[i]);
+      EXPECT_LE(d.u(r, i), p.control_upper[i]);
+    }
+}
+
+// The worker asks its job pipe during the preparation's QP: a waiting job stops it, and the
+// update it was for solves its QP in the feedback (the same plan as the "qp" session's).
+TEST(MpcRti, AnInterruptedPreparationLeavesTheQpToTheFeedback) {
+  nlohmann::json j = nlohmann::json::parse(task_text());
+  j["mpc"]["feedback"] = "qp";
+  MpcStep first;
+  auto qp = open(j.dump(), &first);
+  for (int stop_at : {1, 3}) {  // before the QP, and after two of its iterations
+    auto adv = open(task_text(), &first);
+    int asked = 0;
+    ASSERT_TRUE(adv->prepare([&] { return ++asked >= stop_at; }));
+    EXPECT_EQ(asked, stop_at);  // asked until it said stop, not after
+    ASSERT_TRUE(qp->prepare());
+    Eigen::VectorXd measured = adv->predicted_state();
+    measured[7] += 0.02;
+    const MpcStep a = adv->update(adv->prepared_time(), vec(measured), 0, 0.0, {});
+    const MpcStep b = qp->update(qp->prepared_time(), vec(measured), 0, 0.0, {});
+    EXPECT_TRUE(a.prepared);
+    EXPECT_FALSE(a.sensitivity) << a.message;
+    EXPECT_EQ(plan_difference(a, b), 0.0);
+    qp = open(j.dump(), &first);
+  }
+}
+
+TEST(MpcRti, TheFeedbackOptionIsParsedAndCheckedByName) {
+  EXPECT_TRUE(parse_mpc_settings(nlohmann::json::object()).advanced_step);  // the default
+  EXPECT_TRUE(parse_mpc_settings({{"feedback", "advanced-step"}}).advanced_step);
+  EXPECT_FALSE(parse_mpc_settings({{"feedback", "qp"}}).advanced_step);
+  for (const nlohmann::json& bad : {nlohmann::json("QP"), nlohmann::json(true), nlohmann::json(1)}) {
+    try {
+      parse_mpc_settings({{"feedback", bad}});
+      ADD_FAILURE() << "accepted mpc.feedback " << bad.dump();
+    } catch (const TaskError& e) {
+      EXPECT_NE(std::string(e.what()).find("mpc.feedback"), std::string::npos) << e.what();
+    }
+  }
+}
+
 TEST(MpcRti, AnUpdateAtAnotherTimeOrWithMoreIterationsIsSolvedWhole) {
   const std::string text = task_text();
   MpcStep first;
@@ -205,7 +320,7 @@ TEST(MpcRti, IpoptSessionsAreNotPrepared) {
 // gusts unknown to the controller: every update after the first runs only its feedback.
 struct Loop {
   double final_error_m = 0.0;
-  int updates = 0, prepared = 0, ok = 0, max_iterations = 0, other = 0;
+  int updates = 0, prepared = 0, sensitivity = 0, ok = 0, max_iterations = 0, other = 0;
   double max_x0_error = 0.0;
   std::vector<double> feedback_ms, prepare_ms;
   std::vector<Eigen::Vector3d> positions;  // executed, at each update's time
@@ -242,6 +357,7 @@ Loop closed_loop(bool split, double gust_scale) {
       out.feedback_ms.push_back(1e3 * std::chrono::duration<double>(Clock::now() - t0).count());
       ++out.updates;
       out.prepared += up.prepared;
+      out.sensitivity += up.sensitivity;
       if (up.prepared) out.prepare_ms.push_back(1e3 * std::chrono::duration<double>(up.prepare_end - up.prepare_begin).count());
       const SolveStatus st = up.solution.status;
       (st == SolveStatus::kOk ? out.ok : st == SolveStatus::kMaxIterations ? out.max_iterations : out.other)++;
@@ -293,9 +409,9 @@ TEST(MpcRti, ClosedLoopUnderGustsReachesTheGoalWithFeedbackOnly) {
     const double push = largest_distance(whole, calm), apart = largest_distance(split, whole);
     std::printf("gusts x%.0f: the executed path %.4f m from the calm one at most; split vs whole %.2e m\n", gust, push,
                 apart);
-    std::printf("gusts x%.0f: split: %d updates, %d feedback only (OK %d, MAX_ITERATIONS %d, other %d), final error "
+    std::printf("gusts x%.0f: split: %d updates, %d feedback only (%d by the advanced step; OK %d, MAX_ITERATIONS %d, other %d), final error "
                 "%.4f m, feedback p50 %.3f ms, preparation p50 %.3f ms; whole: final error %.4f m, update p50 %.3f ms\n",
-                gust, split.updates, split.prepared, split.ok, split.max_iterations, split.other, split.final_error_m,
+                gust, split.updates, split.prepared, split.sensitivity, split.ok, split.max_iterations, split.other, split.final_error_m,
                 median(split.feedback_ms), median(split.prepare_ms), whole.final_error_m, median(whole.feedback_ms));
     // The split loop flies the whole loop's path: the feedback answers the gusts as the whole
     // update does (one that ignored the measured state would lag them by an update).
