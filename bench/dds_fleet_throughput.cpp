@@ -4,6 +4,7 @@
 // client's share of the 2 cores small. Prints a table; asserts nothing.
 //
 //   bench_dds_fleet_throughput [--domain N] [--workers N] [--seconds S] [--max V] [--step V]
+//                              [--feedback advanced-step|qp]   (the task's mpc.feedback)
 #include <chrono>
 #include <cstdio>
 #include <cstring>
@@ -13,6 +14,8 @@
 #include <string>
 #include <thread>
 #include <vector>
+
+#include <nlohmann/json.hpp>
 
 #include "bench/dds_bench_util.hpp"
 #include "client/qtraj_client.hpp"
@@ -42,18 +45,23 @@ std::vector<double> predicted_state(const MpcPlan& p, double dt) {  // linear be
 int main(int argc, char** argv) {
   int domain = 202, workers = 2, max_v = 300, step = 25;
   double seconds = 4.0;
+  std::string feedback;
   for (int i = 1; i + 1 < argc; i += 2) {
     if (!std::strcmp(argv[i], "--domain")) domain = std::atoi(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--workers")) workers = std::atoi(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--seconds")) seconds = std::atof(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--max")) max_v = std::atoi(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--step")) step = std::atoi(argv[i + 1]);
+    else if (!std::strcmp(argv[i], "--feedback")) feedback = argv[i + 1];
   }
   bench::default_to_loopback();
   std::ifstream in(QTRAJ_SOURCE_DIR "/tests/dds/tasks/mpc_quadrotor.json");
   std::stringstream ss;
   ss << in.rdbuf();
-  const std::string text = ss.str();
+  nlohmann::json task = nlohmann::json::parse(ss.str());
+  if (!feedback.empty()) task["mpc"]["feedback"] = feedback;
+  const std::string text = task.dump();
+  std::printf("mpc.feedback: %s\n", feedback.empty() ? "the task's (advanced-step by default)" : feedback.c_str());
   bench::Server server(domain, "bench-fleet", workers, {"--queue", "1000"});
   ClientOptions co;
   co.domain = domain;

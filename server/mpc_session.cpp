@@ -132,7 +132,7 @@ Eigen::VectorXd MpcSession::predict_state(double dt) const {
 
 bool MpcSession::prepared() const { return rti_ && rti_->prepared(); }
 
-bool MpcSession::prepare(const std::function<bool()>& interrupted) {
+bool MpcSession::prepare(bool advance) {
   prepare_begin_ = std::chrono::steady_clock::now();
   if (!rti_ || x_prev_.size() == 0 || default_iterations_ != 1) return false;
   rti_->discard();
@@ -142,9 +142,17 @@ bool MpcSession::prepare(const std::function<bool()>& interrupted) {
   predicted_x0_ = predict_state(dt);
   shift_guess(dt, predicted_x0_);
   prepared_time_ = t_prev_ + dt;
-  const bool ok = rti_->prepare(p.guess, predicted_x0_, interrupted);
+  const bool ok = rti_->prepare(p.guess, predicted_x0_);
+  if (ok && advance) rti_->prepare_step();
   prepare_end_ = std::chrono::steady_clock::now();
   return ok;
+}
+
+bool MpcSession::prepare_step(const std::function<bool()>& interrupted) {
+  if (!rti_ || !rti_->prepared() || !rti_->advanced_step()) return false;
+  const bool held = rti_->prepare_step(interrupted);
+  prepare_end_ = std::chrono::steady_clock::now();
+  return held;
 }
 
 void MpcSession::shift_guess(double dt, const Eigen::VectorXd& x0) {

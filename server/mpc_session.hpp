@@ -80,10 +80,13 @@ class MpcSession {
   // updates, else the task's mpc.control_period), x_0 predicted by integrating the model from the
   // plan's x_0 under its controls over that time, the real-time iteration prepared there. An
   // update at prepared_time() (within kPreparedTimeTolerance) then runs only its feedback phase.
-  // With the advanced step (mpc.feedback, the default) the preparation also solves the QP at the
-  // predicted state; `interrupted` (optional) is asked between its iterations, and true (an
-  // update waiting) leaves the QP to the feedback. Returns whether a preparation is held.
-  bool prepare(const std::function<bool()>& interrupted = {});
+  // With the advanced step (mpc.feedback, the default) and `advance` true, the preparation also
+  // solves the QP at the predicted state (prepare_step()). Returns whether a preparation is held.
+  bool prepare(bool advance = true);
+  // The advanced step of a held preparation: its QP at the predicted state (RealTimeIteration::
+  // prepare_step; `interrupted` asked between the QP's iterations, true leaves the QP to the
+  // feedback). The worker runs it once the reply has had its head start. Whether it is held.
+  bool prepare_step(const std::function<bool()>& interrupted = {});
   bool prepared() const;
   double prepared_time() const { return prepared_time_; }
   const Eigen::VectorXd& predicted_state() const { return predicted_x0_; }

@@ -3,6 +3,7 @@
 // fd 5 once per NLP iteration (server/worker_protocol.hpp). It owns its solver memory and its MPC
 // sessions. Bad input never ends it; a crash ends only it (the server answers and respawns).
 #include <execinfo.h>
+#include <poll.h>
 #include <sys/mman.h>
 #include <sys/resource.h>
 #include <unistd.h>
@@ -139,7 +140,6 @@ class Worker {
   void run() {
     write_frame(kResultFd, MsgType::kReady, {{"pid", static_cast<long>(getpid())}});
     FrameReader reader(kJobFd);
-    reader_ = &reader;
     Frame f;
     for (;;) {
       const ReadStatus rs = reader.read(&f, -1);
@@ -169,25 +169,52 @@ class Worker {
       if (g_control) g_control->running_job.store(0);
       if (!write_frame(kResultFd, MsgType::kResult, reply, blob)) return;
       while (!to_prepare_.empty()) prepare_next();
+      advance_while_idle(reader);
     }
   }
 
   // The reply is out: the session just answered prepares its next update (real-time iteration,
-  // MpcSession::prepare) while the vehicle flies to it. A job that arrives during the preparation
-  // waits in the pipe until it is done (its legs show it: prepare_wait). (Letting a job that is
-  // already waiting go first, or waiting 1 ms to leave the cores to the reply's way out, made
-  // the bench's back-to-back updates find most sessions unprepared on this loaded 2-core
-  // machine; no contention with the reply was measurable.)
+  // MpcSession::prepare: shift, prediction, linearisation, the QP built; about 0.14 ms) while the
+  // vehicle flies to it. A job that arrives during the preparation waits in the pipe until it is
+  // done (its legs show it: prepare_wait). (Letting a job that is already waiting go first, or
+  // waiting 1 ms before it, made the bench's back-to-back updates find most sessions unprepared
+  // on this loaded 2-core machine.)
   void prepare_next() {
     const std::string key = to_prepare_.front();
     to_prepare_.erase(to_prepare_.begin());
     auto it = sessions_.find(key);
     if (it == sessions_.end()) return;  // closed meanwhile
     try {
-      // The advanced step's QP yields to a job already waiting: that update then solves its QP.
-      it->second->prepare([this] { return reader_ != nullptr && reader_->has_input(); });
+      if (it->second->prepare(false) && it->second->settings().advanced_step &&
+          std::find(to_advance_.begin(), to_advance_.end(), key) == to_advance_.end())
+        to_advance_.push_back(key);
     } catch (const std::exception& e) {  // the next update is then solved as a whole
       std::fprintf(stderr, "qtraj-worker: MPC preparation failed: %s\n", e.what());
+    }
+  }
+
+  // The advanced steps of the prepared sessions (MpcSession::prepare_step: the QP at the
+  // predicted state, 0.5-0.8 ms) run only while no job waits, and only after the reply has had a
+  // head start: the server's slot, its DDS write and the client share these cores, and a QP
+  // started at once delayed the reply by about as long as it ran (end to end 1.2 ms instead of
+  // 0.5 at 5 ms between updates). A job that arrives first, or during a QP (asked between its
+  // iterations), goes first; its session's feedback then solves its own QP.
+  static constexpr long kReplyHeadStartNs = 400'000;
+  void advance_while_idle(const FrameReader& reader) {
+    if (to_advance_.empty() || reader.has_input()) return;
+    pollfd p{kJobFd, POLLIN, 0};
+    const timespec head_start{0, kReplyHeadStartNs};
+    if (::ppoll(&p, 1, &head_start, nullptr) != 0) return;  // a job (or an error: the read says)
+    while (!to_advance_.empty() && !reader.has_input()) {
+      const std::string key = to_advance_.front();
+      to_advance_.erase(to_advance_.begin());
+      auto it = sessions_.find(key);
+      if (it == sessions_.end()) continue;  // closed meanwhile
+      try {
+        it->second->prepare_step([&reader] { return reader.has_input(); });
+      } catch (const std::exception& e) {  // the feedback then solves the QP
+        std::fprintf(stderr, "qtraj-worker: MPC advanced step failed: %s\n", e.what());
+      }
     }
   }
   void queue_preparation(const std::string& key) {
@@ -295,8 +322,8 @@ class Worker {
 
   std::map<std::string, std::unique_ptr<MpcSession>> sessions_;
   int64_t read_ns_ = 0;  // when the current job's frame was read
-  const FrameReader* reader_ = nullptr;  // the job pipe's (a preparation yields to a waiting job)
   std::vector<std::string> to_prepare_;  // sessions to prepare once the reply is written
+  std::vector<std::string> to_advance_;  // prepared sessions whose advanced step has not run
 };
 
 }  // namespace

@@ -23,8 +23,7 @@ RealTimeIteration::RealTimeIteration(const OcpProblem& problem, bool advanced_st
 
 RealTimeIteration::~RealTimeIteration() = default;
 
-bool RealTimeIteration::prepare(const InitialGuess& guess, const Eigen::VectorXd& x0_predicted,
-                                const std::function<bool()>& interrupted) {
+bool RealTimeIteration::prepare(const InitialGuess& guess, const Eigen::VectorXd& x0_predicted) {
   const auto t0 = Clock::now();
   discard();
   const int nx = integ_->nx();
@@ -39,12 +38,20 @@ bool RealTimeIteration::prepare(const InitialGuess& guess, const Eigen::VectorXd
     ok = problem_errors(problem_).empty();  // what solve() would refuse is left to solve()
   }
   Solution failure;
-  prepared_ = ok && sqp_->prepare(&failure, advanced_step_, interrupted);
+  prepared_ = ok && sqp_->prepare(&failure);
   prepare_s_ = since(t0);
   return prepared_;
 }
 
 void RealTimeIteration::discard() { prepared_ = false; }
+
+bool RealTimeIteration::prepare_step(const std::function<bool()>& interrupted) {
+  if (!prepared_ || !advanced_step_) return false;
+  const auto t0 = Clock::now();
+  const bool held = sqp_->prepare_step(interrupted);
+  prepare_s_ += since(t0);
+  return held;
+}
 
 bool RealTimeIteration::last_feedback_by_sensitivity() const {
   return sqp_->last_feedback_step() == SqpSolver::FeedbackStep::kSensitivity;

@@ -54,9 +54,13 @@ class RealTimeIteration {
   // The preparation phase at `guess` (sizes as the problem's) with x_0 = x0_predicted. False when
   // nothing could be prepared (solve()'s checks fail there, or the integration does): the next
   // update then goes through solve(). Replaces any earlier preparation.
-  // interrupted (optional): asked during the advanced step's QP; true leaves the QP to feedback().
-  bool prepare(const InitialGuess& guess, const Eigen::VectorXd& x0_predicted,
-               const std::function<bool()>& interrupted = {});
+  bool prepare(const InitialGuess& guess, const Eigen::VectorXd& x0_predicted);
+  // The advanced step of the held preparation (SqpSolver::prepare_step): its QP solved at the
+  // predicted state. `interrupted` (optional) is asked between the QP's iterations; true leaves
+  // the QP to feedback(). False without a preparation, with advanced_step off, or when the QP was
+  // not solved; true when the step is held (a second call does nothing).
+  bool prepare_step(const std::function<bool()>& interrupted = {});
+  bool advanced_step() const { return advanced_step_; }
   bool prepared() const { return prepared_; }
   void discard();  // drop the preparation (the next update was not the one prepared for)
 

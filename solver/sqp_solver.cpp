@@ -378,26 +378,30 @@ Solution SqpSolver::solve(const SolveCallbacks& callbacks,
   return iterate(callbacks, start, false);
 }
 
-bool SqpSolver::prepare(Solution* failure, bool advanced_step, const std::function<bool()>& interrupted) {
+bool SqpSolver::prepare(Solution* failure) {
   prepared_ = false;
   advanced_ = false;
   if (!start_point(failure)) return false;
   build_qp(w_, ocp_.solver.hessian);
   prepared_ = true;
+  return true;
+}
+
+bool SqpSolver::prepare_step(const std::function<bool()>& interrupted) {
+  if (!prepared_ || advanced_) return advanced_;
   bool fixed_x0 = np_ == 0;
   for (int i = 0; i < nx_ && fixed_x0; ++i) fixed_x0 = ocp_.initial_lower[i] == ocp_.initial_upper[i];
-  if (advanced_step && fixed_x0 && !(interrupted && interrupted())) {
-    // The QP at the predicted x_0 and its gains. A QP that needs the elastic mode, fails or is
-    // interrupted is left to the feedback, which solves it as without the advanced step.
-    qps_.x.clear();
-    RiccatiIpmOptions opt;
-    opt.interrupted = interrupted;
-    if (ipm_->solve(qp_, qps_, opt)) {
-      ipm_->feedback_gains(qp_, adv_K_);
-      advanced_ = true;
-    }
+  if (!fixed_x0 || (interrupted && interrupted())) return false;
+  // The QP at the predicted x_0 and its gains. A QP that needs the elastic mode, fails or is
+  // interrupted is left to the feedback, which solves it as without the advanced step.
+  qps_.x.clear();
+  RiccatiIpmOptions opt;
+  opt.interrupted = interrupted;
+  if (ipm_->solve(qp_, qps_, opt)) {
+    ipm_->feedback_gains(qp_, adv_K_);
+    advanced_ = true;
   }
-  return true;
+  return advanced_;
 }
 
 bool SqpSolver::sensitivity_step() {

@@ -53,16 +53,17 @@ class SqpSolver {
   // only they may have changed) into the prepared QP's x_0 rows, solves the QP, takes the step
   // and returns as solve() does; a prepared x_0 that is not the measured one never counts as
   // converged without the step. Each preparation serves one feedback.
-  // Advanced step (advanced_step true; acados' AS-RTI, Zavala and Biegler's advanced-step NMPC in
-  // spirit): prepare() also solves the QP at the predicted x_0 and keeps its factorisation's tail
-  // gains; feedback() then moves that solution to the measured x_0 along its sensitivity (one
-  // forward recursion dx_{j+1} = (A_j + B_j K_j) dx_j, no QP solve), which is the QP's solution at
-  // the measured x_0 as long as no inactive bound or row becomes active. It is checked against
-  // every row of the QP (bounds, general rows, terminal equalities); where one would be left,
-  // the QP is solved at the measured x_0 as without the advanced step. Only with a fixed x_0 and
-  // no free parameters; otherwise prepare() prepares as without it.
-  // interrupted (optional, asked between the QP's iterations): true leaves the QP to the feedback.
-  bool prepare(Solution* failure, bool advanced_step = false, const std::function<bool()>& interrupted = {});
+  bool prepare(Solution* failure);
+  // The advanced step (acados' AS-RTI, Zavala and Biegler's advanced-step NMPC in spirit), after
+  // prepare(): the prepared QP solved at the predicted x_0, its factorisation's tail gains kept;
+  // feedback() then moves that solution to the measured x_0 along its sensitivity (one forward
+  // recursion dx_{j+1} = (A_j + B_j K_j) dx_j, no QP solve), which is the QP's solution at the
+  // measured x_0 as long as no inactive bound or row becomes active. It is checked against every
+  // row of the QP (bounds, general rows, terminal equalities); where one would be left, the QP is
+  // solved at the measured x_0 as without the advanced step. Only with a fixed x_0 and no free
+  // parameters. `interrupted` (optional) is asked between the QP's iterations: true leaves the QP
+  // to the feedback. Returns whether the step is held.
+  bool prepare_step(const std::function<bool()>& interrupted = {});
   Solution feedback(const SolveCallbacks& callbacks, std::chrono::steady_clock::time_point start);
   // How the last feedback() found its step.
   enum class FeedbackStep { kNone, kQp, kSensitivity };

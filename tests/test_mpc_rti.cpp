@@ -247,7 +247,8 @@ TEST(MpcRti, AnInterruptedPreparationLeavesTheQpToTheFeedback) {
   for (int stop_at : {1, 3}) {  // before the QP, and after two of its iterations
     auto adv = open(task_text(), &first);
     int asked = 0;
-    ASSERT_TRUE(adv->prepare([&] { return ++asked >= stop_at; }));
+    ASSERT_TRUE(adv->prepare(false));  // as the worker: the linearisation, then the QP when idle
+    EXPECT_FALSE(adv->prepare_step([&] { return ++asked >= stop_at; }));
     EXPECT_EQ(asked, stop_at);  // asked until it said stop, not after
     ASSERT_TRUE(qp->prepare());
     Eigen::VectorXd measured = adv->predicted_state();
@@ -259,6 +260,15 @@ TEST(MpcRti, AnInterruptedPreparationLeavesTheQpToTheFeedback) {
     EXPECT_EQ(plan_difference(a, b), 0.0);
     qp = open(j.dump(), &first);
   }
+  // Not interrupted, the step is held once, and after the update's feedback nothing is left.
+  auto adv = open(task_text(), &first);
+  ASSERT_TRUE(adv->prepare(false));
+  EXPECT_TRUE(adv->prepare_step([] { return false; }));
+  EXPECT_TRUE(adv->prepare_step());
+  Eigen::VectorXd measured = adv->predicted_state();
+  measured[7] += 0.02;
+  EXPECT_TRUE(adv->update(adv->prepared_time(), vec(measured), 0, 0.0, {}).sensitivity);
+  EXPECT_FALSE(adv->prepare_step());  // the preparation was consumed
 }
 
 TEST(MpcRti, TheFeedbackOptionIsParsedAndCheckedByName) {
