@@ -334,6 +334,7 @@ template <int NX, int NU> bool RiccatiIpm::factorize_stages(const OcpQp& qp) {
 void RiccatiIpm::apply_re_inverse(int j, Eigen::MatrixXd& M) const { llt_solve_in_place(Lr_[j], M); }
 
 bool RiccatiIpm::factorize(const OcpQp& qp, double reg) {
+  ++factorizations_;
   // Barrier-modified Hessians.
   for (int j = 0; j <= N_; ++j) {
     Qb_[j] = qp.Q[j];
@@ -618,6 +619,16 @@ void RiccatiIpm::solve_kkt(const OcpQp& qp) {
 }
 
 bool RiccatiIpm::solve(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOptions& opt) {
+  factorizations_ = 0;
+  bool warm_used = false;
+  bool ok = solve_from(qp, sol, opt, true, &warm_used);
+  if (!ok && warm_used) ok = solve_from(qp, sol, opt, false, &warm_used);  // the cold start decides
+  sol.factorizations = factorizations_;
+  return ok;
+}
+
+bool RiccatiIpm::solve_from(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOptions& opt,
+                            bool allow_warm, bool* warm_used) {
   // Inequality rows and equality sets.
   rows_.clear();
   fixed0_.clear();
@@ -671,12 +682,17 @@ bool RiccatiIpm::solve(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOpti
   Eigen::VectorXd d(m), dt_aff(m), dlam_aff(m);
   for (int i = 0; i < m; ++i) d[i] = row_rhs(qp, rows_[i]);
 
-  // Start: the equality-constrained solution with unit barrier weights, slacks pushed inside.
-  for (int j = 0; j <= N_; ++j) x_[j].setZero();
-  for (int j = 0; j < N_; ++j) u_[j].setZero();
-  lam_.setOnes();
-  t_.setOnes();
-  sig_ = lam_.cwiseQuotient(t_);
+  // Warm start: the previous solve's multipliers on the same rows (its slacks at the new primal
+  // start), complementarity products pushed up to warm_mu; else the cold start below.
+  bool warm = allow_warm && opt.warm_start != RiccatiIpmOptions::WarmStart::kCold && warm_valid_ && m > 0 &&
+              static_cast<int>(warm_rows_.size()) == m && warm_nE_ == nE;
+  for (int i = 0; warm && i < m; ++i) {
+    const Row &a = rows_[i], &b = warm_rows_[i];
+    warm = a.stage == b.stage && a.kind == b.kind && a.index == b.index && a.sign == b.sign &&
+           (a.rho > 0.0) == (b.rho > 0.0);
+  }
+  *warm_used = warm;
+  warm_valid_ = false;  // until this solve converges
   auto set_gradients = [&](const Eigen::VectorXd& vv) {
     for (int j = 0; j <= N_; ++j) qt_[j] = qp.q[j];
     for (int j = 0; j < N_; ++j) rt_[j] = qp.r[j];
@@ -687,37 +703,120 @@ bool RiccatiIpm::solve(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOpti
       else qt_[w.stage].noalias() -= vv[i] * qp.G[w.stage].row(w.index).transpose();
     }
   };
-  if (m > 0) {
-    // Target the middle of the bounds: v = sigma * d reproduces min 1/2 z'Hz + g'z + 1/2 sum (a'z - d)^2.
-    if (!factorize(qp, opt.regularization)) return false;
-    for (int i = 0; i < m; ++i) v_[i] = sig_[i] * d[i];
-    set_gradients(v_);
-    solve_kkt(qp);
-    x_ = xs_;
-    u_ = us_;
-    for (int i = 0; i < m; ++i) {
-      const double s = row_value(qp, rows_[i], x_, u_) - d[i];
-      t_[i] = std::max(std::abs(s), 1.0);
-      if (soft(i)) {
-        // Elastic: the slack starts at what the row misses, plus one.
-        s_[i] = std::max(1.0, 1.0 - s);
-        t_[i] = std::max(std::abs(s + s_[i]), 1.0);
+  // The largest residual of the QP's linear KKT conditions at the iterate (x_, u_, pi_, nu_iter_,
+  // lam_): stationarity in u_j, in x_j (x_0: its free components), the dynamics, the fixed x_0
+  // and the terminal rows. qt_, rt_ receive the gradients less the rows' multipliers.
+  auto linear_residual = [&]() {
+    set_gradients(lam_);
+    double r = 0.0;
+    Eigen::VectorXd w(nx_), wu(nu_);
+    for (int j = 0; j <= N_; ++j) {
+      w.noalias() = qp.Q[j] * x_[j];
+      w += qt_[j];
+      if (j < N_) {
+        w.noalias() += qp.S[j].transpose() * u_[j];
+        w.noalias() += qp.A[j].transpose() * pi_[j];
+        wu.noalias() = qp.R[j] * u_[j];
+        wu.noalias() += qp.S[j] * x_[j];
+        wu += rt_[j];
+        wu.noalias() += qp.B[j].transpose() * pi_[j];
+        r = std::max(r, wu.cwiseAbs().maxCoeff());
+      } else if (nE > 0) {
+        w.noalias() += E_.transpose() * nu_iter_;
+      }
+      if (j > 0) {
+        w -= pi_[j - 1];
+        r = std::max(r, w.cwiseAbs().maxCoeff());
+      } else {
+        for (int i : free0_) r = std::max(r, std::abs(w[i]));
+        for (int i : fixed0_) r = std::max(r, std::abs(x_[0][i] - qp.xl[0][i]));
+      }
+      if (j < N_) {
+        w.noalias() = qp.A[j] * x_[j];
+        w.noalias() += qp.B[j] * u_[j];
+        w += qp.b[j];
+        w -= x_[j + 1];
+        r = std::max(r, w.cwiseAbs().maxCoeff());
       }
     }
-    lam_.setOnes();
-    for (int i = 0; i < m; ++i)
-      if (soft(i)) {
-        lam_[i] = 0.5 * std::min(1.0, rows_[i].rho);
-        ls_[i] = rows_[i].rho - lam_[i];
-      }
-  }
-  nu_iter_ = nuE_;
-  pi_ = pis_;
-  if (m == 0) nu_iter_.setZero(nE);
+    if (nE > 0) r = std::max(r, (E_ * x_[N_] - eN_).cwiseAbs().maxCoeff());
+    return r;
+  };
   double mu0 = -1.0;
+  double res_scale = 1.0;  // residual of the stationarity and dynamics, relative to the cold start
+  double cold_res0 = -1.0;
+  if (warm) {
+    if (opt.warm_start == RiccatiIpmOptions::WarmStart::kZero) {
+      for (int j = 0; j <= N_; ++j) x_[j].setZero();
+      for (int j = 0; j < N_; ++j) u_[j].setZero();
+    } else {
+      x_ = warm_x_;
+      u_ = warm_u_;
+    }
+    const double mu_w = opt.warm_mu * warm_mu0_;
+    for (int i = 0; i < m; ++i) {
+      double ti = row_value(qp, rows_[i], x_, u_) - d[i];
+      double li = warm_lam_[i];
+      if (soft(i)) {
+        s_[i] = std::max(warm_s_[i], std::sqrt(mu_w));
+        ti += s_[i];
+        li = std::min(li, 0.99 * rows_[i].rho);  // ls = rho - lam stays positive
+      }
+      ti = std::max(ti, 0.0);
+      li = std::max(li, 0.0);
+      if (ti * li < mu_w) {
+        // The smaller factor moves: an active row keeps its multiplier, an inactive its slack.
+        if (ti >= li && ti > std::sqrt(mu_w)) li = mu_w / ti;
+        else if (li > ti && li > std::sqrt(mu_w)) ti = mu_w / li;
+        else ti = li = std::sqrt(mu_w);
+      }
+      t_[i] = ti;
+      lam_[i] = li;
+      if (soft(i)) ls_[i] = rows_[i].rho - li;
+    }
+    pi_ = warm_pi_;
+    nu_iter_ = warm_nu_;
+    mu0 = warm_mu0_;
+    res_scale = linear_residual() / warm_res0_;
+  } else {
+    // Start: the equality-constrained solution with unit barrier weights, slacks pushed inside.
+    for (int j = 0; j <= N_; ++j) x_[j].setZero();
+    for (int j = 0; j < N_; ++j) u_[j].setZero();
+    lam_.setOnes();
+    t_.setOnes();
+    sig_ = lam_.cwiseQuotient(t_);
+    if (m > 0) {
+      // Target the middle of the bounds: v = sigma * d reproduces min 1/2 z'Hz + g'z + 1/2 sum (a'z - d)^2.
+      if (!factorize(qp, opt.regularization)) return false;
+      for (int i = 0; i < m; ++i) v_[i] = sig_[i] * d[i];
+      set_gradients(v_);
+      solve_kkt(qp);
+      x_ = xs_;
+      u_ = us_;
+      for (int i = 0; i < m; ++i) {
+        const double s = row_value(qp, rows_[i], x_, u_) - d[i];
+        t_[i] = std::max(std::abs(s), 1.0);
+        if (soft(i)) {
+          // Elastic: the slack starts at what the row misses, plus one.
+          s_[i] = std::max(1.0, 1.0 - s);
+          t_[i] = std::max(std::abs(s + s_[i]), 1.0);
+        }
+      }
+      lam_.setOnes();
+      for (int i = 0; i < m; ++i)
+        if (soft(i)) {
+          lam_[i] = 0.5 * std::min(1.0, rows_[i].rho);
+          ls_[i] = rows_[i].rho - lam_[i];
+        }
+    }
+    nu_iter_ = nuE_;
+    pi_ = pis_;
+    if (m == 0) nu_iter_.setZero(nE);
+    // The reference of the residual test for later warm starts.
+    if (m > 0) cold_res0 = linear_residual();
+  }
   sol.converged = false;
   int it = 0;
-  double res_scale = 1.0;  // residual of the stationarity and dynamics, relative to the start
   for (; it < opt.max_iter; ++it) {
     for (int i = 0; i < m; ++i) {
       a0_[i] = row_value(qp, rows_[i], x_, u_);
@@ -853,6 +952,19 @@ bool RiccatiIpm::solve(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOpti
   }
   sol.pi = pi_;
   sol.nu_cn = nu_iter_.tail(ncn);
+  warm_valid_ = sol.converged && m > 0;
+  if (warm_valid_) {
+    warm_rows_ = rows_;
+    warm_nE_ = nE;
+    warm_lam_ = lam_;
+    warm_s_ = s_;
+    warm_x_ = x_;
+    warm_u_ = u_;
+    warm_pi_ = pi_;
+    warm_nu_ = nu_iter_;
+    warm_mu0_ = mu0;
+    if (cold_res0 >= 0.0) warm_res0_ = std::max(cold_res0, 1e-300);
+  }
   return sol.converged;
 }
 

@@ -43,6 +43,7 @@ struct OcpQpSolution {
   // Multipliers of CN x_N = dN (the Lagrangian has + nu_cn^T (CN x_N - dN)).
   Eigen::VectorXd nu_cn;
   int iterations = 0;
+  int factorizations = 0;  // Riccati factorisations of the solve (a cold start has one more)
   bool converged = false;
 };
 
@@ -50,6 +51,13 @@ struct RiccatiIpmOptions {
   int max_iter = 60;
   double tol = 1e-10;  // complementarity relative to its start, and primal residual
   double regularization = 1e-12;
+  // Warm start from this solver's previous converged solve when its rows (bounds, general rows)
+  // are the same: its multipliers, and as primal start zero (kZero: the QP of an SQP step, whose
+  // solution shrinks to zero as the SQP converges) or its solution (kPrevious). Complementarity
+  // products below warm_mu times the previous cold start's are raised to it.
+  enum class WarmStart { kCold, kZero, kPrevious };
+  WarmStart warm_start = WarmStart::kCold;
+  double warm_mu = 1e-4;
 };
 
 class RiccatiIpm {
@@ -75,6 +83,8 @@ class RiccatiIpm {
   double row_value(const OcpQp& qp, const Row& w, const std::vector<Eigen::VectorXd>& x,
                    const std::vector<Eigen::VectorXd>& u) const;
   double row_rhs(const OcpQp& qp, const Row& w) const;
+  bool solve_from(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOptions& opt, bool allow_warm,
+                  bool* warm_used);
   bool factorize(const OcpQp& qp, double reg);
   // The kernels at compile-time sizes NX, NU (Eigen::Dynamic: any size), dispatched on (nx, nu):
   // coefficient-based products, no GEMM packing at these small sizes.
@@ -132,6 +142,14 @@ class RiccatiIpm {
   Eigen::PartialPivLU<Eigen::MatrixXd> Dlu_;
   std::vector<Eigen::MatrixXd> Xb_, Ub_, Kb_;  // basis solutions for the terminal multipliers
   Eigen::VectorXd nuE_, nu_iter_;  // terminal multipliers: last solve, iterate
+  // The last converged solve, for a warm start.
+  bool warm_valid_ = false;
+  int factorizations_ = 0;
+  std::vector<Row> warm_rows_;
+  int warm_nE_ = 0;
+  Eigen::VectorXd warm_lam_, warm_s_, warm_nu_;
+  std::vector<Eigen::VectorXd> warm_x_, warm_u_, warm_pi_;
+  double warm_mu0_ = 1.0, warm_res0_ = 1.0;
 };
 
 }  // namespace qtraj

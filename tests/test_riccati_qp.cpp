@@ -442,3 +442,193 @@ TEST(RiccatiIpm, FeedbackGainsMatchTheDenseTailSensitivity) {
   }
   EXPECT_GE(compared, 5);
 }
+
+// Warm starts (RiccatiIpmOptions::warm_start): a sequence of QPs, each a perturbation of the
+// last, solved by one RiccatiIpm warm-started from its previous solve and by a fresh (cold) one.
+// The solutions agree to the interior point's accuracy, and the warm starts take fewer
+// factorisations in all. kPrevious starts from the previous solution; kZero (the SQP's case) from
+// zero, on QPs written in the step from the previous solution, whose solution tends to zero.
+namespace {
+
+// The QP in the step dz = z - z* from the point (xs, us): gradients, dynamics offsets, bounds,
+// general rows and terminal rows shifted so that its solution is z_qp - z*.
+OcpQp step_qp(const OcpQp& qp, const std::vector<Eigen::VectorXd>& xs, const std::vector<Eigen::VectorXd>& us) {
+  OcpQp s = qp;
+  for (int j = 0; j <= qp.N; ++j) {
+    s.q[j] = qp.q[j] + qp.Q[j] * xs[j];
+    s.xl[j] = qp.xl[j] - xs[j];
+    s.xu[j] = qp.xu[j] - xs[j];
+    for (int i = 0; i < qp.nx; ++i)  // fixed components stay exactly fixed
+      if (qp.xl[j][i] == qp.xu[j][i]) s.xu[j][i] = s.xl[j][i];
+    s.gl[j] = qp.gl[j] - qp.G[j] * xs[j];
+    if (j < qp.N) {
+      s.q[j] += qp.S[j].transpose() * us[j];
+      s.r[j] = qp.r[j] + qp.R[j] * us[j] + qp.S[j] * xs[j];
+      s.b[j] = qp.b[j] + qp.A[j] * xs[j] + qp.B[j] * us[j] - xs[j + 1];
+      s.ul[j] = qp.ul[j] - us[j];
+      s.uu[j] = qp.uu[j] - us[j];
+    }
+  }
+  if (qp.CN.rows() > 0) s.dN = qp.dN - qp.CN * xs[qp.N];
+  return s;
+}
+
+double max_diff(const std::vector<Eigen::VectorXd>& a, const std::vector<Eigen::VectorXd>& b) {
+  double d = 0.0;
+  for (size_t j = 0; j < a.size(); ++j)
+    if (a[j].size() > 0) d = std::max(d, (a[j] - b[j]).cwiseAbs().maxCoeff());
+  return d;
+}
+
+// The solution of qp with the bounds and general rows that sol has active (multiplier above the
+// slack) as equalities, by the dense KKT system: x, u and the dynamics' multipliers pi.
+void active_set_solution(const OcpQp& qp, const OcpQpSolution& sol, std::vector<Eigen::VectorXd>* x,
+                         std::vector<Eigen::VectorXd>* u, std::vector<Eigen::VectorXd>* pi) {
+  const int N = qp.N, nx = qp.nx, nu = qp.nu;
+  const int nz = (N + 1) * nx + N * nu;
+  auto xi = [&](int j) { return j * nx; };
+  auto ui = [&](int j) { return (N + 1) * nx + j * nu; };
+  Eigen::MatrixXd H;
+  Eigen::VectorXd g;
+  dense_cost(qp, N, nx, nu, 0, &H, &g);
+  std::vector<std::pair<Eigen::VectorXd, double>> rows;  // a^T z = c
+  auto unit = [&](int k) {
+    Eigen::VectorXd a = Eigen::VectorXd::Zero(nz);
+    a[k] = 1.0;
+    return a;
+  };
+  for (int j = 0; j <= N; ++j) {
+    for (int i = 0; i < nx; ++i) {
+      const double v = sol.x[j][i];
+      if (qp.xl[j][i] == qp.xu[j][i] || sol.lam_xl[j][i] > v - qp.xl[j][i]) rows.push_back({unit(xi(j) + i), qp.xl[j][i]});
+      else if (sol.lam_xu[j][i] > qp.xu[j][i] - v) rows.push_back({unit(xi(j) + i), qp.xu[j][i]});
+    }
+    for (int r = 0; r < qp.G[j].rows(); ++r)
+      if (sol.lam_g[j][r] > qp.G[j].row(r).dot(sol.x[j]) - qp.gl[j][r]) {
+        Eigen::VectorXd a = Eigen::VectorXd::Zero(nz);
+        a.segment(xi(j), nx) = qp.G[j].row(r).transpose();
+        rows.push_back({a, qp.gl[j][r]});
+      }
+    if (j < N)
+      for (int i = 0; i < nu; ++i) {
+        const double v = sol.u[j][i];
+        if (sol.lam_ul[j][i] > v - qp.ul[j][i]) rows.push_back({unit(ui(j) + i), qp.ul[j][i]});
+        else if (sol.lam_uu[j][i] > qp.uu[j][i] - v) rows.push_back({unit(ui(j) + i), qp.uu[j][i]});
+      }
+  }
+  const int me = N * nx + static_cast<int>(rows.size()) + static_cast<int>(qp.CN.rows());
+  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(me, nz);
+  Eigen::VectorXd b = Eigen::VectorXd::Zero(me);
+  int r = dense_dynamics(qp, N, nx, nu, 0, &A, &b);
+  for (const auto& row : rows) {
+    A.row(r) = row.first.transpose();
+    b[r++] = row.second;
+  }
+  for (int e = 0; e < qp.CN.rows(); ++e, ++r) {
+    A.block(r, xi(N), 1, nx) = qp.CN.row(e);
+    b[r] = qp.dN[e];
+  }
+  const Eigen::VectorXd z = dense_kkt_solution(H, g, A, b);
+  x->assign(N + 1, Eigen::VectorXd());
+  u->assign(N, Eigen::VectorXd());
+  pi->assign(N, Eigen::VectorXd());
+  for (int j = 0; j <= N; ++j) (*x)[j] = z.segment(xi(j), nx);
+  for (int j = 0; j < N; ++j) {
+    (*u)[j] = z.segment(ui(j), nu);
+    (*pi)[j] = z.segment(nz + j * nx, nx);
+  }
+}
+
+void check_warm_sequence(int nx, int nu, RiccatiIpmOptions::WarmStart mode, unsigned seed) {
+  const int N = 12;
+  OcpQp qp = random_qp(N, nx, nu, seed, true);
+  if (nx > 6)  // as well conditioned as the 6 x 3 QPs (FixedSizeInequalityConstrainedQpsSatisfyKkt)
+    for (int j = 0; j < N; ++j)
+      qp.A[j] = Eigen::MatrixXd::Identity(nx, nx) + std::sqrt(6.0 / nx) * (qp.A[j] - Eigen::MatrixXd::Identity(nx, nx));
+  std::mt19937 rng(seed + 100);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  RiccatiIpm warm(N, nx, nu);
+  RiccatiIpmOptions wopt;
+  wopt.warm_start = mode;
+  OcpQpSolution sw, sc;
+  int warm_fact = 0, cold_fact = 0, warm_starts = 0;
+  double worst_cold = 0.0, worst_warm = 0.0;
+  std::vector<Eigen::VectorXd> xs(N + 1, Eigen::VectorXd::Zero(nx)), us(N, Eigen::VectorXd::Zero(nu));
+  for (int k = 0; k < 6; ++k) {
+    OcpQp p = qp;
+    for (int j = 0; j <= N; ++j) {  // a perturbation shrinking along the sequence, as in an SQP
+      for (int i = 0; i < nx; ++i) p.q[j][i] += 0.3 * std::pow(0.3, k) * n01(rng);
+      if (j < N)
+        for (int i = 0; i < nu; ++i) p.r[j][i] += 0.3 * std::pow(0.3, k) * n01(rng);
+    }
+    if (mode == RiccatiIpmOptions::WarmStart::kZero) p = step_qp(p, xs, us);
+    ASSERT_TRUE(warm.solve(p, sw, wopt)) << "QP " << k;
+    RiccatiIpm cold(N, nx, nu);
+    ASSERT_TRUE(cold.solve(p, sc)) << "QP " << k;
+    if (k > 0) {  // every QP after the first is warm-started: one factorisation fewer than iterations + 1
+      warm_starts += sw.factorizations == sw.iterations;
+      warm_fact += sw.factorizations;
+      cold_fact += sc.factorizations;
+    }
+    double scale = 1.0;
+    for (int j = 0; j < N; ++j) scale = std::max(scale, sc.u[j].cwiseAbs().maxCoeff());
+    check_kkt(p, sc, 5e-3);
+    // The reference: the dense KKT solution with the cold solve's active set as equalities.
+    std::vector<Eigen::VectorXd> xr, ur, pr;
+    active_set_solution(p, sc, &xr, &ur, &pr);
+    const double ex = std::max(max_diff(sc.x, xr), max_diff(sc.u, ur)), ep = max_diff(sc.pi, pr);
+    const double wx = std::max(max_diff(sw.x, xr), max_diff(sw.u, ur)), wp = max_diff(sw.pi, pr);
+    std::printf("[ ipm      ] %d x %d QP %d: error in x, u / pi: cold %.1e / %.1e, warm %.1e / %.1e\n", nx, nu, k, ex, ep, wx, wp);
+    worst_cold = std::max(worst_cold, ex);
+    worst_warm = std::max(worst_warm, wx);
+    // The warm start converges to the same solution as the cold one, about as accurately: the
+    // interior point's stationarity is accurate to 1e-5 .. 1e-3 on these QPs with active bounds
+    // (docs/performance.md), in either start, so x and u to about 1e-5 and the multipliers to 1e-3.
+    EXPECT_LT(wx, 3.0 * ex + 1e-4 * scale) << "x, u: QP " << k;
+    EXPECT_LT(wp, 3.0 * ep + 2e-3 * scale) << "pi: QP " << k;
+    check_kkt(p, sw, 5e-3);
+    if (mode == RiccatiIpmOptions::WarmStart::kZero) {
+      // The next QP is written in the step from this one's solution (the SQP's full step).
+      for (int j = 0; j <= N; ++j) xs[j] += sw.x[j];
+      for (int j = 0; j < N; ++j) us[j] += sw.u[j];
+    }
+  }
+  std::printf("[ ipm      ] %d x %d %s seed %u: factorisations of QPs 2-6 warm %d, cold %d\n", nx, nu,
+              mode == RiccatiIpmOptions::WarmStart::kZero ? "kZero" : "kPrevious", seed, warm_fact, cold_fact);
+  std::printf("[ ipm      ] worst error in x, u: cold %.1e, warm %.1e\n", worst_cold, worst_warm);
+  EXPECT_EQ(warm_starts, 5);
+  EXPECT_LT(worst_warm, 3.0 * worst_cold + 1e-4);
+  EXPECT_LT(warm_fact, cold_fact);
+}
+
+}  // namespace
+
+TEST(RiccatiIpm, WarmStartFromThePreviousSolutionMatchesTheColdSolve) {
+  for (unsigned seed = 1; seed <= 3; ++seed) check_warm_sequence(6, 3, RiccatiIpmOptions::WarmStart::kPrevious, seed);
+  // (16 x 4 seeds 2 and 3 are left out: there the cold solves themselves miss the active-set
+  // solution by up to 1e-2 in x and 2 in the multipliers, so they cannot judge the warm ones.)
+  for (unsigned seed : {1u, 4u}) check_warm_sequence(16, 4, RiccatiIpmOptions::WarmStart::kPrevious, seed);
+}
+
+TEST(RiccatiIpm, WarmStartAtZeroOnStepQpsMatchesTheColdSolve) {
+  for (unsigned seed = 1; seed <= 3; ++seed) check_warm_sequence(6, 3, RiccatiIpmOptions::WarmStart::kZero, seed);
+  // (16 x 4 seeds 2 and 3 are left out: there the cold solves themselves miss the active-set
+  // solution by up to 1e-2 in x and 2 in the multipliers, so they cannot judge the warm ones.)
+  for (unsigned seed : {1u, 4u}) check_warm_sequence(16, 4, RiccatiIpmOptions::WarmStart::kZero, seed);
+}
+
+// A warm start is only taken from a solve with the same rows: a QP with other bounds starts cold.
+TEST(RiccatiIpm, WarmStartNeedsTheSameRows) {
+  OcpQp qp = random_qp(12, 6, 3, 4, true);
+  RiccatiIpm ipm(qp.N, qp.nx, qp.nu);
+  RiccatiIpmOptions wopt;
+  wopt.warm_start = RiccatiIpmOptions::WarmStart::kPrevious;
+  OcpQpSolution s;
+  ASSERT_TRUE(ipm.solve(qp, s, wopt));
+  EXPECT_EQ(s.factorizations, s.iterations + 1);  // nothing to start from: cold
+  ASSERT_TRUE(ipm.solve(qp, s, wopt));
+  EXPECT_EQ(s.factorizations, s.iterations);      // the same QP again: warm
+  qp.ul[3][0] = -std::numeric_limits<double>::infinity();  // one row fewer
+  ASSERT_TRUE(ipm.solve(qp, s, wopt));
+  EXPECT_EQ(s.factorizations, s.iterations + 1);
+}
