@@ -57,7 +57,7 @@ struct RiccatiIpmOptions {
   // products below warm_mu times the previous cold start's are raised to it.
   enum class WarmStart { kCold, kZero, kPrevious };
   WarmStart warm_start = WarmStart::kCold;
-  double warm_mu = 1e-4;
+  double warm_mu = 1e-5;
 };
 
 class RiccatiIpm {
@@ -73,6 +73,8 @@ class RiccatiIpm {
   // terminal equalities (fixed components of x_N, CN) stay satisfied; near the end, where the
   // remaining controls cannot meet them all, in the least-squares sense (a pseudo-inverse).
   void feedback_gains(const OcpQp& qp, std::vector<Eigen::MatrixXd>& K) const;
+  // True when the kernels run at compile-time sizes (the quadrotor's nx = 16, nu = 4).
+  bool fixed_size_kernels() const { return kernel_ == 1; }
 
  private:
   struct Row {   // a^T [x_j; u_j] >= d

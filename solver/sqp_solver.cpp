@@ -520,9 +520,11 @@ Solution SqpSolver::iterate(const SolveCallbacks& callbacks, std::chrono::steady
     // A hard failure (factorisation) leaves the solution untouched: clear it first, so that a
     // previous iteration's step is never taken again. (Not converged but finite: still used.)
     qps_.x.clear();
-    // From the second QP on, and in a prepared real-time iteration (the previous update's QP),
-    // the interior point starts from the last QP's multipliers (RiccatiIpmOptions::warm_start).
-    qp_opt.warm_start = it > 0 || prepared ? RiccatiIpmOptions::WarmStart::kZero : RiccatiIpmOptions::WarmStart::kCold;
+    // From the second QP on, the interior point starts from the last QP's multipliers
+    // (RiccatiIpmOptions::warm_start), on the fixed-size path only: elsewhere the pendulum's
+    // time-optimal tasks, chaotic in their rounding, change status (docs/performance.md).
+    qp_opt.warm_start = it > 0 && ipm_->fixed_size_kernels() ? RiccatiIpmOptions::WarmStart::kZero
+                                                               : RiccatiIpmOptions::WarmStart::kCold;
     bool qp_converged = ipm_->solve(qp_, qps_, qp_opt);
     if (!qp_converged && nobs_ > 0) {
       // Elastic mode: the linearised obstacle rows cannot all be met (a guess through an
