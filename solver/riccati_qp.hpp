@@ -53,8 +53,12 @@ struct RiccatiIpmOptions {
   double regularization = 1e-12;
   // Warm start from this solver's previous converged solve when its rows (bounds, general rows)
   // are the same: its multipliers, and as primal start zero (kZero: the QP of an SQP step, whose
-  // solution shrinks to zero as the SQP converges) or its solution (kPrevious). Complementarity
-  // products below warm_mu times the previous cold start's are raised to it.
+  // solution shrinks to zero as the SQP converges) or its solution (kPrevious); the slacks are
+  // the rows' values at that start. Complementarity products below warm_mu times the last cold
+  // start's mean are raised to it (the smaller factor moves), and the tests of convergence keep
+  // the last cold start's scales (its complementarity and its linear KKT residual), so a warm
+  // solve meets the same absolute tolerances as a cold one. The first solve, a QP with other
+  // rows, and kCold start cold; a warm solve that fails is repeated from the cold start.
   enum class WarmStart { kCold, kZero, kPrevious };
   WarmStart warm_start = WarmStart::kCold;
   double warm_mu = 1e-5;
