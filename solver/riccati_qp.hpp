@@ -44,6 +44,7 @@ struct OcpQpSolution {
   // Multipliers of CN x_N = dN (the Lagrangian has + nu_cn^T (CN x_N - dN)).
   Eigen::VectorXd nu_cn;
   int iterations = 0;
+  int factorizations = 0;  // Riccati factorisations of the solve (a cold start has one more)
   bool converged = false;
 };
 
@@ -54,6 +55,17 @@ struct RiccatiIpmOptions {
   // Asked before each iteration when set: true stops the solve (returns false, not converged),
   // e.g. an MPC preparation that a waiting update interrupts.
   std::function<bool()> interrupted;
+  // Warm start from this solver's previous converged solve when its rows (bounds, general rows)
+  // are the same: its multipliers, and as primal start zero (kZero: the QP of an SQP step, whose
+  // solution shrinks to zero as the SQP converges) or its solution (kPrevious); the slacks are
+  // the rows' values at that start. Complementarity products below warm_mu times the last cold
+  // start's mean are raised to it (the smaller factor moves), and the tests of convergence keep
+  // the last cold start's scales (its complementarity and its linear KKT residual), so a warm
+  // solve meets the same absolute tolerances as a cold one. The first solve, a QP with other
+  // rows, and kCold start cold; a warm solve that fails is repeated from the cold start.
+  enum class WarmStart { kCold, kZero, kPrevious };
+  WarmStart warm_start = WarmStart::kCold;
+  double warm_mu = 1e-5;
 };
 
 class RiccatiIpm {
@@ -69,6 +81,8 @@ class RiccatiIpm {
   // terminal equalities (fixed components of x_N, CN) stay satisfied; near the end, where the
   // remaining controls cannot meet them all, in the least-squares sense (a pseudo-inverse).
   void feedback_gains(const OcpQp& qp, std::vector<Eigen::MatrixXd>& K) const;
+  // True when the kernels run at compile-time sizes (the quadrotor's nx = 16, nu = 4).
+  bool fixed_size_kernels() const { return kernel_ == 1; }
 
  private:
   struct Row {   // a^T [x_j; u_j] >= d
@@ -79,6 +93,8 @@ class RiccatiIpm {
   double row_value(const OcpQp& qp, const Row& w, const std::vector<Eigen::VectorXd>& x,
                    const std::vector<Eigen::VectorXd>& u) const;
   double row_rhs(const OcpQp& qp, const Row& w) const;
+  bool solve_from(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIpmOptions& opt, bool allow_warm,
+                  bool* warm_used);
   bool factorize(const OcpQp& qp, double reg);
   // The kernels at compile-time sizes NX, NU (Eigen::Dynamic: any size), dispatched on (nx, nu):
   // coefficient-based products, no GEMM packing at these small sizes.
@@ -136,6 +152,14 @@ class RiccatiIpm {
   Eigen::PartialPivLU<Eigen::MatrixXd> Dlu_;
   std::vector<Eigen::MatrixXd> Xb_, Ub_, Kb_;  // basis solutions for the terminal multipliers
   Eigen::VectorXd nuE_, nu_iter_;  // terminal multipliers: last solve, iterate
+  // The last converged solve, for a warm start.
+  bool warm_valid_ = false;
+  int factorizations_ = 0;
+  std::vector<Row> warm_rows_;
+  int warm_nE_ = 0;
+  Eigen::VectorXd warm_lam_, warm_s_, warm_nu_;
+  std::vector<Eigen::VectorXd> warm_x_, warm_u_, warm_pi_;
+  double warm_mu0_ = 1.0, warm_res0_ = 1.0;
 };
 
 }  // namespace qtraj
