@@ -211,12 +211,12 @@ TEST(MpcRti, TheAdvancedStepIsTheQpSolutionAtTheMeasuredState) {
 
   // A rotor speed measured at its upper bound: the prediction's plan keeps it inside, moved to
   // the measured state it would leave the bound, so the QP is solved, exactly as the "qp" session.
+  adv = open(adv_text, &first);  // the same history for both
+  qp = open(qp_text, &first);
   const OcpProblem& p = adv->task().problem;
   const int v1 = adv->task().model->state_index("V1");
   ASSERT_GE(v1, 0);
   ASSERT_TRUE(std::isfinite(p.state_upper[v1]));
-  adv = open(adv_text, &first);  // the same history for both
-  qp = open(qp_text, &first);
   for (auto* s : {adv.get(), qp.get()}) ASSERT_TRUE(s->prepare());
   Eigen::VectorXd at_bound = adv->predicted_state();
   at_bound[v1] = p.state_upper[v1];
