@@ -197,6 +197,12 @@ struct SolverOptions {
   // with the exact Hessian, warm-started, to `tol` (L-BFGS finds the basin, the exact Hessian
   // converges in a few iterations). 0: L-BFGS to the end.
   double switch_to_exact_tol = 0.0;
+  // With switch_to_exact_tol: the L-BFGS phase is solved on a coarser grid of this many
+  // intervals (a divisor of OcpProblem::intervals; each coarse interval takes the RK4 substeps of
+  // the fine intervals it spans, so the step length is kept), its solution is carried over to the
+  // task's grid (controls piecewise constant, the fine nodes' states integrated from the coarse
+  // nodes, multipliers interpolated) and the exact phase runs there. 0: the task's grid throughout.
+  int coarse_intervals = 0;
   // SQP with the Gauss-Newton Hessian: Levenberg-Marquardt damping of the QP's Hessian blocks,
   // raised when the line search cuts a step, lowered after full steps (sqp_solver.hpp). Off by
   // default: it halves the iterations past obstacles but doubles them on other tasks.

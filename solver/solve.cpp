@@ -3,6 +3,7 @@
 #include <IpIpoptApplication.hpp>
 
 #include <cmath>
+#include <memory>
 #include <sstream>
 #include <stdexcept>
 
@@ -49,6 +50,11 @@ std::string check_problem(const OcpProblem& ocp, const ModelInfo& model) {
     err << "cost.control_sum weights must have nu entries; ";
   if (c.time_weight != 0.0 && ocp.free_horizon_index() < 0) err << "a time cost needs a free T; ";
   if (ocp.free_horizon_index() < 0 && !(ocp.horizon > 0.0)) err << "horizon must be > 0; ";
+  if (ocp.solver.coarse_intervals != 0 &&
+      (ocp.solver.coarse_intervals < 1 || ocp.solver.coarse_intervals >= J || J % ocp.solver.coarse_intervals != 0))
+    err << "solver.coarse_intervals must be a divisor of intervals below it (or 0); ";
+  if (ocp.solver.coarse_intervals != 0 && !(ocp.solver.switch_to_exact_tol > 0.0))
+    err << "solver.coarse_intervals needs switch_to_exact_tol (the coarse grid is the L-BFGS phase's); ";
   if (ocp.integrator.type == IntegratorType::kRk4 && ocp.integrator.substeps < 1)
     err << "integrator.substeps must be >= 1; ";
   if (ocp.solver.hessian == HessianApproximation::kExact &&
@@ -439,6 +445,115 @@ static OcpProblem warm_from(const OcpProblem& problem, const Solution& sol) {
   return p;
 }
 
+OcpProblem coarse_grid_problem(const OcpProblem& fine, int coarse_intervals) {
+  const int J = fine.intervals, Jc = coarse_intervals;
+  if (Jc < 1 || Jc > J || J % Jc != 0)
+    throw std::invalid_argument("coarse_grid_problem: " + std::to_string(Jc) + " intervals do not divide " +
+                                std::to_string(J));
+  const int f = J / Jc;
+  OcpProblem c = fine;
+  c.intervals = Jc;
+  c.solver.coarse_intervals = 0;
+  c.integrator.substeps = f * fine.integrator.substeps;
+  if (!fine.integrator.interval_substeps.empty()) {
+    c.integrator.interval_substeps.assign(Jc, 0);
+    for (int i = 0; i < Jc; ++i)
+      for (int r = 0; r < f; ++r) c.integrator.interval_substeps[i] += fine.integrator.substeps_of(f * i + r);
+  }
+  if (fine.guess.x.rows() == J + 1 && fine.guess.u.rows() == J) {
+    c.guess.x.resize(Jc + 1, fine.guess.x.cols());
+    c.guess.u.resize(Jc, fine.guess.u.cols());
+    for (int i = 0; i <= Jc; ++i) c.guess.x.row(i) = fine.guess.x.row(f * i);
+    for (int i = 0; i < Jc; ++i) c.guess.u.row(i) = fine.guess.u.middleRows(f * i, f).colwise().mean();
+  }
+  c.guess.lambda.resize(0);
+  c.guess.z_lower.resize(0);
+  c.guess.z_upper.resize(0);
+  c.solver.warm_start = false;
+  if (fine.obstacle_margins.rows() == J + 1) {
+    c.obstacle_margins.resize(Jc + 1, fine.obstacle_margins.cols());
+    for (int i = 0; i <= Jc; ++i) c.obstacle_margins.row(i) = fine.obstacle_margins.row(f * i);
+  }
+  // The discrete control cost sums over intervals: f fine ones per coarse one.
+  c.cost.control_sum_weights *= static_cast<double>(f);
+  return c;
+}
+
+Solution fine_grid_start(const OcpProblem& fine, const Solution& cs) {
+  const int J = fine.intervals, Jc = static_cast<int>(cs.u.rows());
+  if (Jc < 1 || J % Jc != 0 || cs.x.rows() != Jc + 1)
+    throw std::invalid_argument("fine_grid_start: the coarse solution's grid does not divide the task's");
+  const int f = J / Jc, nx = static_cast<int>(cs.x.cols()), nu = static_cast<int>(cs.u.cols());
+  const int np = static_cast<int>(cs.free_parameters.size());
+  const int nobs = static_cast<int>(fine.obstacles.size());
+  Solution s = cs;
+  s.feedback_K.clear();
+  s.path = PathReport();
+  s.interval_substeps.clear();
+  s.obstacle_margins.resize(0, 0);
+  s.x.resize(J + 1, nx);
+  s.u.resize(J, nu);
+  std::unique_ptr<ShootingIntegrator> integ = make_integrator(fine);
+  Eigen::VectorXd xj(nx), xn(nx), uj(nu);
+  double cost = 0.0;
+  for (int i = 0; i < Jc; ++i) {
+    uj = cs.u.row(i).transpose();
+    xj = cs.x.row(i).transpose();
+    s.x.row(f * i) = cs.x.row(i);
+    for (int r = 0; r < f; ++r) {
+      s.u.row(f * i + r) = cs.u.row(i);
+      if (r + 1 == f) break;
+      if (!integ->evaluate(f * i + r, xj.data(), uj.data(), cs.free_parameters.data(), xn.data(), &cost)) {
+        s.x.resize(0, 0);
+        return s;
+      }
+      s.x.row(f * i + r + 1) = xn.transpose();
+      xj = xn;
+    }
+  }
+  s.x.row(J) = cs.x.row(Jc);
+  // Multipliers, in ShootingNlp's layout (shooting_nlp.hpp), where the coarse ones are complete.
+  const int mc = static_cast<int>(cs.lambda.size()), nc = static_cast<int>(cs.z_lower.size());
+  const int m_tail = mc - Jc * nx - (Jc + 1) * nobs;  // terminal point and parameter rows
+  const int nc_expected = (Jc + 1) * nx + Jc * nu + np + (Jc + 1) * nobs;
+  s.lambda.resize(0);
+  s.z_lower.resize(0);
+  s.z_upper.resize(0);
+  if (m_tail < 0 || nc != nc_expected || cs.z_upper.size() != nc) return s;
+  // Continuity block j is the costate at node j + 1: linear between the coarse nodes (node 0's
+  // taken as node 1's).
+  auto costate = [&](int coarse_node) { return cs.lambda.segment(std::max(0, coarse_node - 1) * nx, nx); };
+  s.lambda.resize(J * nx + (J + 1) * nobs + m_tail);
+  for (int j = 0; j < J; ++j) {
+    const int n = j + 1, i = n / f;
+    const double a = static_cast<double>(n - f * i) / f;
+    s.lambda.segment(j * nx, nx) = a == 0.0 ? Eigen::VectorXd(costate(i)) : Eigen::VectorXd((1.0 - a) * costate(i) + a * costate(i + 1));
+  }
+  for (int n = 0; n <= J; ++n)
+    for (int k = 0; k < nobs; ++k)
+      s.lambda[J * nx + n * nobs + k] = n % f == 0 ? cs.lambda[Jc * nx + (n / f) * nobs + k] : 0.0;
+  s.lambda.tail(m_tail) = cs.lambda.tail(m_tail);
+  const int nf = (J + 1) * nx + J * nu + np + (J + 1) * nobs;
+  for (Eigen::VectorXd* out : {&s.z_lower, &s.z_upper}) {
+    const Eigen::VectorXd& zc = out == &s.z_lower ? cs.z_lower : cs.z_upper;
+    Eigen::VectorXd z(nf);
+    auto xc = [&](int i) { return zc.segment(i * (nx + nu), nx); };
+    for (int n = 0; n <= J; ++n) {
+      const int i = n / f;
+      const double a = static_cast<double>(n - f * i) / f;
+      z.segment(n * (nx + nu), nx) = a == 0.0 ? Eigen::VectorXd(xc(i)) : Eigen::VectorXd((1.0 - a) * xc(i) + a * xc(i + 1));
+      if (n < J) z.segment(n * (nx + nu) + nx, nu) = zc.segment((n / f) * (nx + nu) + nx, nu) / f;
+    }
+    const int pc = (Jc + 1) * nx + Jc * nu, pf = (J + 1) * nx + J * nu;
+    z.segment(pf, np) = zc.segment(pc, np);
+    for (int n = 0; n <= J; ++n)
+      for (int k = 0; k < nobs; ++k)
+        z[pf + np + n * nobs + k] = n % f == 0 ? zc[pc + np + (n / f) * nobs + k] : 0.0;
+    *out = z;
+  }
+  return s;
+}
+
 // solve_nlp, with SolverOptions::switch_to_exact_tol: L-BFGS to that tolerance, then the exact
 // Hessian from there. Should the exact phase fail, the task is solved as written (L-BFGS to the
 // end, from the guess) and all iterations are counted.
@@ -458,7 +573,35 @@ static Solution solve_switching(const OcpProblem& problem, const SolveCallbacks&
   // iterations instead of 92, to the same optimum).
   first.solver.compl_inf_tol = std::max(1e-4, o.switch_to_exact_tol);
   first.solver.dual_inf_tol = std::max(1.0, o.switch_to_exact_tol);
-  Solution lbfgs = solve_nlp(first, callbacks, start);
+  // The coarse-grid continuation (SolverOptions::coarse_intervals): the L-BFGS phase on the
+  // coarse grid, its solution carried over to the task's (the window's terminal-cost task: 29
+  // L-BFGS iterations on 20 intervals instead of 140 on 40); should it fail, the task's grid.
+  std::ostringstream note;
+  Solution lbfgs;
+  const int coarse = o.coarse_intervals;
+  bool carried = false;
+  std::string coarse_failed;
+  if (coarse > 0 && coarse < problem.intervals && problem.intervals % coarse == 0) {
+    const Solution cs = solve_nlp(coarse_grid_problem(first, coarse), callbacks, start);
+    const bool stopped = cs.status == SolveStatus::kCanceled || cs.status == SolveStatus::kTimeLimit;
+    if ((is_success(cs.status) || stopped) && cs.x.rows() == coarse + 1) lbfgs = fine_grid_start(problem, cs);
+    if (stopped) {
+      lbfgs.status = cs.status;
+      lbfgs.iterations = cs.iterations;
+      lbfgs.message = cs.message + "; stopped in the L-BFGS phase on " + std::to_string(coarse) + " intervals";
+      return lbfgs;
+    }
+    carried = is_success(cs.status) && lbfgs.x.rows() == problem.intervals + 1;
+    if (!carried) {
+      coarse_failed = " (on " + std::to_string(coarse) + " intervals: " + to_string(cs.status) + " after " +
+                      std::to_string(cs.iterations) + " iterations, then on the task's grid)";
+      first.solver.max_iter = std::max(0, first.solver.max_iter - cs.iterations);
+      lbfgs = solve_nlp(first, callbacks, start);
+      lbfgs.iterations += cs.iterations;
+    }
+  } else {
+    lbfgs = solve_nlp(first, callbacks, start);
+  }
   if (!is_success(lbfgs.status)) return lbfgs;
   OcpProblem second = warm_from(problem, lbfgs);
   // Path safety already on the L-BFGS point: where its dense path cuts an obstacle, the node
@@ -474,9 +617,9 @@ static Solution solve_switching(const OcpProblem& problem, const SolveCallbacks&
   second.solver.hessian = HessianApproximation::kExact;
   second.solver.max_iter = std::max(0, o.max_iter - lbfgs.iterations);
   Solution sol = solve_nlp(second, callbacks, start);
-  std::ostringstream note;
-  note << "; L-BFGS to tol " << o.switch_to_exact_tol << " in " << lbfgs.iterations
-       << " iterations, then the exact Hessian in " << sol.iterations << (pre_refined ? " (node margins raised where the L-BFGS path cut an obstacle)" : "");
+  note << "; L-BFGS" << (carried ? " on " + std::to_string(coarse) + " intervals" : std::string()) << " to tol "
+       << o.switch_to_exact_tol << " in " << lbfgs.iterations << " iterations" << coarse_failed
+       << (carried ? ", carried over to the task's grid" : "") << ", then the exact Hessian in " << sol.iterations << (pre_refined ? " (node margins raised where the L-BFGS path cut an obstacle)" : "");
   sol.iterations += lbfgs.iterations;
   if (!is_success(sol.status) && sol.status != SolveStatus::kCanceled && sol.status != SolveStatus::kTimeLimit) {
     note << " (" << to_string(sol.status) << "; solved again with L-BFGS to the end)";

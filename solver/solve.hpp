@@ -72,6 +72,18 @@ Solution solve(const OcpProblem& problem, const SolveCallbacks& callbacks = {});
 // problem is valid, else the INVALID_REQUEST message), and everything after the NLP method: the
 // path-safety check and refinement of `sol` (a solution of `problem` found from `start`).
 std::string problem_errors(const OcpProblem& problem);
+// The coarse-grid continuation of SolverOptions::coarse_intervals (used by solve(); exposed for
+// the tests). coarse_grid_problem: `fine` on `coarse_intervals` intervals (a divisor of its
+// intervals), each coarse interval with the summed RK4 substeps of the fine ones it spans (the
+// same step length), the guess, node margins and discrete control weights carried over.
+// fine_grid_start: a coarse solution on the fine grid: each coarse control on its fine
+// intervals, the fine nodes between two coarse nodes integrated from the left one with the fine
+// integrator (the same RK4 steps as the coarse interval's), multipliers interpolated (costates
+// linearly, control bound multipliers divided by the ratio, node constraint multipliers at the
+// shared nodes). Empty x when an integration fails.
+OcpProblem coarse_grid_problem(const OcpProblem& fine, int coarse_intervals);
+Solution fine_grid_start(const OcpProblem& fine, const Solution& coarse_solution);
+
 Solution path_safety_stage(const OcpProblem& problem, const SolveCallbacks& callbacks,
                            std::chrono::steady_clock::time_point start, Solution sol);
 

@@ -1047,7 +1047,8 @@ class TaskParser {
     const json* v = find(j_, "solver");
     bool ipopt_only = ocp().relaxation.enabled;
     if (v && v->is_object())
-      for (const char* k : {"limited_memory_max_history", "mu_strategy", "print_level", "switch_to_exact_tol"})
+      for (const char* k : {"limited_memory_max_history", "mu_strategy", "print_level", "switch_to_exact_tol",
+                            "coarse_intervals"})
         ipopt_only = ipopt_only || v->contains(k);
     if (v && v->is_object() && v->contains("hessian") && (*v)["hessian"] == "limited-memory") ipopt_only = true;
     s.method = ipopt_only ? NlpMethod::kIpopt : NlpMethod::kSqp;
@@ -1057,7 +1058,7 @@ class TaskParser {
     static const std::vector<std::string> allowed{
         "method", "tol", "constr_viol_tol", "acceptable_tol", "max_iter", "hessian",
         "limited_memory_max_history", "max_wall_time", "print_level", "mu_strategy", "switch_to_exact_tol",
-        "damping"};
+        "coarse_intervals", "damping"};
     for (auto it = v->begin(); it != v->end(); ++it) {
       const std::string f = child("solver", it.key());
       if (it.key() == "linear_solver")
@@ -1113,6 +1114,15 @@ class TaskParser {
                                            "needs method ipopt with hessian limited-memory");
       if (ocp().integrator.type != IntegratorType::kRk4)
         fail("solver.switch_to_exact_tol", "the exact Hessian needs the rk4 integrator");
+    }
+    if (const json* t = find(*v, "coarse_intervals")) {
+      const int J = ocp().intervals;
+      s.coarse_intervals = static_cast<int>(integer(*t, "solver.coarse_intervals", 1, 1000000));
+      if (!(s.switch_to_exact_tol > 0.0))
+        fail("solver.coarse_intervals", "the coarse grid is the L-BFGS phase's: needs switch_to_exact_tol");
+      if (s.coarse_intervals >= J || J % s.coarse_intervals != 0)
+        fail("solver.coarse_intervals", "must be a divisor of horizon.intervals (" + std::to_string(J) +
+                                            ") below it, got " + std::to_string(s.coarse_intervals));
     }
   }
 

@@ -11,9 +11,12 @@
 
 #include <cmath>
 #include <cstdio>
+#include <memory>
 #include <string>
 #include <vector>
 
+#include "solver/model_registry.hpp"
+#include "solver/shooting_integrator.hpp"
 #include "solver/solve.hpp"
 #include "solver/trajectory_check.hpp"
 #include "task/task.hpp"
@@ -134,6 +137,83 @@ TEST_P(Window, LoadAndVehiclePassThroughTheOpening) {
     EXPECT_GT(x_min, -0.1);
     EXPECT_GT(y_max, 0.5);
   }
+}
+
+// The coarse-grid continuation's start (solver.coarse_intervals): the coarse controls on their
+// fine intervals, and the fine nodes between two coarse nodes integrated from the left one take
+// the coarse interval's own RK4 steps, so the fine grid re-integrates from the coarse solution:
+// no defect inside a coarse interval, and at the coarse nodes the coarse solution's own.
+TEST(PaperWindowCoarseGrid, FineStartReintegratesTheCoarseSolution) {
+  const Task task = load_task_file(example_path("pendulum_window_terminal_cost.json"));
+  const OcpProblem& fine = task.problem;
+  ASSERT_EQ(fine.solver.coarse_intervals, 20);  // the example uses it
+  const int J = fine.intervals, Jc = 20, f = J / Jc;
+  const OcpProblem coarse = coarse_grid_problem(fine, Jc);
+  ASSERT_EQ(coarse.intervals, Jc);
+  EXPECT_EQ(coarse.integrator.substeps, f * fine.integrator.substeps);
+  EXPECT_EQ(coarse.solver.coarse_intervals, 0);
+  ASSERT_EQ(coarse.guess.x.rows(), Jc + 1);
+  EXPECT_EQ(problem_errors(coarse), "");
+  // A coarse trajectory that is not a solution: the guess's nodes, controls varying inside their
+  // bounds, continuity broken at every node (as an L-BFGS point at the switching tolerance).
+  Solution cs;
+  cs.x = coarse.guess.x;
+  cs.u.resize(Jc, coarse.guess.u.cols());
+  for (int i = 0; i < Jc; ++i)
+    for (int k = 0; k < cs.u.cols(); ++k) cs.u(i, k) = 40.0 * std::sin(0.7 * i + 1.3 * k);
+  cs.free_parameters = coarse.guess.free_parameters;
+  cs.model_parameters = coarse.model_parameters;
+  cs.horizon = coarse.horizon;
+  cs.status = SolveStatus::kOk;
+  const Solution s = fine_grid_start(fine, cs);
+  ASSERT_EQ(s.x.rows(), J + 1);
+  ASSERT_EQ(s.u.rows(), J);
+  std::unique_ptr<ShootingIntegrator> fine_integ = make_integrator(fine), coarse_integ = make_integrator(coarse);
+  const int nx = static_cast<int>(s.x.cols());
+  Eigen::VectorXd xn(nx), xc(nx);
+  double c = 0.0, inner = 0.0, at_coarse_nodes = 0.0, coarse_defect = 0.0;
+  for (int j = 0; j < J; ++j) {
+    EXPECT_EQ((s.u.row(j) - cs.u.row(j / f)).cwiseAbs().maxCoeff(), 0.0) << j;
+    const Eigen::VectorXd xj = s.x.row(j).transpose(), uj = s.u.row(j).transpose();
+    ASSERT_TRUE(fine_integ->evaluate(j, xj.data(), uj.data(), s.free_parameters.data(), xn.data(), &c));
+    const double d = (xn - s.x.row(j + 1).transpose()).cwiseAbs().maxCoeff() / std::max(1.0, xn.cwiseAbs().maxCoeff());
+    if ((j + 1) % f != 0) {
+      inner = std::max(inner, d);
+      continue;
+    }
+    const int i = j / f;
+    EXPECT_EQ((s.x.row(j + 1) - cs.x.row(i + 1)).cwiseAbs().maxCoeff(), 0.0) << "coarse node " << i + 1;
+    const Eigen::VectorXd xi = cs.x.row(i).transpose(), ui = cs.u.row(i).transpose();
+    ASSERT_TRUE(coarse_integ->evaluate(i, xi.data(), ui.data(), cs.free_parameters.data(), xc.data(), &c));
+    // The chain of fine intervals ends where the coarse interval does.
+    at_coarse_nodes = std::max(at_coarse_nodes, (xn - xc).cwiseAbs().maxCoeff() / std::max(1.0, xc.cwiseAbs().maxCoeff()));
+    coarse_defect = std::max(coarse_defect, (xc - cs.x.row(i + 1).transpose()).cwiseAbs().maxCoeff());
+  }
+  std::printf("[ coarse   ] fine defect inside coarse intervals %.2e, fine vs coarse end of interval %.2e "
+              "(coarse defect %.2e)\n", inner, at_coarse_nodes, coarse_defect);
+  EXPECT_LT(inner, 1e-12);
+  EXPECT_LT(at_coarse_nodes, 1e-10);
+  EXPECT_GT(coarse_defect, 1e-3);  // the test's trajectory is far from continuous: the check has teeth
+}
+
+// The window task with the option, as solve() runs it, against the same task on its own grid:
+// both OK and safe (the Window tests above check the shape); the figures are printed.
+TEST(PaperWindowCoarseGrid, TerminalTaskWithAndWithoutTheCoarseGrid) {
+  Task task = load_task_file(example_path("pendulum_window_terminal_cost.json"));
+  ASSERT_EQ(task.problem.solver.coarse_intervals, 20);
+  const Solution with = solve(task.problem);
+  EXPECT_EQ(with.status, SolveStatus::kOk) << with.message;
+  EXPECT_NE(with.message.find("on 20 intervals"), std::string::npos) << with.message;
+  EXPECT_TRUE(with.path.ok && with.path.safe);
+  EXPECT_TRUE(check_solution(task.problem, with).ok);
+  task.problem.solver.coarse_intervals = 0;
+  const Solution without = solve(task.problem);
+  EXPECT_EQ(without.status, SolveStatus::kOk) << without.message;
+  EXPECT_EQ(without.message.find("on 20 intervals"), std::string::npos) << without.message;
+  std::printf("[ coarse   ] with coarse_intervals 20: %d iterations, %.3f s, objective %.6f, dense margin %.4f m\n"
+              "[ coarse   ] on the task's grid only:  %d iterations, %.3f s, objective %.6f, dense margin %.4f m\n",
+              with.iterations, with.solve_time_s, with.objective, with.path.min_margin_dense_m, without.iterations,
+              without.solve_time_s, without.objective, without.path.min_margin_dense_m);
 }
 
 INSTANTIATE_TEST_SUITE_P(Paper, Window,

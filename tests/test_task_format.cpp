@@ -436,6 +436,37 @@ TEST(TaskFormatErrors, SwitchToExactNeedsIpoptLimitedMemoryAndRk4) {
             "solver.switch_to_exact_tol");
 }
 
+// solver.coarse_intervals: a divisor of horizon.intervals below it, with switch_to_exact_tol only.
+TEST(TaskFormatErrors, CoarseIntervalsDivideTheGridAndNeedTheSwitch) {
+  auto solver_of = [](const char* patch) { return parse_task(with(minimal(), json::parse(patch)), ".").problem.solver; };
+  EXPECT_EQ(solver_of("{}").coarse_intervals, 0);
+  const SolverOptions s = solver_of(R"({"solver": {"switch_to_exact_tol": 0.03, "coarse_intervals": 10}})");
+  EXPECT_EQ(s.coarse_intervals, 10);
+  EXPECT_EQ(s.method, NlpMethod::kIpopt);
+  EXPECT_EQ(solver_of(R"({"solver": {"switch_to_exact_tol": 0.03, "coarse_intervals": 5}})").coarse_intervals, 5);
+  std::string msg;
+  for (const char* bad : {R"({"solver": {"switch_to_exact_tol": 0.03, "coarse_intervals": 3}})",   // 20 % 3
+                          R"({"solver": {"switch_to_exact_tol": 0.03, "coarse_intervals": 20}})",  // not coarser
+                          R"({"solver": {"switch_to_exact_tol": 0.03, "coarse_intervals": 40}})",
+                          R"({"solver": {"switch_to_exact_tol": 0.03, "coarse_intervals": 0}})",
+                          R"({"solver": {"switch_to_exact_tol": 0.03, "coarse_intervals": 2.5}})",
+                          R"({"solver": {"switch_to_exact_tol": 0.03, "coarse_intervals": "10"}})"}) {
+    EXPECT_EQ(error_field(with(minimal(), json::parse(bad)), &msg), "solver.coarse_intervals") << bad;
+  }
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"solver": {"switch_to_exact_tol": 0.03, "coarse_intervals": 3}})")), &msg),
+            "solver.coarse_intervals");
+  EXPECT_NE(msg.find("divisor"), std::string::npos) << msg;
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"solver": {"method": "ipopt", "coarse_intervals": 10}})")), &msg),
+            "solver.coarse_intervals");
+  EXPECT_NE(msg.find("switch_to_exact_tol"), std::string::npos) << msg;
+  // The solver's own check for problems that do not come from a task file.
+  OcpProblem p = parse_task(with(minimal(), json::parse(R"({"solver": {"switch_to_exact_tol": 0.03}})")), ".").problem;
+  p.solver.coarse_intervals = 7;
+  EXPECT_NE(problem_errors(p).find("coarse_intervals"), std::string::npos);
+  p.solver.coarse_intervals = 10;
+  EXPECT_EQ(problem_errors(p), "");
+}
+
 // solver.damping: Gauss-Newton SQP only; off unless named.
 TEST(TaskFormatErrors, DampingNeedsTheGaussNewtonSqp) {
   std::string msg;
