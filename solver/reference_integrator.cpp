@@ -34,7 +34,8 @@ bool ReferenceSimulator::init() {
   if (!ctx_.ok()) return fail("SUNContext_Create failed");
   u_ = Eigen::VectorXd::Zero(model_.nu);
   y_ = sun::make_serial_vector(model_.nx, ctx_);
-  if (!y_) return fail("N_VNew_Serial failed");
+  dky_ = sun::make_serial_vector(model_.nx, ctx_);
+  if (!y_ || !dky_) return fail("N_VNew_Serial failed");
   N_VConst(0.0, y_.get());
   if (!sun::use_optimized_serial_ops(y_.get())) return fail("use_optimized_serial_ops failed");
   mem_.reset(ERKStepCreate(&ReferenceSimulator::rhs, 0.0, y_.get(), ctx_));
@@ -46,7 +47,9 @@ bool ReferenceSimulator::init() {
       !sun::check(ERKStepSetUserData(mem, this), "ERKStepSetUserData", &m) ||
       !sun::check(ERKStepSetTableNum(mem, ARKODE_VERNER_8_5_6), "ERKStepSetTableNum", &m) ||
       !sun::check(ERKStepSStolerances(mem, rtol_, atol_), "ERKStepSStolerances", &m) ||
-      !sun::check(ERKStepSetMaxNumSteps(mem, kMaxSteps), "ERKStepSetMaxNumSteps", &m))
+      !sun::check(ERKStepSetMaxNumSteps(mem, kMaxSteps), "ERKStepSetMaxNumSteps", &m) ||
+      // the dense output's interpolant: cubic Hermite on steps of at most kDenseMaxStep
+      !sun::check(ERKStepSetInterpolantDegree(mem, 3), "ERKStepSetInterpolantDegree", &m))
     return fail(m);
   return true;
 }
@@ -144,6 +147,51 @@ bool ReferenceSimulator::simulate(const Eigen::VectorXd& x0, const Eigen::Vector
                        "ERKStepReInit", &message_))
     return false;
   if (samples) samples->resize(static_cast<Eigen::Index>(sample_times.size()), nx);
+  if (dense_ && samples && t1 > t0) {
+    // The error control's own steps up to t1 (a stop time there), the samples they pass read
+    // from the dense output of the step that contains them.
+    size_t k = 0;
+    for (; k < sample_times.size() && sample_times[k] <= t0; ++k)
+      for (int i = 0; i < nx; ++i) (*samples)(static_cast<Eigen::Index>(k), i) = x0[i];
+    if (!sun::check(ERKStepSetStopTime(mem, t1), "ERKStepSetStopTime", &message_) ||
+        !sun::check(ERKStepSetMaxStep(mem, kDenseMaxStep), "ERKStepSetMaxStep", &message_))
+      return false;
+    double tcur = t0;
+    const double* d = sun::data(dky_);
+    while (tcur < t1) {
+      double tret = tcur;
+      const int flag = ERKStepEvolve(mem, t1, y_.get(), &tret, ARK_ONE_STEP);
+      if (flag < 0 || !(tret > tcur)) {
+        message_ = "ERKStepEvolve failed (flag " + std::to_string(flag) + ")";
+        if (callback_failed_) message_ += ": non-finite or failed dynamics evaluation";
+        if (!handler_message_.empty()) message_ += ": " + handler_message_;
+        return false;
+      }
+      tcur = tret;
+      for (; k < sample_times.size() && sample_times[k] <= tcur; ++k) {
+        if (sample_times[k] == tcur) {
+          for (int i = 0; i < nx; ++i) (*samples)(static_cast<Eigen::Index>(k), i) = y[i];
+          continue;
+        }
+        if (!sun::check(ERKStepGetDky(mem, sample_times[k], 0, dky_.get()), "ERKStepGetDky", &message_))
+          return false;
+        for (int i = 0; i < nx; ++i) (*samples)(static_cast<Eigen::Index>(k), i) = d[i];
+      }
+    }
+    for (int i = 0; i < nx; ++i)
+      if (!std::isfinite(y[i]) || !samples->allFinite()) {
+        message_ = "non-finite state";
+        return false;
+      }
+    if (tcur != t1) {
+      message_ = "ERKStepEvolve stopped at t = " + std::to_string(tcur) + " before " + std::to_string(t1);
+      return false;
+    }
+    if (x_end) *x_end = Eigen::Map<const Eigen::VectorXd>(y, nx);
+    ERKStepGetNumSteps(mem, &last_steps_);
+    return true;
+  }
+  if (!sun::check(ERKStepSetMaxStep(mem, 0.0), "ERKStepSetMaxStep", &message_)) return false;  // no limit
   for (size_t k = 0; k < sample_times.size(); ++k) {
     if (!advance(sample_times[k])) return false;
     if (samples)

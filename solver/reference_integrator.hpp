@@ -2,8 +2,10 @@
 // ReferenceSimulator: an independent, tight-tolerance integrator of a model's continuous dynamics,
 // used to check trajectories and to sample them densely. It shares no code with the solver's
 // integrators: ARKODE ERKStep with the adaptive explicit Verner 8(5)6 table, values only, on
-// ModelInfo::dynamics (double). Sample times are hit exactly (stop time, no interpolation).
-// One simulator per thread; memory is made once and re-initialised per call.
+// ModelInfo::dynamics (double). Sample times are hit exactly (stop time, no interpolation), or,
+// with set_dense_output(true), read from the method's dense output between its own steps (the
+// end point t1 is always reached exactly). One simulator per thread; memory is made once and
+// re-initialised per call.
 #include <string>
 #include <vector>
 
@@ -32,6 +34,15 @@ class ReferenceSimulator {
                 const std::vector<double>& sample_times, Eigen::MatrixXd* samples,
                 Eigen::VectorXd* x_end);
 
+  // Dense output: samples inside (t0, t1) interpolated (ARKODE's cubic Hermite interpolant of
+  // the step that contains them, ERKStepGetDky) from the error control's steps, at most
+  // kDenseMaxStep long, instead of a stop at every sample time: at 1 kHz a tenth of the steps.
+  // The interpolant's error is below h^4/384 max|x''''| (2.6e-11 |x''''| at 10 ms), far below
+  // the path check's 1e-6 m (tests/test_integrators.cpp compares both ways on aggressive
+  // flights). x(t0) and x(t1) stay exact.
+  void set_dense_output(bool on) { dense_ = on; }
+  static constexpr double kDenseMaxStep = 0.01;  // s
+
   bool ok() const { return ok_; }
   const std::string& message() const { return message_; }
   long last_num_steps() const { return last_steps_; }
@@ -49,12 +60,13 @@ class ReferenceSimulator {
   double rtol_, atol_;
   bool ok_ = false;
   bool callback_failed_ = false;
+  bool dense_ = false;
   long last_steps_ = 0;
   std::string message_;
   std::string handler_message_;
   // SUNDIALS objects; the context first so that it is destroyed last.
   sun::Context ctx_;
-  sun::Vector y_;
+  sun::Vector y_, dky_;
   sun::ErkStepMemory mem_;
 };
 

@@ -67,6 +67,7 @@ PathReport scan_path(const OcpProblem& ocp, const Solution& s, double rate) {
     }
   }
   ReferenceSimulator sim(*model, s.model_parameters);
+  sim.set_dense_output(true);  // the 1 kHz samples from the steps' dense output
   std::vector<double> times;
   Eigen::MatrixXd xs;
   Eigen::VectorXd x_end(nx);

@@ -246,3 +246,44 @@ TEST(PathSafety, UniformIntervalSubstepsAreTheUniformMap) {
   EXPECT_NEAR(sa.objective, sb.objective, 1e-9 * std::abs(sa.objective));
   EXPECT_LT((sa.x - sb.x).cwiseAbs().maxCoeff(), 1e-7);
 }
+
+// The path check's 1 kHz samples come from the reference integrator's dense output (cubic
+// Hermite on steps of at most 10 ms, ReferenceSimulator::set_dense_output) instead of a stop at
+// every sample. On the most aggressive examples (the flip, the pendulum swing-up and the arm's
+// reach) both ways give the same samples to far below the check's 1e-6 m, and the same x(t1).
+TEST(PathSafety, DenseOutputSamplesMatchTheStoppedIntegration) {
+  for (const char* name : {"quadrotor_flip.json", "pendulum_swing_up.json", "manipulator_reach_5m.json"}) {
+    const Task task = load_task_file(std::string(QTRAJ_SOURCE_DIR) + "/examples/paper/" + name);
+    const OcpProblem& p = task.problem;
+    const Solution s = solve(p);
+    ASSERT_TRUE(is_success(s.status)) << name << ": " << s.message;
+    const auto model = model_for(p);
+    ASSERT_NE(model, nullptr);
+    ReferenceSimulator stopped(*model, s.model_parameters), dense(*model, s.model_parameters);
+    dense.set_dense_output(true);
+    const int J = p.intervals;
+    double worst = 0.0, worst_end = 0.0;
+    long steps_stopped = 0, steps_dense = 0;
+    for (int j = 0; j < J; ++j) {
+      const double t0 = s.horizon * j / J, t1 = s.horizon * (j + 1) / J;
+      const int n = std::max(1, static_cast<int>(std::ceil((t1 - t0) * 1000.0 - 1e-9)));
+      std::vector<double> times;
+      for (int i = 0; i <= n; ++i) times.push_back(i == n ? t1 : t0 + (t1 - t0) * i / n);
+      Eigen::MatrixXd a, b;
+      Eigen::VectorXd ea, eb;
+      const Eigen::VectorXd x0 = s.x.row(j).transpose(), u = s.u.row(j).transpose();
+      ASSERT_TRUE(stopped.simulate(x0, u, t0, t1, times, &a, &ea)) << stopped.message();
+      steps_stopped += stopped.last_num_steps();
+      ASSERT_TRUE(dense.simulate(x0, u, t0, t1, times, &b, &eb)) << dense.message();
+      steps_dense += dense.last_num_steps();
+      const double scale = std::max(1.0, a.cwiseAbs().maxCoeff());
+      worst = std::max(worst, (a - b).cwiseAbs().maxCoeff() / scale);
+      worst_end = std::max(worst_end, (ea - eb).cwiseAbs().maxCoeff() / scale);
+    }
+    std::printf("%s: 1 kHz samples, dense output vs stopped: largest difference %.2e (relative), x(t1) %.2e; "
+                "%ld steps instead of %ld\n", name, worst, worst_end, steps_dense, steps_stopped);
+    EXPECT_LT(worst, 1e-8) << name;
+    EXPECT_LT(worst_end, 1e-8) << name;
+    EXPECT_LE(steps_dense, steps_stopped) << name;  // never more steps (4-5x fewer on the gentler flights)
+  }
+}
