@@ -81,30 +81,35 @@ void ReferenceSimulator::error_handler(int error_code, const char* /*module*/,
 
 bool ReferenceSimulator::advance(double t) {
   void* mem = mem_.get();
-  const double* y = sun::data(y_);
   double tcur = 0.0;
   ERKStepGetCurrentTime(mem, &tcur);
   if (t == tcur) return true;
   if (!sun::check(ERKStepSetStopTime(mem, t), "ERKStepSetStopTime", &message_)) return false;
   double tret = tcur;
   const int flag = ERKStepEvolve(mem, t, y_.get(), &tret, ARK_NORMAL);
-  if (flag < 0) {
-    message_ = "ERKStepEvolve failed (flag " + std::to_string(flag) + ")";
-    if (callback_failed_) message_ += ": non-finite or failed dynamics evaluation";
-    if (!handler_message_.empty()) message_ += ": " + handler_message_;
-    return false;
-  }
+  if (flag < 0) return evolve_failed(flag);
   if (tret != t) {
     message_ = "ERKStepEvolve stopped at t = " + std::to_string(tret) + " before " +
                std::to_string(t);
     return false;
   }
-  for (int i = 0; i < model_.nx; ++i) {
+  return state_finite();
+}
+
+bool ReferenceSimulator::evolve_failed(int flag) {
+  message_ = "ERKStepEvolve failed (flag " + std::to_string(flag) + ")";
+  if (callback_failed_) message_ += ": non-finite or failed dynamics evaluation";
+  if (!handler_message_.empty()) message_ += ": " + handler_message_;
+  return false;
+}
+
+bool ReferenceSimulator::state_finite() {
+  const double* y = sun::data(y_);
+  for (int i = 0; i < model_.nx; ++i)
     if (!std::isfinite(y[i])) {
       message_ = "non-finite state";
       return false;
     }
-  }
   return true;
 }
 
@@ -148,59 +153,59 @@ bool ReferenceSimulator::simulate(const Eigen::VectorXd& x0, const Eigen::Vector
     return false;
   if (samples) samples->resize(static_cast<Eigen::Index>(sample_times.size()), nx);
   if (dense_ && samples && t1 > t0) {
-    // The error control's own steps up to t1 (a stop time there), the samples they pass read
-    // from the dense output of the step that contains them.
-    size_t k = 0;
-    for (; k < sample_times.size() && sample_times[k] <= t0; ++k)
-      for (int i = 0; i < nx; ++i) (*samples)(static_cast<Eigen::Index>(k), i) = x0[i];
-    if (!sun::check(ERKStepSetStopTime(mem, t1), "ERKStepSetStopTime", &message_) ||
-        !sun::check(ERKStepSetMaxStep(mem, kDenseMaxStep), "ERKStepSetMaxStep", &message_))
-      return false;
-    double tcur = t0;
-    const double* d = sun::data(dky_);
-    while (tcur < t1) {
-      double tret = tcur;
-      const int flag = ERKStepEvolve(mem, t1, y_.get(), &tret, ARK_ONE_STEP);
-      if (flag < 0 || !(tret > tcur)) {
-        message_ = "ERKStepEvolve failed (flag " + std::to_string(flag) + ")";
-        if (callback_failed_) message_ += ": non-finite or failed dynamics evaluation";
-        if (!handler_message_.empty()) message_ += ": " + handler_message_;
-        return false;
-      }
-      tcur = tret;
-      for (; k < sample_times.size() && sample_times[k] <= tcur; ++k) {
-        if (sample_times[k] == tcur) {
-          for (int i = 0; i < nx; ++i) (*samples)(static_cast<Eigen::Index>(k), i) = y[i];
-          continue;
-        }
-        if (!sun::check(ERKStepGetDky(mem, sample_times[k], 0, dky_.get()), "ERKStepGetDky", &message_))
-          return false;
-        for (int i = 0; i < nx; ++i) (*samples)(static_cast<Eigen::Index>(k), i) = d[i];
-      }
+    if (!sample_dense(x0, t0, t1, sample_times, samples)) return false;
+  } else {
+    if (!sun::check(ERKStepSetMaxStep(mem, 0.0), "ERKStepSetMaxStep", &message_)) return false;  // no limit
+    for (size_t k = 0; k < sample_times.size(); ++k) {
+      if (!advance(sample_times[k])) return false;
+      if (samples)
+        for (int i = 0; i < nx; ++i) (*samples)(static_cast<Eigen::Index>(k), i) = y[i];
     }
-    for (int i = 0; i < nx; ++i)
-      if (!std::isfinite(y[i]) || !samples->allFinite()) {
-        message_ = "non-finite state";
-        return false;
-      }
-    if (tcur != t1) {
-      message_ = "ERKStepEvolve stopped at t = " + std::to_string(tcur) + " before " + std::to_string(t1);
-      return false;
-    }
-    if (x_end) *x_end = Eigen::Map<const Eigen::VectorXd>(y, nx);
-    ERKStepGetNumSteps(mem, &last_steps_);
-    return true;
+    if (!advance(t1)) return false;
   }
-  if (!sun::check(ERKStepSetMaxStep(mem, 0.0), "ERKStepSetMaxStep", &message_)) return false;  // no limit
-  for (size_t k = 0; k < sample_times.size(); ++k) {
-    if (!advance(sample_times[k])) return false;
-    if (samples)
-      for (int i = 0; i < nx; ++i) (*samples)(static_cast<Eigen::Index>(k), i) = y[i];
-  }
-  if (!advance(t1)) return false;
   if (x_end) *x_end = Eigen::Map<const Eigen::VectorXd>(y, nx);
   ERKStepGetNumSteps(mem, &last_steps_);
   return true;
+}
+
+bool ReferenceSimulator::sample_dense(const Eigen::VectorXd& x0, double t0, double t1,
+                                      const std::vector<double>& sample_times, Eigen::MatrixXd* samples) {
+  // The error control's own steps up to t1 (a stop time there), the samples they pass read from
+  // the dense output of the step that contains them.
+  void* mem = mem_.get();
+  const int nx = model_.nx;
+  const double* y = sun::data(y_);
+  const double* d = sun::data(dky_);
+  size_t k = 0;
+  for (; k < sample_times.size() && sample_times[k] <= t0; ++k) samples->row(static_cast<Eigen::Index>(k)) = x0.transpose();
+  if (!sun::check(ERKStepSetStopTime(mem, t1), "ERKStepSetStopTime", &message_) ||
+      !sun::check(ERKStepSetMaxStep(mem, kDenseMaxStep), "ERKStepSetMaxStep", &message_))
+    return false;
+  double tcur = t0;
+  while (tcur < t1) {
+    double tret = tcur;
+    const int flag = ERKStepEvolve(mem, t1, y_.get(), &tret, ARK_ONE_STEP);
+    if (flag < 0 || !(tret > tcur)) return evolve_failed(flag);
+    tcur = tret;
+    for (; k < sample_times.size() && sample_times[k] <= tcur; ++k) {
+      const double* from = y;
+      if (sample_times[k] != tcur) {
+        if (!sun::check(ERKStepGetDky(mem, sample_times[k], 0, dky_.get()), "ERKStepGetDky", &message_))
+          return false;
+        from = d;
+      }
+      samples->row(static_cast<Eigen::Index>(k)) = Eigen::Map<const Eigen::RowVectorXd>(from, nx);
+    }
+  }
+  if (tcur != t1) {
+    message_ = "ERKStepEvolve stopped at t = " + std::to_string(tcur) + " before " + std::to_string(t1);
+    return false;
+  }
+  if (!samples->allFinite()) {
+    message_ = "non-finite state";
+    return false;
+  }
+  return state_finite();
 }
 
 }  // namespace qtraj

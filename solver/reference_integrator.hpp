@@ -52,7 +52,12 @@ class ReferenceSimulator {
   static void error_handler(int error_code, const char* module, const char* function, char* msg,
                             void* user_data);
   bool init();
-  bool advance(double t);
+  bool advance(double t);  // to t, stopping there
+  // set_dense_output's sampling of (t0, t1]; leaves the integrator at t1.
+  bool sample_dense(const Eigen::VectorXd& x0, double t0, double t1, const std::vector<double>& sample_times,
+                    Eigen::MatrixXd* samples);
+  bool evolve_failed(int flag);  // message_ for a failed ERKStepEvolve; false
+  bool state_finite();           // y_ finite, else message_; whether it is
 
   ModelInfo model_;
   Eigen::VectorXd p_;
