@@ -163,6 +163,10 @@ RiccatiIpm::RiccatiIpm(int N, int nx, int nu) : N_(N), nx_(nx), nu_(nu) {
   dx_ = x_;
   cr_ = u_;
   du_ = u_;
+  gx_ = x_;
+  gu_ = u_;
+  rdyn_ = pi_;
+  ox0_ = Eigen::VectorXd::Zero(nx);
   w_ = Eigen::VectorXd::Zero(nx);
   re_ = Eigen::VectorXd::Zero(nu);
   PA_.resize(nx, nx);
@@ -454,7 +458,7 @@ void RiccatiIpm::backward_vectors_t(const OcpQp& qp, const std::vector<Eigen::Ve
     auto k = view<NU>(k_[j]);
     auto p = view<NX>(p_[j]);
     w = view<NX>(p_[j + 1]);
-    if (offsets) w.noalias() += mul<kLazy>(view<NX, NX>(P_[j + 1]), view<NX>(qp.b[j]));
+    if (offsets) w.noalias() += mul<kLazy>(view<NX, NX>(P_[j + 1]), view<NX>((*ob_)[j]));
     re = view<NU>(gr[j]);
     re.noalias() += mul<kLazy>(B.transpose(), w);
     llt_solve_in_place(L, re);
@@ -469,7 +473,7 @@ void RiccatiIpm::forward(const OcpQp& qp, bool offsets, std::vector<Eigen::Vecto
                          std::vector<Eigen::VectorXd>& u) {
   x[0].setZero();
   if (offsets)
-    for (int i : fixed0_) x[0][i] = qp.xl[0][i];
+    for (int i : fixed0_) x[0][i] = ox0_[i];
   if (!free0_.empty()) {
     Eigen::VectorXd rhs(free0_.size());
     for (size_t a = 0; a < free0_.size(); ++a) {
@@ -496,7 +500,7 @@ void RiccatiIpm::forward_t(const OcpQp& qp, bool offsets, std::vector<Eigen::Vec
     uj.noalias() += mul<kLazy>(view<NU, NX>(K_[j]), xj);
     xn.noalias() = mul<kLazy>(view<NX, NX>(qp.A[j]), xj);
     xn.noalias() += mul<kLazy>(view<NX, NU>(qp.B[j]), uj);
-    if (offsets) xn += view<NX>(qp.b[j]);
+    if (offsets) xn += view<NX>((*ob_)[j]);
   }
 }
 
@@ -572,7 +576,7 @@ void RiccatiIpm::solve_general(const OcpQp& qp, const std::vector<Eigen::VectorX
   nu.setZero(nE);
   if (nE > 0) {
     Eigen::VectorXd res = -(E_ * x[N_]);
-    if (offsets) res += eN_;
+    if (offsets) res += oe_;
     nu = Dlu_.solve(res);
     if (free0_.empty()) {
       if (kernel_ == 1) terminal_correction_t<16, 4>(qp, nu, x, u);
@@ -585,6 +589,40 @@ void RiccatiIpm::solve_general(const OcpQp& qp, const std::vector<Eigen::VectorX
   // Multipliers of the dynamics from the stationarity of the barrier-modified problem in x.
   if (kernel_ == 1) dynamics_multipliers_t<16, 4>(qp, gq, x, u, nu, pi);
   else dynamics_multipliers_t<Eigen::Dynamic, Eigen::Dynamic>(qp, gq, x, u, nu, pi);
+}
+
+void RiccatiIpm::point_offsets(const OcpQp& qp) {
+  ob_ = &qp.b;
+  for (int i : fixed0_) ox0_[i] = qp.xl[0][i];
+  oe_ = eN_;
+}
+
+void RiccatiIpm::step_offsets(const OcpQp& qp) {
+  // Lagrangian L = cost + sum_j pi_j^T (A_j x_j + B_j u_j + b_j - x_{j+1}) + nu^T (E x_N - eN)
+  // - sum_i lam_i (a_i^T z - d_i): gx_, gu_ are its gradient less the rows' part.
+  for (int j = 0; j <= N_; ++j) {
+    gx_[j].noalias() = qp.Q[j] * x_[j];
+    gx_[j] += qp.q[j];
+    if (j < N_) {
+      gx_[j].noalias() += qp.S[j].transpose() * u_[j];
+      gx_[j].noalias() += qp.A[j].transpose() * pi_[j];
+      gu_[j].noalias() = qp.R[j] * u_[j];
+      gu_[j].noalias() += qp.S[j] * x_[j];
+      gu_[j] += qp.r[j];
+      gu_[j].noalias() += qp.B[j].transpose() * pi_[j];
+      rdyn_[j].noalias() = qp.A[j] * x_[j];
+      rdyn_[j].noalias() += qp.B[j] * u_[j];
+      rdyn_[j] += qp.b[j];
+      rdyn_[j] -= x_[j + 1];
+    } else if (E_.rows() > 0) {
+      gx_[j].noalias() += E_.transpose() * nu_iter_;
+    }
+    if (j > 0) gx_[j] -= pi_[j - 1];
+  }
+  ob_ = &rdyn_;
+  for (int i : fixed0_) ox0_[i] = qp.xl[0][i] - x_[0][i];
+  oe_ = eN_;
+  if (E_.rows() > 0) oe_.noalias() -= E_ * x_[N_];
 }
 
 void RiccatiIpm::solve_kkt(const OcpQp& qp) {
@@ -693,9 +731,11 @@ bool RiccatiIpm::solve_from(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIp
   }
   *warm_used = warm;
   warm_valid_ = false;  // until this solve converges
-  auto set_gradients = [&](const Eigen::VectorXd& vv) {
-    for (int j = 0; j <= N_; ++j) qt_[j] = qp.q[j];
-    for (int j = 0; j < N_; ++j) rt_[j] = qp.r[j];
+  // qt_, rt_ = the base gradients (the QP's q, r, or gx_, gu_ for a step) less the rows times vv.
+  auto set_gradients_from = [&](const Eigen::VectorXd& vv, const std::vector<Eigen::VectorXd>& bx,
+                                const std::vector<Eigen::VectorXd>& bu) {
+    for (int j = 0; j <= N_; ++j) qt_[j] = bx[j];
+    for (int j = 0; j < N_; ++j) rt_[j] = bu[j];
     for (int i = 0; i < m; ++i) {
       const Row& w = rows_[i];
       if (w.kind == 0) qt_[w.stage][w.index] -= w.sign * vv[i];
@@ -703,6 +743,7 @@ bool RiccatiIpm::solve_from(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIp
       else qt_[w.stage].noalias() -= vv[i] * qp.G[w.stage].row(w.index).transpose();
     }
   };
+  auto set_gradients = [&](const Eigen::VectorXd& vv) { set_gradients_from(vv, qp.q, qp.r); };
   // The largest residual of the QP's linear KKT conditions at the iterate (x_, u_, pi_, nu_iter_,
   // lam_): stationarity in u_j, in x_j (x_0: its free components), the dynamics, the fixed x_0
   // and the terminal rows. qt_, rt_ receive the gradients less the rows' multipliers.
@@ -790,6 +831,7 @@ bool RiccatiIpm::solve_from(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIp
       if (!factorize(qp, opt.regularization)) return false;
       for (int i = 0; i < m; ++i) v_[i] = sig_[i] * d[i];
       set_gradients(v_);
+      point_offsets(qp);
       solve_kkt(qp);
       x_ = xs_;
       u_ = us_;
@@ -842,16 +884,22 @@ bool RiccatiIpm::solve_from(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIp
     for (int i = 0; i < m; ++i)
       sig_[i] = soft(i) ? 1.0 / (t_[i] / lam_[i] + s_[i] / ls_[i]) : lam_[i] / t_[i];
     if (!factorize(qp, opt.regularization)) return false;
-    // v = lam - (rc + lam rp) / t + sigma a0, with rc = lam t - target (see the design note);
-    // elastic rows: v = lam + sigma (rcs / ls - rc / lam - rp) + sigma a0, rcs = s ls - target.
+    // The Newton step in residual form (step_offsets): with dt = a^T dz + rp and dlam = -(rc +
+    // lam dt) / t, the step solves the barrier-modified equality QP whose gradient is the
+    // Lagrangian's at the iterate less the rows times v = lam - (rc + lam rp) / t, rc = lam t -
+    // target (elastic rows: v = lam + sigma (rcs / ls - rc / lam - rp), rcs = s ls - target), and
+    // whose offsets are the equality rows' residuals. Its rounding error scales with the step,
+    // so the KKT residuals keep falling to the end (the solve of the point instead carried the
+    // error of its large barrier weights lambda / t into every multiplier, ~1e-5 on O(1) data).
+    step_offsets(qp);
     auto step = [&](const Eigen::VectorXd& rc, const Eigen::VectorXd& rcs) {
       for (int i = 0; i < m; ++i)
-        v_[i] = soft(i) ? lam_[i] + sig_[i] * (rcs[i] / ls_[i] - rc[i] / lam_[i] - rp_[i]) + sig_[i] * a0_[i]
-                        : lam_[i] - (rc[i] + lam_[i] * rp_[i]) / t_[i] + sig_[i] * a0_[i];
-      set_gradients(v_);
+        v_[i] = soft(i) ? lam_[i] + sig_[i] * (rcs[i] / ls_[i] - rc[i] / lam_[i] - rp_[i])
+                        : lam_[i] - (rc[i] + lam_[i] * rp_[i]) / t_[i];
+      set_gradients_from(v_, gx_, gu_);
       solve_kkt(qp);
       for (int i = 0; i < m; ++i) {
-        const double adz = row_value(qp, rows_[i], xs_, us_) - a0_[i];
+        const double adz = row_value(qp, rows_[i], xs_, us_);
         if (soft(i)) {
           dlam_[i] = sig_[i] * (rcs[i] / ls_[i] - rc[i] / lam_[i] - rp_[i] - adz);
           dt_[i] = -(rc[i] + t_[i] * dlam_[i]) / lam_[i];
@@ -878,6 +926,7 @@ bool RiccatiIpm::solve_from(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIp
     };
     if (m == 0) {
       set_gradients(v_);
+      point_offsets(qp);
       solve_kkt(qp);
       x_ = xs_;
       u_ = us_;
@@ -918,8 +967,8 @@ bool RiccatiIpm::solve_from(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIp
     // keeps 0.995: the pendulum's time-optimal task ends ACCEPTABLE instead of OK with the rule.
     const double tau = kernel_ == 1 ? std::max(0.995, std::min(0.9999, 1.0 - 10.0 * mu / mu0)) : 0.995;
     const double alpha = tau * max_step(dt_, dlam_, ds_, 1.0);
-    for (int j = 0; j <= N_; ++j) x_[j] += alpha * (xs_[j] - x_[j]);
-    for (int j = 0; j < N_; ++j) u_[j] += alpha * (us_[j] - u_[j]);
+    for (int j = 0; j <= N_; ++j) x_[j] += alpha * xs_[j];
+    for (int j = 0; j < N_; ++j) u_[j] += alpha * us_[j];
     t_ += alpha * dt_;
     lam_ += alpha * dlam_;
     for (int i = 0; i < m; ++i)
@@ -927,8 +976,8 @@ bool RiccatiIpm::solve_from(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIp
         s_[i] += alpha * ds_[i];
         ls_[i] = rows_[i].rho - lam_[i];
       }
-    nu_iter_ += alpha * (nuE_ - nu_iter_);
-    for (int j = 0; j < N_; ++j) pi_[j] += alpha * (pis_[j] - pi_[j]);
+    nu_iter_ += alpha * nuE_;
+    for (int j = 0; j < N_; ++j) pi_[j] += alpha * pis_[j];
     res_scale *= (1.0 - alpha);
     if (!std::isfinite(t_.sum()) || !std::isfinite(lam_.sum())) return false;
   }

@@ -119,9 +119,17 @@ class RiccatiIpm {
   template <int NX, int NU> double control_residuals_t(const OcpQp& qp);
   // M = Re_j^{-1} M with the stored Cholesky factor of Re_j = Rb_j + B_j^T P_{j+1} B_j.
   void apply_re_inverse(int j, Eigen::MatrixXd& M) const;
-  // Equality-constrained solve with the current factorisation and gradients qt_, rt_.
-  // The barrier-modified equality QP with the current gradients qt_, rt_ -> xs_, us_, pis_, nuE_.
+  // The barrier-modified equality QP with the current factorisation, gradients qt_, rt_ and
+  // offsets (ob_, ox0_, oe_) -> xs_, us_, pis_, nuE_.
   void solve_kkt(const OcpQp& qp);
+  // Offsets of the point: the QP's own b_j, fixed x_0 and terminal right-hand sides, so that
+  // solve_kkt gives the next point.
+  void point_offsets(const OcpQp& qp);
+  // Offsets and gradients of the step (the Newton system in residual form): the residuals of the
+  // dynamics, of the fixed x_0 and of the terminal rows at the iterate, and in gx_, gu_ the
+  // gradient of the Lagrangian at the iterate without the rows' multipliers, so that solve_kkt
+  // gives the step (dx, du, dpi, dnu) and its rounding scales with the step, not with the point.
+  void step_offsets(const OcpQp& qp);
   void solve_general(const OcpQp& qp, const std::vector<Eigen::VectorXd>& gq,
                      const std::vector<Eigen::VectorXd>& gr, bool offsets,
                      std::vector<Eigen::VectorXd>& x, std::vector<Eigen::VectorXd>& u,
@@ -141,6 +149,10 @@ class RiccatiIpm {
   Eigen::VectorXd s_, ls_, ds_, rcs_;
   std::vector<Eigen::VectorXd> x_, u_, xs_, us_, qt_, rt_, p_, k_, pi_, pis_;
   std::vector<Eigen::VectorXd> cq_, cr_, dx_, du_, dpi_;  // refinement
+  // Offsets of the equality rows in solve_kkt (point_offsets / step_offsets).
+  const std::vector<Eigen::VectorXd>* ob_ = nullptr;
+  Eigen::VectorXd ox0_, oe_;
+  std::vector<Eigen::VectorXd> rdyn_, gx_, gu_;  // the step's offsets and base gradients
   Eigen::VectorXd w_, re_, dnu_;
   int kernel_ = 0;  // 1: the quadrotor's nx = 16, nu = 4 at compile time; 0: dynamic sizes
   Eigen::MatrixXd PA_, PB_, Pt_;      // factorisation scratch
