@@ -17,12 +17,36 @@ option(QTRAJ_WITH_DDS "Build the DDS service (server, client library, CLI plan/s
 # -fsanitize=fuzzer,address,undefined (scripts/run-fuzzers.sh configures build-fuzz/ so).
 option(QTRAJ_FUZZ "Build only the fuzz targets (clang)" OFF)
 option(QTRAJ_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer (scripts/run-sanitized-tests.sh)" OFF)
-# Opt-in target instruction set, e.g. -DQTRAJ_MARCH=x86-64-v3 (AVX2 + FMA) or native; empty (the
-# default): the compiler's portable target. The binaries then need a CPU with those extensions.
-set(QTRAJ_MARCH "" CACHE STRING "-march= for all of qtraj (empty: portable default)")
-if(QTRAJ_MARCH)
-  add_compile_options(-march=${QTRAJ_MARCH})
+# The target instruction set. "auto" (the default): x86-64-v3 (AVX2 + FMA) when the build host
+# has it, else the compiler's portable target: the binaries are built for the host that builds
+# them, as BLASFEO's X64_AUTOMATIC target (acados' QP kernels) is. 20-25 % less solve time on the
+# reference tasks (docs/performance.md). "" forces the portable target (binaries for other
+# machines); any other value is passed as -march= (e.g. x86-64-v3). With a target above SSE2,
+# Eigen's alignment stays 16 bytes (EIGEN_MAX_ALIGN_BYTES), the ABI of Debian's Eigen-based
+# libraries (orocos-kdl): their matrices are allocated 16-byte aligned, and 32-byte aligned AVX
+# loads on them fault.
+set(QTRAJ_MARCH "auto" CACHE STRING "-march= for all of qtraj (auto: x86-64-v3 if the host has AVX2 + FMA; empty: portable)")
+set(qtraj_march "${QTRAJ_MARCH}")
+if(qtraj_march STREQUAL "auto")
+  set(qtraj_march "")
+  if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+    include(CheckCXXSourceRuns)
+    check_cxx_source_runs([=[
+      int main() {
+        __builtin_cpu_init();
+        return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") &&
+               __builtin_cpu_supports("bmi2") ? 0 : 1;
+      }]=] QTRAJ_HOST_HAS_X86_64_V3)
+    if(QTRAJ_HOST_HAS_X86_64_V3)
+      set(qtraj_march "x86-64-v3")
+    endif()
+  endif()
 endif()
+if(qtraj_march)
+  add_compile_options(-march=${qtraj_march})
+  add_compile_definitions(EIGEN_MAX_ALIGN_BYTES=16)
+endif()
+message(STATUS "qtraj: target instruction set -march=${qtraj_march} (empty: portable)")
 
 add_compile_options(-Wall -Wextra -Wimplicit-fallthrough)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_GREATER_EQUAL 12)

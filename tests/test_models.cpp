@@ -178,7 +178,7 @@ TEST(Models, GraspLoadMassIsTheTrapezoid) {
   p[m.kRamp] = 0.4;
   const double mp = p[m.kLoadMass], mo = p[m.kObjectMass];
   EXPECT_DOUBLE_EQ(m.load_mass(p.data(), 1.0), mp);
-  EXPECT_DOUBLE_EQ(m.load_mass(p.data(), 2.2), mp + 0.5 * mo);
+  EXPECT_NEAR(m.load_mass(p.data(), 2.2), mp + 0.5 * mo, 1e-12);  // FMA rounds it 5 ulp apart
   EXPECT_DOUBLE_EQ(m.load_mass(p.data(), 4.0), mp + mo);
   EXPECT_NEAR(m.load_mass(p.data(), 6.3), mp + 0.25 * mo, 1e-12);
   EXPECT_DOUBLE_EQ(m.load_mass(p.data(), 7.0), mp);
