@@ -113,9 +113,10 @@ OcpQp random_qp(int N, int nx, int nu, unsigned seed, bool with_bounds) {
   return qp;
 }
 
-// Primal conditions hold to rounding; the multipliers of active bounds come from explicit updates
-// with large barrier weights lambda / t, so stationarity holds to ~1e-5 (relative to O(1) data).
-void check_kkt(const OcpQp& qp, const OcpQpSolution& s, double tol = 5e-5) {
+// Primal conditions hold to rounding; stationarity to 1e-7 relative to O(1) data (the Newton
+// steps in residual form: the solves of the point they replaced, whose barrier weights lambda / t
+// of 1e8 and more entered every multiplier, left it at 1e-5 .. 1e-4 here and 1e-3 at 16 x 4).
+void check_kkt(const OcpQp& qp, const OcpQpSolution& s, double tol = 1e-7) {
   const int N = qp.N;
   for (int j = 0; j < N; ++j) {
     const Eigen::VectorXd xn = qp.A[j] * s.x[j] + qp.B[j] * s.u[j] + qp.b[j];
@@ -306,10 +307,8 @@ TEST(RiccatiIpm, FixedSizeKernelsWithTheWholeTerminalStateFixedMatchTheDenseKktS
 }
 
 // The fixed-size path's interior-point iteration (its own fraction-to-the-boundary rule) on QPs
-// with active bounds: the KKT conditions of the test above, stationarity to 5e-3 only. At 16
-// states the multipliers of active bounds, from explicit updates with barrier weights
-// lambda / t of 1e8 and more, are accurate to 1e-4 .. 2e-3 on these QPs (and to 0.17 on one
-// seed with the dynamic path's fixed 0.995 rule), the primal conditions to rounding.
+// with active bounds: the KKT conditions of the test above, stationarity to 1e-6 (1e-4 .. 2e-3
+// with the solves of the point before the residual form).
 TEST(RiccatiIpm, FixedSizeInequalityConstrainedQpsSatisfyKkt) {
   for (unsigned seed = 1; seed <= 4; ++seed) {
     OcpQp qp = random_qp(12, 16, 4, seed, true);
@@ -321,7 +320,7 @@ TEST(RiccatiIpm, FixedSizeInequalityConstrainedQpsSatisfyKkt) {
     OcpQpSolution s;
     ASSERT_TRUE(ipm.solve(qp, s)) << "seed " << seed;
     std::printf("[ ipm      ] 16 x 4 seed %u: %d interior-point iterations\n", seed, s.iterations);
-    check_kkt(qp, s, 5e-3);
+    check_kkt(qp, s, 1e-6);
     double max_lam = 0;
     for (int j = 0; j < qp.N; ++j) max_lam = std::max({max_lam, s.lam_ul[j].maxCoeff(), s.lam_uu[j].maxCoeff()});
     EXPECT_GT(max_lam, 1e-3) << "seed " << seed;
@@ -572,7 +571,7 @@ void check_warm_sequence(int nx, int nu, RiccatiIpmOptions::WarmStart mode, unsi
     }
     double scale = 1.0;
     for (int j = 0; j < N; ++j) scale = std::max(scale, sc.u[j].cwiseAbs().maxCoeff());
-    check_kkt(p, sc, 5e-3);
+    check_kkt(p, sc, 1e-6);
     // The reference: the dense KKT solution with the cold solve's active set as equalities.
     std::vector<Eigen::VectorXd> xr, ur, pr;
     active_set_solution(p, sc, &xr, &ur, &pr);
@@ -581,12 +580,14 @@ void check_warm_sequence(int nx, int nu, RiccatiIpmOptions::WarmStart mode, unsi
     std::printf("[ ipm      ] %d x %d QP %d: error in x, u / pi: cold %.1e / %.1e, warm %.1e / %.1e\n", nx, nu, k, ex, ep, wx, wp);
     worst_cold = std::max(worst_cold, ex);
     worst_warm = std::max(worst_warm, wx);
-    // The warm start converges to the same solution as the cold one, about as accurately: the
-    // interior point's stationarity is accurate to 1e-5 .. 1e-3 on these QPs with active bounds
-    // (docs/performance.md), in either start, so x and u to about 1e-5 and the multipliers to 1e-3.
-    EXPECT_LT(wx, 3.0 * ex + 1e-4 * scale) << "x, u: QP " << k;
-    EXPECT_LT(wp, 3.0 * ep + 2e-3 * scale) << "pi: QP " << k;
-    check_kkt(p, sw, 5e-3);
+    // Both starts reach the active-set solution: x and u to 1e-5, the multipliers to 1e-4, most
+    // to 1e-8 (before the residual form: 1e-6 .. 6e-5 and up to 6e-4, docs/performance.md), the
+    // warm one as accurately.
+    EXPECT_LT(ex, 1e-5 * scale) << "x, u: QP " << k;
+    EXPECT_LT(ep, 1e-4 * scale) << "pi: QP " << k;
+    EXPECT_LT(wx, 3.0 * ex + 1e-6 * scale) << "x, u: QP " << k;
+    EXPECT_LT(wp, 3.0 * ep + 1e-5 * scale) << "pi: QP " << k;
+    check_kkt(p, sw, 1e-6);
     if (mode == RiccatiIpmOptions::WarmStart::kZero) {
       // The next QP is written in the step from this one's solution (the SQP's full step).
       for (int j = 0; j <= N; ++j) xs[j] += sw.x[j];
@@ -597,7 +598,7 @@ void check_warm_sequence(int nx, int nu, RiccatiIpmOptions::WarmStart mode, unsi
               mode == RiccatiIpmOptions::WarmStart::kZero ? "kZero" : "kPrevious", seed, warm_fact, cold_fact);
   std::printf("[ ipm      ] worst error in x, u: cold %.1e, warm %.1e\n", worst_cold, worst_warm);
   EXPECT_EQ(warm_starts, 5);
-  EXPECT_LT(worst_warm, 3.0 * worst_cold + 1e-4);
+  EXPECT_LT(worst_warm, 3.0 * worst_cold + 1e-6);
   EXPECT_LT(warm_fact, cold_fact);
 }
 
