@@ -748,39 +748,16 @@ bool RiccatiIpm::solve_from(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIp
   // lam_): stationarity in u_j, in x_j (x_0: its free components), the dynamics, the fixed x_0
   // and the terminal rows. qt_, rt_ receive the gradients less the rows' multipliers.
   auto linear_residual = [&]() {
-    set_gradients(lam_);
+    step_offsets(qp);
+    set_gradients_from(lam_, gx_, gu_);
     double r = 0.0;
-    Eigen::VectorXd w(nx_), wu(nu_);
     for (int j = 0; j <= N_; ++j) {
-      w.noalias() = qp.Q[j] * x_[j];
-      w += qt_[j];
-      if (j < N_) {
-        w.noalias() += qp.S[j].transpose() * u_[j];
-        w.noalias() += qp.A[j].transpose() * pi_[j];
-        wu.noalias() = qp.R[j] * u_[j];
-        wu.noalias() += qp.S[j] * x_[j];
-        wu += rt_[j];
-        wu.noalias() += qp.B[j].transpose() * pi_[j];
-        r = std::max(r, wu.cwiseAbs().maxCoeff());
-      } else if (nE > 0) {
-        w.noalias() += E_.transpose() * nu_iter_;
-      }
-      if (j > 0) {
-        w -= pi_[j - 1];
-        r = std::max(r, w.cwiseAbs().maxCoeff());
-      } else {
-        for (int i : free0_) r = std::max(r, std::abs(w[i]));
-        for (int i : fixed0_) r = std::max(r, std::abs(x_[0][i] - qp.xl[0][i]));
-      }
-      if (j < N_) {
-        w.noalias() = qp.A[j] * x_[j];
-        w.noalias() += qp.B[j] * u_[j];
-        w += qp.b[j];
-        w -= x_[j + 1];
-        r = std::max(r, w.cwiseAbs().maxCoeff());
-      }
+      if (j > 0) r = std::max(r, qt_[j].cwiseAbs().maxCoeff());
+      if (j < N_) r = std::max({r, rt_[j].cwiseAbs().maxCoeff(), rdyn_[j].cwiseAbs().maxCoeff()});
     }
-    if (nE > 0) r = std::max(r, (E_ * x_[N_] - eN_).cwiseAbs().maxCoeff());
+    for (int i : free0_) r = std::max(r, std::abs(qt_[0][i]));
+    for (int i : fixed0_) r = std::max(r, std::abs(ox0_[i]));
+    if (nE > 0) r = std::max(r, oe_.cwiseAbs().maxCoeff());
     return r;
   };
   double mu0 = -1.0;
