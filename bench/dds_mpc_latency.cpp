@@ -6,7 +6,8 @@
 // read from its log file (--server-log, default /tmp/qtraj-bench-mpc-<pid>.log).
 //
 //   bench_dds_mpc_latency [--domain N] [--runs N] [--iterations N] [--task FILE] [--server-log FILE]
-//                         [--workers N] [--idle-ms MS]
+//                         [--workers N] [--idle-ms MS] [--server-arg ARG]...  (ARG: one more
+//                         server argument, e.g. --mpc-spin-us=0)
 #include <unistd.h>
 
 #include <algorithm>
@@ -200,6 +201,7 @@ int main(int argc, char** argv) {
   std::string task_path = QTRAJ_SOURCE_DIR "/tests/dds/tasks/mpc_quadrotor.json";
   std::string log_path = "/tmp/qtraj-bench-mpc-" + std::to_string(getpid()) + ".log";
   bool keep_log = false;  // the default file is removed at the end, a --server-log kept
+  std::vector<std::string> server_args = {"--log-mpc-updates"};
   for (int i = 1; i + 1 < argc; i += 2) {
     if (!std::strcmp(argv[i], "--domain")) domain = std::atoi(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--runs")) runs = std::atoi(argv[i + 1]);
@@ -208,6 +210,7 @@ int main(int argc, char** argv) {
     else if (!std::strcmp(argv[i], "--server-log")) log_path = argv[i + 1], keep_log = true;
     else if (!std::strcmp(argv[i], "--workers")) workers = std::max(1, std::atoi(argv[i + 1]));
     else if (!std::strcmp(argv[i], "--idle-ms")) idle_s = std::max(0.0, 1e-3 * std::atof(argv[i + 1]));
+    else if (!std::strcmp(argv[i], "--server-arg")) server_args.push_back(argv[i + 1]);  // e.g. --mpc-spin-us=0
   }
   bench::default_to_loopback();
   std::ifstream in(task_path);
@@ -217,7 +220,7 @@ int main(int argc, char** argv) {
   nlohmann::json j = nlohmann::json::parse(text);
   const MpcSettings settings = take_mpc_section(&j);
   const Task task = parse_task(j, "");
-  bench::Server server(domain, "bench-mpc", workers, {"--log-mpc-updates"}, log_path);
+  bench::Server server(domain, "bench-mpc", workers, server_args, log_path);
   ClientOptions co;
   co.domain = domain;
   co.discovery_timeout_s = 20;

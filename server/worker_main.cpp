@@ -167,7 +167,12 @@ class Worker {
         blob.clear();
       }
       if (g_control) g_control->running_job.store(0);
+      const uint32_t replies = g_control ? g_control->replies.load(std::memory_order_acquire) : 0;
       if (!write_frame(kResultFd, MsgType::kResult, reply, blob)) return;
+      // The preparation waits for the server's reply to be out (SharedControl::replies), at
+      // most kReplyWaitUs: started at once it shared a core with the slot thread that the
+      // result had just woken, and the reply waited behind it.
+      if (!to_prepare_.empty() && g_control) wait_for_change(&g_control->replies, replies, kReplyWaitUs);
       while (!to_prepare_.empty()) prepare_next();
       advance_while_idle(reader);
     }
@@ -200,6 +205,7 @@ class Worker {
   // 0.5 at 5 ms between updates). A job that arrives first, or during a QP (asked between its
   // iterations), goes first; its session's feedback then solves its own QP.
   static constexpr long kReplyHeadStartNs = 400'000;
+  static constexpr long kReplyWaitUs = 1000;
   void advance_while_idle(const FrameReader& reader) {
     if (to_advance_.empty() || reader.has_input()) return;
     pollfd p{kJobFd, POLLIN, 0};

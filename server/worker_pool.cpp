@@ -132,6 +132,7 @@ bool WorkerPool::spawn(Slot& s) {
   auto* control = new (page) worker::SharedControl;
   control->cancel_job.store(0);
   control->running_job.store(0);
+  control->replies.store(0);
 
   posix_spawn_file_actions_t fa;
   posix_spawn_file_actions_init(&fa);
@@ -582,6 +583,7 @@ void WorkerPool::run_slot(int i) {
       }
     }
     done_(job, std::move(r));
+    if (s.control) worker::advance_and_wake(&s.control->replies);  // the worker may prepare now
     {
       std::lock_guard<std::mutex> lk(mu_);
       s.busy = false;

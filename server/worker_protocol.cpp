@@ -2,9 +2,14 @@
 
 #include <cerrno>
 #include <chrono>
+#include <climits>
+#include <cstdint>
 #include <cstring>
 
+#include <linux/futex.h>
 #include <poll.h>
+#include <sys/syscall.h>
+#include <time.h>
 #include <unistd.h>
 
 namespace qtraj::worker {
@@ -29,7 +34,35 @@ uint32_t get_u32(const char* p) {
   return v;
 }
 
+long futex(std::atomic<uint32_t>* word, int op, uint32_t value, const timespec* timeout) {
+  return ::syscall(SYS_futex, reinterpret_cast<uint32_t*>(word), op, value, timeout, nullptr, 0);
+}
+
 }  // namespace
+
+bool wait_for_change(std::atomic<uint32_t>* word, uint32_t seen, long timeout_us) {
+  timespec end{};
+  clock_gettime(CLOCK_MONOTONIC, &end);
+  end.tv_nsec += timeout_us * 1000;
+  end.tv_sec += end.tv_nsec / 1000000000;
+  end.tv_nsec %= 1000000000;
+  while (word->load(std::memory_order_acquire) == seen) {
+    timespec now{};
+    clock_gettime(CLOCK_MONOTONIC, &now);
+    long left_ns = (end.tv_sec - now.tv_sec) * 1000000000L + (end.tv_nsec - now.tv_nsec);
+    if (left_ns <= 0) return false;
+    const timespec left{left_ns / 1000000000L, left_ns % 1000000000L};
+    // FUTEX_WAIT's timeout is relative; EAGAIN (changed already), EINTR and ETIMEDOUT all loop
+    // back to the test.
+    futex(word, FUTEX_WAIT, seen, &left);
+  }
+  return true;
+}
+
+void advance_and_wake(std::atomic<uint32_t>* word) {
+  word->fetch_add(1, std::memory_order_release);
+  futex(word, FUTEX_WAKE, INT32_MAX, nullptr);
+}
 
 bool take_doubles(const std::string& blob, size_t* offset, size_t n, std::vector<double>* out) {
   if (*offset > blob.size() || n > (blob.size() - *offset) / sizeof(double)) return false;

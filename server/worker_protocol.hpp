@@ -42,11 +42,27 @@ enum class MsgType : uint32_t {
 // Shared between the server and one worker. The server asks to stop job j by storing j in
 // cancel_job; the worker's per-iteration callback compares it with the job it runs, so a late
 // cancel can never hit the next job. Lock-free 64-bit atomics work across processes.
+//
+// replies counts the results whose answer the server has finished with (its DDS reply written):
+// a worker that has MPC preparations queued waits for it to move past the value it saw before
+// writing its result (wait_for_change, a futex: it sleeps, it does not spin), so that its
+// CPU-bound preparation does not start on the core to which the scheduler has just woken the
+// server's slot thread (a pipe write wakes the reader on the writer's core) and hold the reply
+// behind it for a time slice.
 struct SharedControl {
   std::atomic<uint64_t> cancel_job;
   std::atomic<uint64_t> running_job;
+  std::atomic<uint32_t> replies;
 };
 static_assert(std::atomic<uint64_t>::is_always_lock_free, "shared-memory atomics need lock-free");
+static_assert(std::atomic<uint32_t>::is_always_lock_free && sizeof(std::atomic<uint32_t>) == 4,
+              "a futex word is 32 bits");
+
+// Sleeps while *word == seen, at most timeout_us; true when it changed (a futex on the shared
+// page: both processes map it, so the wait is not FUTEX_PRIVATE).
+bool wait_for_change(std::atomic<uint32_t>* word, uint32_t seen, long timeout_us);
+// Advances *word and wakes every waiter on it.
+void advance_and_wake(std::atomic<uint32_t>* word);
 
 struct Frame {
   MsgType type = MsgType::kReady;

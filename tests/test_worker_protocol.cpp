@@ -1,5 +1,7 @@
 // The server <-> worker pipe protocol (server/worker_protocol.hpp): frames through a real pipe,
 // and an MPC plan's raw doubles in the result blob, taken only when they match their sizes.
+#include <sys/mman.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -60,6 +62,43 @@ TEST(WorkerProtocol, ShortTimeoutsWaitTheirTimeAndZeroReadsWhatIsThere) {
   }
   close(fds[1]);
   close(fds[0]);
+}
+
+// The worker waits for the server's reply before preparing (SharedControl::replies): a futex on
+// a page both processes map. A waiter in another process is woken by advance_and_wake long before
+// its timeout; a wait with nothing advancing ends after its timeout, unchanged; a word that has
+// already moved returns at once.
+TEST(WorkerProtocol, ReplyCounterWakesAWaiterInAnotherProcessAndTimesOutOtherwise) {
+  void* page = mmap(nullptr, sizeof(SharedControl), PROT_READ | PROT_WRITE, MAP_SHARED | MAP_ANONYMOUS, -1, 0);
+  ASSERT_NE(page, MAP_FAILED);
+  auto* control = new (page) SharedControl;
+  control->replies.store(41);
+
+  const auto t0 = std::chrono::steady_clock::now();
+  EXPECT_FALSE(wait_for_change(&control->replies, 41, 5000));
+  const double waited_us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_GE(waited_us, 5000.0);  // a lower bound only
+  EXPECT_EQ(control->replies.load(), 41u);
+  EXPECT_TRUE(wait_for_change(&control->replies, 40, 5'000'000));  // moved already: no wait
+
+  const pid_t child = fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {  // waits up to 10 s; exit code 0 only when woken by the change
+    const bool changed = wait_for_change(&control->replies, 41, 10'000'000);
+    _exit(changed && control->replies.load() == 42u ? 0 : 1);
+  }
+  usleep(50'000);  // the child is (most likely) asleep in FUTEX_WAIT by now
+  const auto t1 = std::chrono::steady_clock::now();
+  advance_and_wake(&control->replies);
+  int status = 0;
+  ASSERT_EQ(waitpid(child, &status, 0), child);
+  const double woken_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 0);
+  // Unwoken, the child would still exit 0 after its 10 s timeout (the word has moved by then):
+  // the bound, far above any wake-up, tells the two apart.
+  EXPECT_LT(woken_s, 5.0) << "the waiter was not woken: it ran into its timeout";
+  munmap(page, sizeof(SharedControl));
 }
 
 TEST(WorkerProtocol, TakeDoublesRefusesMoreThanTheBlobHolds) {
