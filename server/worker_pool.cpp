@@ -62,6 +62,12 @@ struct WorkerPool::Slot {
   // only the slot that holds its session, not every slot thread (on a machine with few cores
   // each needless wake-up delays the one that matters).
   std::condition_variable cv;
+  // An MPC update that submit() has written to the idle worker itself, so that the request does
+  // not wait for this slot's thread to wake up before the worker has it: the slot thread only
+  // reads its result (guarded by the pool's mutex).
+  bool presented = false;
+  Job pre_job;
+  Sent pre;
 };
 
 namespace {
@@ -293,8 +299,18 @@ WorkerPool::Admit WorkerPool::submit(Job job) {
               break;
             }
           if (!have_superseded) {
-            q.push_back(std::move(job));
             ++it->second.pending;
+            Slot& sl = *slots_[static_cast<size_t>(wake)];
+            // The slot is idle (its thread waits for work): write the update to the worker from
+            // here and let the thread's wake-up overlap the solve (docs/service.md, MPC latency).
+            if (q.empty() && !sl.busy && !sl.presented && sl.pid > 0 && sl.job_fd >= 0 && !cancel_all_) {
+              begin(sl, job);
+              sl.pre = send(sl, job);
+              sl.pre_job = std::move(job);
+              sl.presented = true;
+            } else {
+              q.push_back(std::move(job));
+            }
           }
         } else {
           q.push_back(std::move(job));
@@ -479,15 +495,38 @@ WorkerPool::Load WorkerPool::load() const {
   return l;
 }
 
+void WorkerPool::begin(Slot& s, const Job& job) {
+  s.busy = true;
+  s.cancel_requested = false;
+  s.running_job = job.job_id;
+  s.running_key = job.key;
+  s.running_kind = job.kind;
+  s.running_owner = job.owner;
+  if (cancel_all_) {  // a drain past its deadline: start it canceled, with the same kill grace
+    if (s.control) s.control->cancel_job.store(job.job_id);
+    s.kill_at_ns.store(std::chrono::duration_cast<std::chrono::nanoseconds>(
+                           (Clock::now() + std::chrono::duration<double>(opt_.kill_grace_s)).time_since_epoch())
+                           .count());
+  }
+  ++solved_;
+}
+
 void WorkerPool::run_slot(int i) {
   Slot& s = *slots_[i];
   for (;;) {
     Job job;
+    bool presented = false;
     {
       std::unique_lock<std::mutex> lk(mu_);
-      s.cv.wait(lk, [&] { return stop_ || !s.mpc.empty() || (can_take_plans(i) && !plans_.empty()); });
-      if (stop_) return;
-      if (!s.mpc.empty()) {
+      s.cv.wait(lk, [&] { return stop_ || s.presented || !s.mpc.empty() || (can_take_plans(i) && !plans_.empty()); });
+      if (s.presented) {  // already with the worker: read its result (even when stopping)
+        job = std::move(s.pre_job);
+        s.pre_job = Job();
+        s.presented = false;
+        presented = true;
+      } else if (stop_) {
+        return;
+      } else if (!s.mpc.empty()) {
         job = std::move(s.mpc.front());
         s.mpc.pop_front();
       } else {
@@ -509,19 +548,7 @@ void WorkerPool::run_slot(int i) {
         job = std::move(*pick);
         plans_.erase(pick);
       }
-      s.busy = true;
-      s.cancel_requested = false;
-      s.running_job = job.job_id;
-      s.running_key = job.key;
-      s.running_kind = job.kind;
-      s.running_owner = job.owner;
-      if (cancel_all_) {  // a drain past its deadline: start it canceled, with the same kill grace
-        if (s.control) s.control->cancel_job.store(job.job_id);
-        s.kill_at_ns.store(std::chrono::duration_cast<std::chrono::nanoseconds>(
-                               (Clock::now() + std::chrono::duration<double>(opt_.kill_grace_s)).time_since_epoch())
-                               .count());
-      }
-      ++solved_;
+      if (!presented) begin(s, job);
     }
     JobResult r;
     bool lost = false;
@@ -533,7 +560,7 @@ void WorkerPool::run_slot(int i) {
       r.status = SolveStatus::kInternalError;
       r.message = "session_id: the session was lost when its worker process crashed; open it again";
     } else {
-      r = execute(s, job);
+      r = execute(s, job, presented ? &s.pre : nullptr);
       // A plan whose worker was killed from outside (an operator, the OOM killer) is not the
       // plan's fault as a crash would be: run it once more on the respawned worker, within what
       // is left of its budget, so that the client gets an answer rather than INTERNAL_ERROR.
@@ -594,14 +621,12 @@ void WorkerPool::run_slot(int i) {
   }
 }
 
-JobResult WorkerPool::execute(Slot& s, const Job& job) {
+WorkerPool::Sent WorkerPool::send(Slot& s, const Job& job) {
   using nlohmann::json;
-  JobResult r;
-  r.queue_time_s = std::chrono::duration<double>(Clock::now() - job.received).count();
-  if (s.pid <= 0 && !spawn(s)) {
-    r.message = "no worker process available (respawn failed)";
-    return r;
-  }
+  Sent sent;
+  sent.start = Clock::now();
+  sent.queue_time_s = std::chrono::duration<double>(sent.start - job.received).count();
+  sent.started_ns = steady_ns(sent.start);
   json h{{"job", job.job_id}, {"max_iterations", job.max_iterations},
          {"time_budget_s", job.time_budget_s}};
   worker::MsgType type = worker::MsgType::kPlan;
@@ -635,13 +660,27 @@ JobResult WorkerPool::execute(Slot& s, const Job& job) {
       h["session"] = job.session;
       break;
   }
-  const auto start = Clock::now();
-  r.legs.started = steady_ns(start);
+  sent.ok = worker::write_frame(s.job_fd, type, h, blob ? *blob : std::string());
+  sent.sent_ns = steady_ns();
+  return sent;
+}
+
+JobResult WorkerPool::execute(Slot& s, const Job& job, const Sent* presented) {
+  JobResult r;
+  if (!presented && s.pid <= 0 && !spawn(s)) {
+    r.queue_time_s = std::chrono::duration<double>(Clock::now() - job.received).count();
+    r.message = "no worker process available (respawn failed)";
+    return r;
+  }
+  const Sent sent_now = presented ? *presented : send(s, job);
+  const bool sent = sent_now.ok;
+  const auto start = sent_now.start;
+  r.queue_time_s = sent_now.queue_time_s;
+  r.legs.started = sent_now.started_ns;
+  r.legs.sent = sent_now.sent_ns;
   const bool limited = job.time_budget_s > 0;
   const auto deadline = deadline_after(start, job.time_budget_s + opt_.kill_grace_s);
   bool killed_for_time = false, killed_for_drain = false;
-  bool sent = worker::write_frame(s.job_fd, type, h, blob ? *blob : std::string());
-  r.legs.sent = steady_ns();
   worker::Frame f;
   while (sent) {
     const worker::ReadStatus rs = s.reader.read(&f, 100);

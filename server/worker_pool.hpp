@@ -212,7 +212,18 @@ class WorkerPool {
   void run_slot(int i);
   bool spawn(Slot& s);
   void kill_process(Slot& s);
-  JobResult execute(Slot& s, const Job& job);
+  // A job written to its worker: when, and whether the write succeeded.
+  struct Sent {
+    bool ok = false;
+    Clock::time_point start;
+    double queue_time_s = 0.0;
+    int64_t started_ns = 0, sent_ns = 0;
+  };
+  Sent send(Slot& s, const Job& job);
+  void begin(Slot& s, const Job& job);  // with mu_: the slot runs this job from now on
+  // Runs a job on its slot's worker and reads the result; `sent`: the job is already written to
+  // the worker (submit() does that for an MPC update whose slot is idle).
+  JobResult execute(Slot& s, const Job& job, const Sent* sent = nullptr);
   bool can_take_plans(int i) const;
 
   PoolOptions opt_;

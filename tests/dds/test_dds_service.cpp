@@ -476,6 +476,47 @@ TEST(DdsService, CrashedWorkerAnswersInternalErrorAndIsRespawned) {
   EXPECT_GE(restarts, 1u);
 }
 
+// An MPC update is written to an idle worker by the server's receiving thread itself
+// (WorkerPool::submit), not by the slot's thread: a worker that died between two updates must
+// still give a typed answer, not a hang or a wrong plan. The update that finds it dead is
+// INTERNAL_ERROR naming the worker, the session is then known as lost, and a new OPEN of the same
+// id gets a working session on the respawned worker.
+TEST(DdsService, AnMpcSessionWhoseWorkerDiedBetweenUpdatesIsLostClearlyAndReopens) {
+  const int d = test::domain_for(12);
+  ServerProcess server(d, "mpc-crash", {"--workers", "1"});
+  Client client(on_domain(d));
+  ASSERT_EQ(client.wait_for_servers(1, 10.0), 1);
+  const std::string task = task_text("mpc_quadrotor.json");
+  MpcPlan plan = client.mpc_open("uav1", task, 0.0);
+  ASSERT_TRUE(plan.has_plan()) << to_string(plan.status) << ": " << plan.message;
+  auto next_state = [&] {
+    std::vector<double> x(16);
+    for (int i = 0; i < 16; ++i) x[i] = 0.5 * (plan.states[i] + plan.states[16 + i]);
+    return x;
+  };
+  plan = client.mpc_update("uav1", 0.2, next_state());
+  ASSERT_TRUE(plan.has_plan()) << to_string(plan.status) << ": " << plan.message;
+  const std::vector<double> x = next_state();
+  const auto workers = server.workers();
+  ASSERT_EQ(workers.size(), 1u);
+  ::kill(workers[0], SIGKILL);
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));  // dead and reaped by nobody yet
+  const MpcPlan dead = client.mpc_update("uav1", 0.4, x);
+  EXPECT_EQ(dead.status, SolveStatus::kInternalError) << dead.message;
+  EXPECT_FALSE(dead.has_plan());
+  EXPECT_NE(dead.message.find("worker"), std::string::npos) << dead.message;
+  const MpcPlan lost = client.mpc_update("uav1", 0.6, x);
+  EXPECT_EQ(lost.status, SolveStatus::kInternalError) << lost.message;
+  EXPECT_FALSE(lost.has_plan());
+  EXPECT_NE(lost.message.find("lost"), std::string::npos) << lost.message;
+  plan = client.mpc_open("uav1", task, 0.0);
+  ASSERT_TRUE(plan.has_plan()) << to_string(plan.status) << ": " << plan.message;
+  plan = client.mpc_update("uav1", 0.2, next_state());
+  ASSERT_TRUE(plan.has_plan()) << to_string(plan.status) << ": " << plan.message;
+  EXPECT_NEAR(plan.time_s, 0.2, 1e-12);
+  EXPECT_TRUE(test::log_contains(server, "killed by signal"));
+}
+
 TEST(DdsService, ClientTimesOutWithAClearError) {
   const int d = test::domain_for(8);
   ServerProcess server(d, "slowpoke", {"--workers", "1"});
