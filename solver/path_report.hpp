@@ -22,10 +22,21 @@ struct ObstaclePathFigures {
   double worst_time_s = 0.0;          // where the dense minimum is
 };
 
+// The tolerance (rtol = atol) of the path check's re-integration for a task that promises a
+// continuity defect of at most `accuracy`: three orders of magnitude below the promise, and never
+// looser than 1e-9, so that the defects it reports (1e-9 .. 1e-7 on gentle flights) keep their
+// leading digits; never tighter than 1e-12 (rounding). At the default accuracy 1e-4 this is 1e-9:
+// about half the Verner 8 steps of the 1e-11 it was, the largest part of a small task's solve.
+inline double path_check_tolerance(double accuracy) {
+  const double t = 1e-3 * accuracy;
+  return t > 1e-9 ? 1e-9 : (t < 1e-12 || !(t == t) ? 1e-12 : t);
+}
+
 struct PathReport {
   bool ok = false;                    // all integrations succeeded
   std::string message;
   double rate = 1000.0;               // Hz
+  double rtol = 0.0;                  // the re-integration's tolerance (path_check_tolerance)
   // max_j |x_ref(t_j+1) - x_j+1|_inf / max(1, |x_j+1|_inf), and per interval (J)
   double max_continuity_defect = 0.0;
   std::vector<double> interval_defect;

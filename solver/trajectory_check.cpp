@@ -13,6 +13,7 @@ PathReport scan_path(const OcpProblem& ocp, const Solution& s, double rate) {
   PathReport r;
   r.rate = rate;
   r.accuracy = ocp.path_safety.accuracy;
+  r.rtol = path_check_tolerance(r.accuracy);
   std::shared_ptr<const ModelInfo> model;
   try {
     model = model_for(ocp);
@@ -66,7 +67,7 @@ PathReport scan_path(const OcpProblem& ocp, const Solution& s, double rate) {
       r.obstacles[k].min_margin_nodes_m = std::min(r.obstacles[k].min_margin_nodes_m, m);
     }
   }
-  ReferenceSimulator sim(*model, s.model_parameters);
+  ReferenceSimulator sim(*model, s.model_parameters, r.rtol, r.rtol);
   sim.set_dense_output(true);  // the 1 kHz samples from the steps' dense output
   std::vector<double> times;
   Eigen::MatrixXd xs;

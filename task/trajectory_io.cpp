@@ -277,7 +277,9 @@ nlohmann::json trajectory_to_json(const Task& task, const Solution& s) {
     }
     json check;
     check["rate_hz"] = rep->rate;
-    check["integrator"] = "ARKODE ERK Verner 8(5)6, rtol 1e-11";
+    char integrator[64];
+    std::snprintf(integrator, sizeof integrator, "ARKODE ERK Verner 8(5)6, rtol %.0e", rep->rtol);
+    check["integrator"] = integrator;
     if (rep->ok) {
       check["max_continuity_defect"] = rep->max_continuity_defect;
       check["accuracy"] = p.path_safety.accuracy;

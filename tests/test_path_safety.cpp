@@ -287,3 +287,36 @@ TEST(PathSafety, DenseOutputSamplesMatchTheStoppedIntegration) {
     EXPECT_LE(steps_dense, steps_stopped) << name;  // never more steps (4-5x fewer on the gentler flights)
   }
 }
+
+// The path check's tolerance follows the accuracy the task promises (path_check_tolerance): 1e-9
+// at the default 1e-4, tighter for a stricter promise. The defects it then reports agree with a
+// re-integration at 1e-11 (check_solution, this test's own) to far below the promise, on a gentle
+// flight and on the flip, and to 3 digits where the defect is 1e-8 or more.
+TEST(PathSafety, TheCheckTolerancesFollowTheAccuracyAndItsDefectsMatchATightReintegration) {
+  EXPECT_DOUBLE_EQ(path_check_tolerance(1e-4), 1e-9);
+  EXPECT_DOUBLE_EQ(path_check_tolerance(1.0), 1e-9);
+  EXPECT_DOUBLE_EQ(path_check_tolerance(1e-7), 1e-10);
+  EXPECT_DOUBLE_EQ(path_check_tolerance(1e-20), 1e-12);
+  for (const char* name : {"quadrotor_horizontal_10m.json", "quadrotor_flip.json"}) {
+    Task t = load_task_file(std::string(QTRAJ_SOURCE_DIR) + "/examples/paper/" + name);
+    t.problem.integrator.substeps = 1;  // a defect well above the rounding, to compare
+    t.problem.path_safety.enabled = false;
+    const Solution s = solve(t.problem);
+    ASSERT_TRUE(is_success(s.status)) << name << ": " << s.message;
+    const CheckReport tight = check_solution(t.problem, s, 1e-11, 1e-11);
+    ASSERT_TRUE(tight.ok) << tight.message;
+    for (double accuracy : {1e-4, 1e-7}) {
+      OcpProblem p = t.problem;
+      p.path_safety.accuracy = accuracy;
+      const PathReport r = scan_path(p, s, p.path_safety.rate);
+      ASSERT_TRUE(r.ok) << r.message;
+      EXPECT_DOUBLE_EQ(r.rtol, path_check_tolerance(accuracy));
+      const double diff = std::abs(r.max_continuity_defect - tight.max_continuity_error);
+      std::printf("%s: accuracy %.0e, rtol %.0e: defect %.6e, at 1e-11 %.6e\n", name, accuracy, r.rtol,
+                  r.max_continuity_defect, tight.max_continuity_error);
+      EXPECT_GT(tight.max_continuity_error, 1e-8) << name;
+      EXPECT_LT(diff, 1e-3 * tight.max_continuity_error) << name;
+      EXPECT_LT(diff, 1e-2 * accuracy) << name;
+    }
+  }
+}
