@@ -17,15 +17,17 @@ option(QTRAJ_WITH_DDS "Build the DDS service (server, client library, CLI plan/s
 # -fsanitize=fuzzer,address,undefined (scripts/run-fuzzers.sh configures build-fuzz/ so).
 option(QTRAJ_FUZZ "Build only the fuzz targets (clang)" OFF)
 option(QTRAJ_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer (scripts/run-sanitized-tests.sh)" OFF)
-# The target instruction set. "auto" (the default): x86-64-v3 (AVX2 + FMA) when the build host
-# has it, else the compiler's portable target: the binaries are built for the host that builds
-# them, as BLASFEO's X64_AUTOMATIC target (acados' QP kernels) is. 20-25 % less solve time on the
-# reference tasks (docs/performance.md). "" forces the portable target (binaries for other
+# The target instruction set. "auto" (the default): x86-64-v4 (AVX-512 F/BW/CD/DQ/VL) when the
+# build host has it, else x86-64-v3 (AVX2 + FMA) when it has that, else the compiler's portable
+# target: the binaries are built for the host that builds them, as BLASFEO's X64_AUTOMATIC target
+# (acados' QP kernels) is. v3: 20-25 % less solve time on the reference tasks than SSE2, v4 another
+# 8-12 % (docs/performance.md). Valgrind 3.19 does not decode AVX-512: to profile with callgrind,
+# configure with -DQTRAJ_MARCH=x86-64-v3. "" forces the portable target (binaries for other
 # machines); any other value is passed as -march= (e.g. x86-64-v3). With a target above SSE2,
 # Eigen's alignment stays 16 bytes (EIGEN_MAX_ALIGN_BYTES), the ABI of Debian's Eigen-based
 # libraries (orocos-kdl): their matrices are allocated 16-byte aligned, and 32-byte aligned AVX
 # loads on them fault.
-set(QTRAJ_MARCH "auto" CACHE STRING "-march= for all of qtraj (auto: x86-64-v3 if the host has AVX2 + FMA; empty: portable)")
+set(QTRAJ_MARCH "auto" CACHE STRING "-march= for all of qtraj (auto: x86-64-v4 / v3 as the host has AVX-512 / AVX2 + FMA; empty: portable)")
 set(qtraj_march "${QTRAJ_MARCH}")
 if(qtraj_march STREQUAL "auto")
   set(qtraj_march "")
@@ -37,7 +39,17 @@ if(qtraj_march STREQUAL "auto")
         return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") &&
                __builtin_cpu_supports("bmi2") ? 0 : 1;
       }]=] QTRAJ_HOST_HAS_X86_64_V3)
-    if(QTRAJ_HOST_HAS_X86_64_V3)
+    check_cxx_source_runs([=[
+      int main() {
+        __builtin_cpu_init();
+        return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+               __builtin_cpu_supports("avx512cd") && __builtin_cpu_supports("avx512dq") &&
+               __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx2") &&
+               __builtin_cpu_supports("fma") && __builtin_cpu_supports("bmi2") ? 0 : 1;
+      }]=] QTRAJ_HOST_HAS_X86_64_V4)
+    if(QTRAJ_HOST_HAS_X86_64_V4)
+      set(qtraj_march "x86-64-v4")
+    elseif(QTRAJ_HOST_HAS_X86_64_V3)
       set(qtraj_march "x86-64-v3")
     endif()
   endif()
@@ -45,6 +57,12 @@ endif()
 if(qtraj_march)
   add_compile_options(-march=${qtraj_march})
   add_compile_definitions(EIGEN_MAX_ALIGN_BYTES=16)
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+    # GCC 12's own AVX-512 intrinsics (avx512fintrin.h, _mm512_undefined_pd) warn
+    # -W(maybe-)uninitialized wherever Eigen's packet code inlines them (GCC bug 105593): the
+    # header is included first, its diagnostics silenced by location, ours kept.
+    add_compile_options(-include ${CMAKE_CURRENT_SOURCE_DIR}/cmake/quiet_gcc12_intrinsics.h)
+  endif()
 endif()
 message(STATUS "qtraj: target instruction set -march=${qtraj_march} (empty: portable)")
 
