@@ -106,10 +106,13 @@ template <typename ML, typename MX> void upper_solve_in_place(const ML& L, MX& X
 // one column of C in registers, the rank-1 updates in the order of k (as Eigen's lazy product).
 template <int M, int K, bool Acc>
 void gemm_nn(const double* __restrict a, const double* __restrict b, double* __restrict c, int n) {
-  // Every operand is Eigen-allocated (16-byte aligned) and M even: aligned packets.
-  const Eigen::Map<const Mat<M, K>, Eigen::Aligned16> A(a);
+  // Every operand is Eigen-allocated (16-byte aligned): with M even every column is too (aligned
+  // packets); with M odd (the quadrotor with its free time, 17) neither the columns nor a local
+  // fixed-size matrix of odd size are.
+  constexpr int kAlign = M % 2 == 0 ? Eigen::Aligned16 : Eigen::Unaligned;
+  const Eigen::Map<const Mat<M, K>, kAlign> A(a);
   for (int j = 0; j < n; ++j) {
-    Eigen::Map<Vec<M>, Eigen::Aligned16> cj(c + j * M);
+    Eigen::Map<Vec<M>, kAlign> cj(c + j * M);
     const double* bj = b + j * K;
     Vec<M> acc = Acc ? Vec<M>(cj + A.col(0) * bj[0]) : Vec<M>(A.col(0) * bj[0]);
     for (int k = 1; k < K; ++k) acc.noalias() += A.col(k) * bj[k];
@@ -172,7 +175,7 @@ RiccatiIpm::RiccatiIpm(int N, int nx, int nu) : N_(N), nx_(nx), nu_(nu) {
   PA_.resize(nx, nx);
   Pt_.resize(nx, nx);
   PB_.resize(nx, nu);
-  kernel_ = nx == 16 && nu == 4 ? 1 : 0;
+  kernel_ = nu != 4 ? 0 : nx == 16 ? 1 : nx == 17 ? 2 : 0;
   rt_ = u_;
   k_ = u_;
   Qb_.assign(N + 1, Eigen::MatrixXd::Zero(nx, nx));
@@ -360,6 +363,8 @@ bool RiccatiIpm::factorize(const OcpQp& qp, double reg) {
   }
   if (kernel_ == 1) {
     if (!factorize_fixed<16, 4>(qp)) return false;
+  } else if (kernel_ == 2) {
+    if (!factorize_fixed<17, 4>(qp)) return false;
   } else if (!factorize_stages<Eigen::Dynamic, Eigen::Dynamic>(qp)) {
     return false;
   }
@@ -440,6 +445,7 @@ void RiccatiIpm::feedback_gains(const OcpQp& qp, std::vector<Eigen::MatrixXd>& K
 void RiccatiIpm::backward_vectors(const OcpQp& qp, const std::vector<Eigen::VectorXd>& gq,
                                   const std::vector<Eigen::VectorXd>& gr, bool offsets) {
   if (kernel_ == 1) backward_vectors_t<16, 4>(qp, gq, gr, offsets);
+  else if (kernel_ == 2) backward_vectors_t<17, 4>(qp, gq, gr, offsets);
   else backward_vectors_t<Eigen::Dynamic, Eigen::Dynamic>(qp, gq, gr, offsets);
 }
 
@@ -485,6 +491,7 @@ void RiccatiIpm::forward(const OcpQp& qp, bool offsets, std::vector<Eigen::Vecto
     for (size_t a = 0; a < free0_.size(); ++a) x[0][free0_[a]] = xf[a];
   }
   if (kernel_ == 1) forward_t<16, 4>(qp, offsets, x, u);
+  else if (kernel_ == 2) forward_t<17, 4>(qp, offsets, x, u);
   else forward_t<Eigen::Dynamic, Eigen::Dynamic>(qp, offsets, x, u);
 }
 
@@ -580,6 +587,7 @@ void RiccatiIpm::solve_general(const OcpQp& qp, const std::vector<Eigen::VectorX
     nu = Dlu_.solve(res);
     if (free0_.empty()) {
       if (kernel_ == 1) terminal_correction_t<16, 4>(qp, nu, x, u);
+      else if (kernel_ == 2) terminal_correction_t<17, 4>(qp, nu, x, u);
       else terminal_correction_t<Eigen::Dynamic, Eigen::Dynamic>(qp, nu, x, u);
     } else {
       for (int j = 0; j <= N_; ++j) x[j].noalias() += Xb_[j] * nu;
@@ -588,6 +596,7 @@ void RiccatiIpm::solve_general(const OcpQp& qp, const std::vector<Eigen::VectorX
   }
   // Multipliers of the dynamics from the stationarity of the barrier-modified problem in x.
   if (kernel_ == 1) dynamics_multipliers_t<16, 4>(qp, gq, x, u, nu, pi);
+  else if (kernel_ == 2) dynamics_multipliers_t<17, 4>(qp, gq, x, u, nu, pi);
   else dynamics_multipliers_t<Eigen::Dynamic, Eigen::Dynamic>(qp, gq, x, u, nu, pi);
 }
 
@@ -632,8 +641,9 @@ void RiccatiIpm::solve_kkt(const OcpQp& qp) {
   double scale = 0.0;
   for (int j = 0; j < N_; ++j) scale = std::max(scale, rt_[j].cwiseAbs().maxCoeff());
   for (int pass = 0; pass < 1; ++pass) {
-    double worst = kernel_ == 1 ? control_residuals_t<16, 4>(qp)
-                                : control_residuals_t<Eigen::Dynamic, Eigen::Dynamic>(qp);
+    double worst = kernel_ == 1   ? control_residuals_t<16, 4>(qp)
+                   : kernel_ == 2 ? control_residuals_t<17, 4>(qp)
+                                  : control_residuals_t<Eigen::Dynamic, Eigen::Dynamic>(qp);
     for (int j = 0; j <= N_; ++j) cq_[j].setZero();
     if (!free0_.empty()) {
       w_.noalias() = Qb_[0] * xs_[0];
@@ -942,7 +952,7 @@ bool RiccatiIpm::solve_from(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIp
     // the complementarity falls (Ipopt's rule in spirit), so that a step near the solution removes
     // more than 99.5 % of the residuals: 6.8 -> 5.8 factorisations per QP on h10. The dynamic path
     // keeps 0.995: the pendulum's time-optimal task ends ACCEPTABLE instead of OK with the rule.
-    const double tau = kernel_ == 1 ? std::max(0.995, std::min(0.9999, 1.0 - 10.0 * mu / mu0)) : 0.995;
+    const double tau = kernel_ != 0 ? std::max(0.995, std::min(0.9999, 1.0 - 10.0 * mu / mu0)) : 0.995;
     const double alpha = tau * max_step(dt_, dlam_, ds_, 1.0);
     for (int j = 0; j <= N_; ++j) x_[j] += alpha * xs_[j];
     for (int j = 0; j < N_; ++j) u_[j] += alpha * us_[j];

@@ -82,7 +82,7 @@ class RiccatiIpm {
   // remaining controls cannot meet them all, in the least-squares sense (a pseudo-inverse).
   void feedback_gains(const OcpQp& qp, std::vector<Eigen::MatrixXd>& K) const;
   // True when the kernels run at compile-time sizes (the quadrotor's nx = 16, nu = 4).
-  bool fixed_size_kernels() const { return kernel_ == 1; }
+  bool fixed_size_kernels() const { return kernel_ != 0; }
 
  private:
   struct Row {   // a^T [x_j; u_j] >= d
@@ -154,7 +154,8 @@ class RiccatiIpm {
   Eigen::VectorXd ox0_, oe_;
   std::vector<Eigen::VectorXd> rdyn_, gx_, gu_;  // the step's offsets and base gradients
   Eigen::VectorXd w_, re_, dnu_;
-  int kernel_ = 0;  // 1: the quadrotor's nx = 16, nu = 4 at compile time; 0: dynamic sizes
+  int kernel_ = 0;  // at compile time: 1 the quadrotor's nx = 16, nu = 4; 2 nx = 17 (with its
+                    // free time T, a QP state); 0: dynamic sizes
   Eigen::MatrixXd PA_, PB_, Pt_;      // factorisation scratch
   Eigen::MatrixXd Pm_, W_, BtW_;      // terminal basis scratch (nx x nE, nu x nE)
   std::vector<Eigen::MatrixXd> Qb_, Rb_, P_, K_, Se_;

@@ -186,6 +186,44 @@ TEST(RiccatiIpm, InequalityConstrainedQpsSatisfyKkt) {
 // of the same equality-constrained QP.
 // Both paths of the terminal multipliers' basis: x_0 partly free (forward matrix recursion) and
 // x_0 fixed (the terminal response accumulated in the backward pass).
+// The quadrotor with its free time T has 17 QP states, the last a parameter: constant along the
+// horizon (A's last row e^T, B's and b's last entries 0), acting on the others (A's last column),
+// free but bounded at x_0. The 17 x 4 kernels are tested on that structure: a 16-state QP (as the
+// 16 x 4 tests use) with such a parameter appended, its own cost and a small coupling.
+OcpQp with_parameter_state(const OcpQp& q, unsigned seed) {
+  std::mt19937 rng(seed + 7);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  const int N = q.N, nx = q.nx + 1, nu = q.nu, p = nx - 1;
+  std::vector<int> ng(N + 1);
+  for (int j = 0; j <= N; ++j) ng[j] = static_cast<int>(q.G[j].rows());
+  OcpQp r;
+  r.resize(N, nx, nu, ng);
+  for (int j = 0; j <= N; ++j) {
+    r.Q[j].topLeftCorner(p, p) = q.Q[j];
+    r.Q[j](p, p) = 1.0;
+    r.q[j].head(p) = q.q[j];
+    r.q[j][p] = 0.1 * n01(rng);
+    r.xl[j].head(p) = q.xl[j];
+    r.xu[j].head(p) = q.xu[j];
+    r.G[j].leftCols(p) = q.G[j];
+    r.gl[j] = q.gl[j];
+    if (j == N) break;
+    r.A[j].topLeftCorner(p, p) = q.A[j];
+    for (int i = 0; i < p; ++i) r.A[j](i, p) = 0.05 * n01(rng);
+    r.A[j](p, p) = 1.0;
+    r.B[j].topRows(p) = q.B[j];
+    r.b[j].head(p) = q.b[j];
+    r.R[j] = q.R[j];
+    r.S[j].leftCols(p) = q.S[j];
+    r.r[j] = q.r[j];
+    r.ul[j] = q.ul[j];
+    r.uu[j] = q.uu[j];
+  }
+  r.xl[0][p] = 0.5;  // the parameter: free in [0.5, 2] at x_0 (T's bounds in spirit)
+  r.xu[0][p] = 2.0;
+  return r;
+}
+
 static void check_terminal_equalities_against_dense_kkt(bool x0_partly_free, int nx = 5, int nu = 2) {
   const int N = 7;
   OcpQp qp = random_qp(N, nx, nu, 23, false);
@@ -254,11 +292,14 @@ TEST(RiccatiIpm, TerminalEqualitiesWithAFixedInitialStateMatchTheDenseKktSolutio
   check_terminal_equalities_against_dense_kkt(false);
 }
 
-// nx = 16, nu = 4 (the quadrotor's sizes) run the kernels at compile-time sizes instead of the
-// dynamic ones above: the same dense-KKT comparison, both paths of the terminal basis.
+// nx = 16, nu = 4 (the quadrotor's sizes) and nx = 17 (with its free time T as a QP state; odd:
+// unaligned columns) run the kernels at compile-time sizes instead of the dynamic ones above: the
+// same dense-KKT comparison, both paths of the terminal basis.
 TEST(RiccatiIpm, FixedSizeKernelsMatchTheDenseKktSolution) {
-  check_terminal_equalities_against_dense_kkt(true, 16, 4);
-  check_terminal_equalities_against_dense_kkt(false, 16, 4);
+  for (int nx : {16, 17}) {
+    check_terminal_equalities_against_dense_kkt(true, nx, 4);
+    check_terminal_equalities_against_dense_kkt(false, nx, 4);
+  }
 }
 
 // The fixed-size kernels with every component of x_N fixed (16 terminal equalities, the basis's
@@ -310,16 +351,18 @@ TEST(RiccatiIpm, FixedSizeKernelsWithTheWholeTerminalStateFixedMatchTheDenseKktS
 // with active bounds: the KKT conditions of the test above, stationarity to 1e-6 (1e-4 .. 2e-3
 // with the solves of the point before the residual form).
 TEST(RiccatiIpm, FixedSizeInequalityConstrainedQpsSatisfyKkt) {
+  for (int nx : {16, 17})
   for (unsigned seed = 1; seed <= 4; ++seed) {
     OcpQp qp = random_qp(12, 16, 4, seed, true);
     // Dynamics as well conditioned as at the 6 x 3 size above: A = I + 0.2 randn scaled by
     // sqrt(6 / 16) (the spectral spread of a random matrix grows with the square root of its size).
     for (int j = 0; j < qp.N; ++j)
-      qp.A[j] = Eigen::MatrixXd::Identity(16, 16) + std::sqrt(6.0 / 16.0) * (qp.A[j] - Eigen::MatrixXd::Identity(16, 16));
+      qp.A[j] = Eigen::MatrixXd::Identity(16, 16) + std::sqrt(6.0 / 16) * (qp.A[j] - Eigen::MatrixXd::Identity(16, 16));
+    if (nx == 17) qp = with_parameter_state(qp, seed);
     RiccatiIpm ipm(qp.N, qp.nx, qp.nu);
     OcpQpSolution s;
     ASSERT_TRUE(ipm.solve(qp, s)) << "seed " << seed;
-    std::printf("[ ipm      ] 16 x 4 seed %u: %d interior-point iterations\n", seed, s.iterations);
+    std::printf("[ ipm      ] %d x 4 seed %u: %d interior-point iterations\n", nx, seed, s.iterations);
     check_kkt(qp, s, 1e-6);
     double max_lam = 0;
     for (int j = 0; j < qp.N; ++j) max_lam = std::max({max_lam, s.lam_ul[j].maxCoeff(), s.lam_uu[j].maxCoeff()});
@@ -540,10 +583,12 @@ void active_set_solution(const OcpQp& qp, const OcpQpSolution& sol, std::vector<
 
 void check_warm_sequence(int nx, int nu, RiccatiIpmOptions::WarmStart mode, unsigned seed) {
   const int N = 12;
-  OcpQp qp = random_qp(N, nx, nu, seed, true);
-  if (nx > 6)  // as well conditioned as the 6 x 3 QPs (FixedSizeInequalityConstrainedQpsSatisfyKkt)
+  const int nxr = nx == 17 ? 16 : nx;  // 17: a 16-state QP with a parameter appended
+  OcpQp qp = random_qp(N, nxr, nu, seed, true);
+  if (nxr > 6)  // as well conditioned as the 6 x 3 QPs (FixedSizeInequalityConstrainedQpsSatisfyKkt)
     for (int j = 0; j < N; ++j)
-      qp.A[j] = Eigen::MatrixXd::Identity(nx, nx) + std::sqrt(6.0 / nx) * (qp.A[j] - Eigen::MatrixXd::Identity(nx, nx));
+      qp.A[j] = Eigen::MatrixXd::Identity(nxr, nxr) + std::sqrt(6.0 / nxr) * (qp.A[j] - Eigen::MatrixXd::Identity(nxr, nxr));
+  if (nx == 17) qp = with_parameter_state(qp, seed);
   std::mt19937 rng(seed + 100);
   std::normal_distribution<double> n01(0.0, 1.0);
   RiccatiIpm warm(N, nx, nu);
@@ -585,7 +630,9 @@ void check_warm_sequence(int nx, int nu, RiccatiIpmOptions::WarmStart mode, unsi
     // warm one as accurately.
     EXPECT_LT(ex, 1e-5 * scale) << "x, u: QP " << k;
     EXPECT_LT(ep, 1e-4 * scale) << "pi: QP " << k;
-    EXPECT_LT(wx, 3.0 * ex + 1e-6 * scale) << "x, u: QP " << k;
+    // (17 x 4: the appended parameter's direction is flatter, and the warm start stops up to
+    // 2.5e-6 from the active-set point where the cold one stopped at 3e-7; both well inside 1e-5.)
+    EXPECT_LT(wx, 3.0 * ex + (nx == 17 ? 3e-6 : 1e-6) * scale) << "x, u: QP " << k;
     EXPECT_LT(wp, 3.0 * ep + 1e-5 * scale) << "pi: QP " << k;
     check_kkt(p, sw, 1e-6);
     if (mode == RiccatiIpmOptions::WarmStart::kZero) {
@@ -598,7 +645,7 @@ void check_warm_sequence(int nx, int nu, RiccatiIpmOptions::WarmStart mode, unsi
               mode == RiccatiIpmOptions::WarmStart::kZero ? "kZero" : "kPrevious", seed, warm_fact, cold_fact);
   std::printf("[ ipm      ] worst error in x, u: cold %.1e, warm %.1e\n", worst_cold, worst_warm);
   EXPECT_EQ(warm_starts, 5);
-  EXPECT_LT(worst_warm, 3.0 * worst_cold + 1e-6);
+  EXPECT_LT(worst_warm, 3.0 * worst_cold + (nx == 17 ? 3e-6 : 1e-6));
   EXPECT_LT(warm_fact, cold_fact);
 }
 
@@ -608,14 +655,16 @@ TEST(RiccatiIpm, WarmStartFromThePreviousSolutionMatchesTheColdSolve) {
   for (unsigned seed = 1; seed <= 3; ++seed) check_warm_sequence(6, 3, RiccatiIpmOptions::WarmStart::kPrevious, seed);
   // (16 x 4 seeds 2 and 3 are left out: there the cold solves themselves miss the active-set
   // solution by up to 1e-2 in x and 2 in the multipliers, so they cannot judge the warm ones.)
-  for (unsigned seed : {1u, 4u}) check_warm_sequence(16, 4, RiccatiIpmOptions::WarmStart::kPrevious, seed);
+  for (int nx : {16, 17})
+    for (unsigned seed : {1u, 4u}) check_warm_sequence(nx, 4, RiccatiIpmOptions::WarmStart::kPrevious, seed);
 }
 
 TEST(RiccatiIpm, WarmStartAtZeroOnStepQpsMatchesTheColdSolve) {
   for (unsigned seed = 1; seed <= 3; ++seed) check_warm_sequence(6, 3, RiccatiIpmOptions::WarmStart::kZero, seed);
   // (16 x 4 seeds 2 and 3 are left out: there the cold solves themselves miss the active-set
   // solution by up to 1e-2 in x and 2 in the multipliers, so they cannot judge the warm ones.)
-  for (unsigned seed : {1u, 4u}) check_warm_sequence(16, 4, RiccatiIpmOptions::WarmStart::kZero, seed);
+  for (int nx : {16, 17})
+    for (unsigned seed : {1u, 4u}) check_warm_sequence(nx, 4, RiccatiIpmOptions::WarmStart::kZero, seed);
 }
 
 // A warm start is only taken from a solve with the same rows: a QP with other bounds starts cold.
