@@ -161,7 +161,13 @@ struct Client::Impl {
       auto* self = static_cast<Impl*>(arg);
       self->take_all<qtraj_msg_dds__MpcReply_>(self->mpc_r.get(), 16,
           [self](const qtraj_msg_dds__MpcReply_& s, const dds_sample_info_t& i) {
-            if (i.valid_data) self->on_mpc_reply(s, i);
+            // Nothing may unwind into Cyclone's C thread, nor past the loans' return
+            // (on_mpc_reply hands its own failures to the caller).
+            try {
+              if (i.valid_data) self->on_mpc_reply(s, i);
+            } catch (...) {
+              self->dropped.fetch_add(1);
+            }
           });
     });
     const dds_return_t set = dds_set_listener(mpc_r.get(), l);
@@ -520,8 +526,16 @@ struct Client::Impl {
     if (s.request_id.client_id != cid) return;
     const std::shared_ptr<PendingMpc> p = take_pending(mpcs, s.request_id.sequence_number, mpc_r.get(), info);
     if (!p) return;
+    try {
+      p->promise.set_value(mpc_plan_of(s, *p));
+    } catch (...) {  // the copy failed (memory): the caller gets the exception, not a hang
+      p->promise.set_exception(std::current_exception());
+    }
+  }
+
+  static MpcPlan mpc_plan_of(const qtraj_msg_dds__MpcReply_& s, const PendingMpc& pending) {
     MpcPlan m;
-    m.id = p->id;
+    m.id = pending.id;
     m.server_id = from_bounded(s.server_id);
     m.session_id = from_bounded(s.session_id);
     m.status = status_of(s.status);
@@ -530,7 +544,7 @@ struct Client::Impl {
     m.objective = s.objective;
     m.constraint_violation = s.constraint_violation;
     m.solve_time_s = s.solve_time_s;
-    m.round_trip_s = seconds_since(p->sent);
+    m.round_trip_s = seconds_since(pending.sent);
     m.time_s = s.time_s;
     m.interval_s = s.interval_s;
     m.nx = s.nx;
@@ -540,7 +554,7 @@ struct Client::Impl {
     m.controls = from_sequence(s.controls);
     m.states = from_sequence(s.states);
     m.feedback_gains = from_sequence(s.feedback_gains);
-    p->promise.set_value(std::move(m));
+    return m;
   }
 
   template <class T, class Fn>

@@ -305,7 +305,12 @@ WorkerPool::Admit WorkerPool::submit(Job job) {
             // here and let the thread's wake-up overlap the solve (docs/service.md, MPC latency).
             if (q.empty() && !sl.busy && !sl.presented && sl.pid > 0 && sl.job_fd >= 0 && !cancel_all_) {
               begin(sl, job);
-              sl.pre = send(sl, job);
+              try {
+                sl.pre = send(sl, job);
+              } catch (const std::exception&) {  // (memory) the slot thread answers it as a failed write
+                sl.pre = Sent{};
+                sl.pre.start = Clock::now();
+              }
               sl.pre_job = std::move(job);
               sl.presented = true;
             } else {
