@@ -63,15 +63,23 @@ int main(int argc, char** argv) {
       {"reference", "reference/h10.json", "h10", 0.032, 9, "CasADi", "ipopt"},
       {"reference", "reference/h10.json", "h10", 0.032, 9, "CasADi", "exact"},
       {"reference", "reference/h10.json", "h10", 0.032, 9, "CasADi", "sqp"},
+      {"reference", "reference/h10.json", "h10", 0.032, 9, "CasADi", "sqp-exact"},
+      {"reference", "reference/h10.json", "h10", 0.032, 9, "CasADi", "sqp-exact-1"},
       {"reference", "reference/h30.json", "h30", 0.051, 14, "CasADi", "ipopt"},
       {"reference", "reference/h30.json", "h30", 0.051, 14, "CasADi", "exact"},
       {"reference", "reference/h30.json", "h30", 0.051, 14, "CasADi", "sqp"},
+      {"reference", "reference/h30.json", "h30", 0.051, 14, "CasADi", "sqp-exact"},
+      {"reference", "reference/h30.json", "h30", 0.051, 14, "CasADi", "sqp-exact-1"},
       {"reference", "reference/h30.json", "h30", 0.051, 14, "CasADi", "sqp-bfgs"},
       {"reference", "reference/v10obs.json", "v10obs", 0.113, 25, "CasADi(L-BFGS)", "ipopt"},
       {"reference", "reference/v10obs.json", "v10obs", 0.113, 25, "CasADi(L-BFGS)", "sqp"},
+      {"reference", "reference/v10obs.json", "v10obs", 0.113, 25, "CasADi(L-BFGS)", "sqp-exact"},
+      {"reference", "reference/v10obs.json", "v10obs", 0.113, 25, "CasADi(L-BFGS)", "sqp-exact-1"},
       {"reference", "reference/topt6.json", "topt6", 0.073, 24, "CasADi", "ipopt"},
       {"reference", "reference/topt6.json", "topt6", 0.073, 24, "CasADi", "exact"},
       {"reference", "reference/topt6.json", "topt6", 0.073, 24, "CasADi", "sqp"},
+      {"reference", "reference/topt6.json", "topt6", 0.073, 24, "CasADi", "sqp-exact"},
+      {"reference", "reference/topt6.json", "topt6", 0.073, 24, "CasADi", "sqp-exact-1"},
       {"reference-cvodes", "reference/h10.json", "h10", 0.95, -1, "CasADi CVODES", "cvodes"},
       {"reference-cvodes", "reference/h10.json", "h10", 0.95, -1, "CasADi CVODES", "cvodes-sqp"},
       {"reference-cvodes", "reference/h30.json", "h30", 1.22, -1, "CasADi CVODES", "cvodes"},
@@ -103,9 +111,12 @@ int main(int argc, char** argv) {
     }
     if (e.variant.find("sqp") != std::string::npos) {
       task.problem.solver.method = NlpMethod::kSqp;
-      task.problem.solver.hessian = e.variant == "sqp-bfgs" ? HessianApproximation::kBfgs
-                                                            : HessianApproximation::kGaussNewton;
+      task.problem.solver.hessian = e.variant == "sqp-bfgs"    ? HessianApproximation::kBfgs
+                                    : e.variant.rfind("sqp-exact", 0) == 0 ? HessianApproximation::kExact
+                                                               : HessianApproximation::kGaussNewton;
       task.problem.solver.max_iter = 500;
+      // sqp-exact-1: the exact Hessian of one RK4 substep per interval (solver.hessian_substeps).
+      if (e.variant == "sqp-exact-1") task.problem.solver.hessian_substeps = 1;
     }
     if (e.variant.rfind("cvodes", 0) == 0) {
       task.problem.integrator.type = IntegratorType::kCvodes;
@@ -131,7 +142,8 @@ int main(int argc, char** argv) {
                        : so.hessian == HessianApproximation::kGaussNewton ? "gn"
                        : so.hessian == HessianApproximation::kBfgs        ? "bfgs"
                                                                           : "lbfgs";
-    const std::string method = std::string(so.method == NlpMethod::kSqp ? "sqp-" : "ipopt-") + hess;
+    const std::string method = std::string(so.method == NlpMethod::kSqp ? "sqp-" : "ipopt-") + hess +
+                               (so.hessian_substeps > 0 ? "-" + std::to_string(so.hessian_substeps) : "");
     std::printf("%-17s %-26s %-7s %-12s %10.4f %6d %14.8e %11.2e | %-15s %9.3f %5s %7.1fx  %s\n",
                 e.group.c_str(), e.label.c_str(),
                 task.problem.integrator.type == IntegratorType::kRk4 ? "rk4" : "cvodes",

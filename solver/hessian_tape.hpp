@@ -139,8 +139,9 @@ class HessianTape {
     else sweep<-1>(m);
     const int w = width_;
     for (int r = 0; r < m; ++r) {
-      const double* d = &dbar_[static_cast<size_t>(leaves_[columns_[r]]) * w];
-      for (int c = 0; c < m; ++c) H(columns_[r], columns_[c]) = d[c];
+      const int leaf = leaves_[columns_[r]];
+      const double* d = &dbar_[static_cast<size_t>(leaf) * w];
+      for (int c = 0; c < m; ++c) H(columns_[r], columns_[c]) = dlive_[leaf] ? d[c] : 0.0;
     }
   }
 
@@ -167,9 +168,18 @@ class HessianTape {
       const double cb = nd.b < 0 ? 0.0 : nd.cb;
       set2<N>(nz, nd.ca, ta, cb, tb, t);
     }
-    // dbar_i = d bar_i / d z; dlive_: dbar_i may be non-zero.
-    dbar_.assign(static_cast<size_t>(n) * nz, 0.0);
+    // dbar_i = d bar_i / d z; dlive_: dbar_i may be non-zero. A row is zeroed when it is first
+    // reached (row(k) below), not the whole n x nz array up front: most nodes' rows stay unused.
+    dbar_.resize(static_cast<size_t>(n) * nz);
     dlive_.assign(n, 0);
+    auto row = [&](int k) {
+      double* r = &dbar_[static_cast<size_t>(k) * nz];
+      if (!dlive_[k]) {
+        std::fill_n(r, nz, 0.0);
+        dlive_[k] = 1;
+      }
+      return r;
+    };
     for (int i = n - 1; i >= 0; --i) {
       if (!live_[i]) continue;
       const Node& nd = nodes_[i];
@@ -182,10 +192,9 @@ class HessianTape {
       // Adjoint of a: w ca; its tangent: ca dbar_i + w (caa t_a + cab t_b); the same for b. The
       // rows never overlap (a, b < i; dbar and tangents apart) but when a == b (x * x): then
       // the two updates are one.
-      const double* __restrict di = &dbar_[static_cast<size_t>(i) * nz];
+      const double* __restrict di = row(i);
       const double* __restrict ta = &tangent_[static_cast<size_t>(nd.a) * nz];
-      double* __restrict da = &dbar_[static_cast<size_t>(nd.a) * nz];
-      dlive_[nd.a] = 1;
+      double* __restrict da = row(nd.a);
       const double aa = second ? w * nd.caa : 0.0, ab = second ? w * nd.cab : 0.0,
                    bb = second ? w * nd.cbb : 0.0;
       if (nd.b < 0) {
@@ -197,8 +206,7 @@ class HessianTape {
         continue;
       }
       const double* __restrict tb = &tangent_[static_cast<size_t>(nd.b) * nz];
-      double* __restrict db = &dbar_[static_cast<size_t>(nd.b) * nz];
-      dlive_[nd.b] = 1;
+      double* __restrict db = row(nd.b);
       if (second) {
         axpy3<N>(nz, nd.ca, di, aa, ta, ab, tb, da);
         axpy3<N>(nz, nd.cb, di, ab, ta, bb, tb, db);

@@ -207,6 +207,13 @@ struct SolverOptions {
   // raised when the line search cuts a step, lowered after full steps (sqp_solver.hpp). Off by
   // default: it halves the iterations past obstacles but doubles them on other tasks.
   bool levenberg_marquardt = false;
+  // The exact Hessian (hessian kExact, and Ipopt's exact phase of switch_to_exact_tol) as the
+  // second derivatives of the interval map integrated with this many RK4 substeps (at most the
+  // interval's own), not the integrator's: an inexact Newton Hessian, cheaper in proportion. The
+  // constraints, their Jacobians and the objective's gradient stay those of the task's
+  // integrator, so the solution and its tolerances are the same; only the convergence rate
+  // may change. 0: the integrator's substeps, the exact Hessian.
+  int hessian_substeps = 0;
   // Internal, not in the task format: Ipopt's absolute complementarity and dual-infeasibility
   // tolerances (0: Ipopt's defaults, 1e-4 and 1). The L-BFGS phase of switch_to_exact_tol sets
   // them to that tolerance, so that the phase ends when the scaled error reaches it.

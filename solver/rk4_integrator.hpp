@@ -1,7 +1,8 @@
 #pragma once
 // Fixed-step explicit Runge-Kutta 4 on each shooting interval, with the running cost integrated as
 // an extra state by the same scheme. Derivatives are those of the discrete map itself (forward AD
-// through the steps), so Jacobians and Hessians are exact for what the NLP sees.
+// through the steps), so Jacobians and Hessians are exact for what the NLP sees; the Hessian may be
+// asked of fewer substeps (SolverOptions::hessian_substeps), an inexact Newton Hessian.
 #include <array>
 #include <stdexcept>
 #include <type_traits>
@@ -90,7 +91,7 @@ class Rk4Integrator final : public ShootingIntegrator {
     for (int i = 0; i < num_free(); ++i) pa[i] = TapeScalar::input(pf[i], kNx + kNu + i);
     std::array<TapeScalar, kNx> xn;
     TapeScalar c;
-    propagate<TapeScalar>(j, xa.data(), ua.data(), pa.data(), xn.data(), c);
+    propagate<TapeScalar>(j, xa.data(), ua.data(), pa.data(), xn.data(), c, hessian_substeps(j));
     seeds_.clear();
     for (int i = 0; i < kNx; ++i)
       if (lambda[i] != 0.0) seeds_.emplace_back(xn[i].i, lambda[i]);
@@ -119,7 +120,7 @@ class Rk4Integrator final : public ShootingIntegrator {
       for (int i = 0; i < kNu; ++i) ua[i] = seed(u[i], kNx + i);
       for (int i = 0; i < num_free(); ++i) pa[i] = seed(pf[i], kNx + kNu + i);
       Ad2 c;
-      propagate<Ad2>(j, xa.data(), ua.data(), pa.data(), xn.data(), c);
+      propagate<Ad2>(j, xa.data(), ua.data(), pa.data(), xn.data(), c, hessian_substeps(j));
       Der row = Der::Zero(nz);
       for (int i = 0; i < kNx; ++i) {
         if (lambda[i] != 0.0 && xn[i].d.derivatives().size() == nz)
@@ -139,14 +140,15 @@ class Rk4Integrator final : public ShootingIntegrator {
   }
 
   // The discrete map in any scalar: RK4 on [x; c] with M substeps over [t_j, t_j+1].
+  // substeps > 0: that many steps instead of the interval's own (the Hessian's, hessian_substeps).
   template <class S>
-  void propagate(int j, const S* x, const S* u, const S* pf, S* x_next, S& cost) const {
+  void propagate(int j, const S* x, const S* u, const S* pf, S* x_next, S& cost, int substeps = 0) const {
     std::array<S, kMaxParams> p;
     S T;
     bind_parameters(setup_, pf, T, p.data());
-    const int M = setup_.integrator.substeps_of(j);
+    const int M = substeps > 0 ? substeps : setup_.integrator.substeps_of(j);
     const S hj = T / static_cast<double>(setup_.intervals);
-    const bool uniform = setup_.integrator.interval_substeps.empty();
+    const bool uniform = setup_.integrator.interval_substeps.empty() && substeps <= 0;
     const S h = uniform ? S(T / static_cast<double>(setup_.intervals * M)) : S(hj / static_cast<double>(M));
     std::array<S, kNx> z, zs, k1, k2, k3, k4;
     S c = S(0.0 * h), l1, l2, l3, l4;
@@ -170,6 +172,13 @@ class Rk4Integrator final : public ShootingIntegrator {
   }
 
  private:
+  // The substeps of interval j's Hessian: hessian_substeps where set and below the interval's own
+  // (0: the interval's own, the exact Hessian of the discrete map).
+  int hessian_substeps(int j) const {
+    const int own = setup_.integrator.substeps_of(j);
+    return setup_.hessian_substeps > 0 && setup_.hessian_substeps < own ? setup_.hessian_substeps : 0;
+  }
+
   template <class S>
   void rhs(const S* x, const S* u, const S* p, const S* pf, const S& t, S* xdot, S& ldot) const {
     model_.dynamics(x, u, p, t, xdot);

@@ -62,6 +62,7 @@ struct IntervalSetup {
   std::vector<int> free_model_index;    // per free parameter: model parameter index, or kHorizon / kCostOnly
   CostTerms cost;                       // running terms only are used here
   IntegratorOptions integrator;
+  int hessian_substeps = 0;             // SolverOptions::hessian_substeps (0: the integrator's)
 
   static IntervalSetup from_problem(const OcpProblem& ocp) {
     IntervalSetup s;
@@ -71,6 +72,7 @@ struct IntervalSetup {
     for (const auto& f : ocp.free_parameters) s.free_model_index.push_back(f.model_index);
     s.cost = ocp.cost;
     s.integrator = ocp.integrator;
+    s.hessian_substeps = ocp.solver.hessian_substeps;
     return s;
   }
 };

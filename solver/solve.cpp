@@ -57,6 +57,9 @@ std::string check_problem(const OcpProblem& ocp, const ModelInfo& model) {
     err << "solver.coarse_intervals needs switch_to_exact_tol (the coarse grid is the L-BFGS phase's); ";
   if (ocp.integrator.type == IntegratorType::kRk4 && ocp.integrator.substeps < 1)
     err << "integrator.substeps must be >= 1; ";
+  if (ocp.solver.hessian_substeps < 0 ||
+      (ocp.solver.hessian_substeps > 0 && ocp.integrator.type != IntegratorType::kRk4))
+    err << "solver.hessian_substeps must be >= 0, and > 0 with the rk4 integrator only; ";
   if (ocp.solver.hessian == HessianApproximation::kExact &&
       ocp.integrator.type != IntegratorType::kRk4)
     err << "the exact Hessian needs the rk4 integrator (CVODES gives first-order sensitivities "

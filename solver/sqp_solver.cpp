@@ -11,11 +11,48 @@
 namespace qtraj {
 namespace {
 
-// Symmetric positive-definite projection: eigenvalues clipped at `floor`.
+// Symmetric positive-definite projection: eigenvalues clipped at `floor`. The rows and columns
+// that are zero (the inputs that enter an interval linearly: positions, velocities) stay apart:
+// their eigenvalues are 0, clipped to floor on the diagonal, and the eigendecomposition runs on
+// the rest only (14 of 20 rows for the quadrotor). Where the rest is already above the floor
+// (a Cholesky factorisation of it shifted by the floor succeeds) it is kept as it is.
 void make_positive_definite(Eigen::Ref<Eigen::MatrixXd> H, double floor) {
-  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(0.5 * (H + H.transpose()));
-  Eigen::VectorXd ev = es.eigenvalues().cwiseMax(floor);
-  H = es.eigenvectors() * ev.asDiagonal() * es.eigenvectors().transpose();
+  const int n = static_cast<int>(H.rows());
+  int idx[64];
+  int m = 0;
+  if (n > 64) m = -1;
+  for (int i = 0; i < n && m >= 0; ++i)
+    if ((H.row(i).array() != 0.0).any() || (H.col(i).array() != 0.0).any()) idx[m++] = i;
+  if (m < 0) m = n;
+  const bool all = m == n;
+  // Stack storage up to 32 rows (no allocation per block; the quadrotor's 14, the arm's 26).
+  using Small = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 32, 32>;
+  if (m > 32) {
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(0.5 * (H + H.transpose()));
+    const Eigen::VectorXd ev = es.eigenvalues().cwiseMax(floor);
+    H = es.eigenvectors() * ev.asDiagonal() * es.eigenvectors().transpose();
+    return;
+  }
+  Small A(m, m);
+  if (all) A = 0.5 * (H + H.transpose());
+  else
+    for (int r = 0; r < m; ++r)
+      for (int c = 0; c < m; ++c) A(r, c) = 0.5 * (H(idx[r], idx[c]) + H(idx[c], idx[r]));
+  Small P = A;
+  P.diagonal().array() -= floor;
+  if (m > 0 && Eigen::LLT<Small>(P).info() != Eigen::Success) {
+    Eigen::SelfAdjointEigenSolver<Small> es(A);
+    const Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 32, 1> ev = es.eigenvalues().cwiseMax(floor);
+    A = es.eigenvectors() * ev.asDiagonal() * es.eigenvectors().transpose();
+  }
+  if (all) {
+    H = A;
+    return;
+  }
+  H.setZero();
+  H.diagonal().setConstant(floor);
+  for (int r = 0; r < m; ++r)
+    for (int c = 0; c < m; ++c) H(idx[r], idx[c]) = A(r, c);
 }
 
 }  // namespace
@@ -796,7 +833,10 @@ Solution SqpSolver::iterate(const SolveCallbacks& callbacks, std::chrono::steady
     store_gains(sol);  // the last QP's factorisation
   }
   sol.message = std::string("SQP (") +
-                (exact ? "exact Hessian" : mode == HessianApproximation::kBfgs ? "block BFGS" : "Gauss-Newton") +
+                (!exact                         ? (mode == HessianApproximation::kBfgs ? "block BFGS" : "Gauss-Newton")
+                 : opt.hessian_substeps > 0     ? "exact Hessian of " + std::to_string(opt.hessian_substeps) +
+                                                  " RK4 substep(s) per interval"
+                                                : std::string("exact Hessian")) +
                 ", Riccati interior-point QP)" + (note.empty() ? "" : ": " + note) +
                 (elastic_qps_ > 0 ? "; elastic mode in " + std::to_string(elastic_qps_) + " QP(s)" : "") +
                 (step_given_ ? "; feedback by the prepared QP's sensitivity (advanced step)" : "");

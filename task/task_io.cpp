@@ -1058,7 +1058,7 @@ class TaskParser {
     static const std::vector<std::string> allowed{
         "method", "tol", "constr_viol_tol", "acceptable_tol", "max_iter", "hessian",
         "limited_memory_max_history", "max_wall_time", "print_level", "mu_strategy", "switch_to_exact_tol",
-        "coarse_intervals", "damping"};
+        "coarse_intervals", "damping", "hessian_substeps"};
     for (auto it = v->begin(); it != v->end(); ++it) {
       const std::string f = child("solver", it.key());
       if (it.key() == "linear_solver")
@@ -1114,6 +1114,15 @@ class TaskParser {
                                            "needs method ipopt with hessian limited-memory");
       if (ocp().integrator.type != IntegratorType::kRk4)
         fail("solver.switch_to_exact_tol", "the exact Hessian needs the rk4 integrator");
+    }
+    if (const json* t = find(*v, "hessian_substeps")) {
+      const auto& in = ocp().integrator;
+      if (in.type != IntegratorType::kRk4)
+        fail("solver.hessian_substeps", "the exact Hessian's RK4 substeps: needs the rk4 integrator");
+      s.hessian_substeps = static_cast<int>(integer(*t, "solver.hessian_substeps", 1, in.substeps));
+      if (s.hessian != HessianApproximation::kExact && !(s.switch_to_exact_tol > 0.0))
+        fail("solver.hessian_substeps", "sets the exact Hessian's substeps: needs hessian exact (or Ipopt's "
+                                        "switch_to_exact_tol)");
     }
     if (const json* t = find(*v, "coarse_intervals")) {
       const int J = ocp().intervals;

@@ -176,6 +176,29 @@ TEST_P(SqpReference, MatchesIpoptAndPassesTheCheck) {
   if (!task.problem.obstacles.empty()) {
     EXPECT_GT(r.min_obstacle_margin, -1e-7);
   }
+  // The exact Hessian of one RK4 substep per interval (solver.hessian_substeps 1): the same
+  // optimum, checked the same way. On h30, whose small control weight leaves the Gauss-Newton
+  // Hessian nearly flat, the constraints' curvature it carries cuts the iterations to at most half.
+  task.problem.solver.hessian = HessianApproximation::kExact;
+  task.problem.solver.hessian_substeps = 1;
+  task.problem.solver.levenberg_marquardt = false;
+  const Solution x1 = solve(task.problem);
+  ASSERT_TRUE(is_success(x1.status)) << to_string(x1.status) << " " << x1.message;
+  EXPECT_NE(x1.message.find("exact Hessian of 1 RK4 substep"), std::string::npos) << x1.message;
+  std::printf("[ sqp      ] %-12s exact Hessian of 1 substep: iter %3d  %.4f s  obj %.10e\n", GetParam(),
+              x1.iterations, x1.solve_time_s, x1.objective);
+  EXPECT_NEAR(x1.objective, ref.objective, 1e-6 * std::abs(ref.objective));
+  const CheckReport r1 = check_solution(task.problem, x1);
+  ASSERT_TRUE(r1.ok) << r1.message;
+  EXPECT_LT(r1.max_continuity_error, 1e-4);
+  EXPECT_LT(r1.max_bound_violation, 1e-9);
+  EXPECT_LT(r1.max_boundary_violation, 1e-9);
+  if (!task.problem.obstacles.empty()) {
+    EXPECT_GT(r1.min_obstacle_margin, -1e-7);
+  }
+  if (std::string(GetParam()) == "h30.json") {
+    EXPECT_LE(2 * x1.iterations, s.iterations);
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(Reference, SqpReference,

@@ -137,3 +137,53 @@ TEST(HessianTape, Rk4IntervalHessianMatchesDifferencesOfTheJacobian) {
                         "paper/manipulator_time_optimal_reach_5m.json"})
     check_task(f);
 }
+
+// solver.hessian_substeps: the Hessian of an interval asked of fewer RK4 substeps is the exact
+// Hessian of the interval map integrated with that many (the same matrix as an integrator built
+// with those substeps), it differs from the exact Hessian of the task's own substeps, and the
+// Jacobian (the constraints the NLP solves) stays the task's. Fixed T, free T (the step length
+// depends on T) and time windows (the running cost depends on t).
+TEST(HessianTape, FewerHessianSubstepsGiveTheExactHessianOfThatManyStepsAndLeaveTheJacobian) {
+  for (const char* file : {"reference/h30.json", "reference/topt6.json", "paper/pendulum_window_running_cost.json"}) {
+    const Task task = load_task_file(std::string(QTRAJ_SOURCE_DIR) + "/examples/" + file);
+    OcpProblem own = task.problem;
+    own.integrator.type = IntegratorType::kRk4;
+    own.integrator.substeps = 4;
+    own.integrator.interval_substeps.clear();
+    OcpProblem coarse = own;
+    coarse.solver.hessian_substeps = 1;
+    OcpProblem one_step = own;
+    one_step.integrator.substeps = 1;
+    auto rk_own = make_integrator(own), rk_coarse = make_integrator(coarse), rk_one = make_integrator(one_step);
+    const int nx = rk_own->nx(), nu = rk_own->nu(), np = rk_own->np(), nz = rk_own->nz();
+    std::mt19937 rng(5);
+    std::uniform_real_distribution<double> U(-1.0, 1.0);
+    const int j = own.intervals / 2;
+    Eigen::VectorXd z(nz);
+    z.head(nx) = own.guess.x.row(j).transpose();
+    z.segment(nx, nu) = own.guess.u.row(j).transpose();
+    if (np > 0) z.tail(np) = own.guess.free_parameters;
+    for (int i = 0; i < nx + nu; ++i) z[i] += 0.05 * U(rng) * std::max(1.0, std::abs(z[i]));
+    Eigen::VectorXd lambda(nx);
+    for (int i = 0; i < nx; ++i) lambda[i] = U(rng);
+    Eigen::MatrixXd H_own(nz, nz), H_coarse(nz, nz), H_one(nz, nz);
+    const double* x = z.data();
+    const double* u = z.data() + nx;
+    const double* p = z.data() + nx + nu;
+    ASSERT_TRUE(rk_own->evaluate_hessian(j, x, u, p, lambda.data(), 0.8, H_own));
+    ASSERT_TRUE(rk_coarse->evaluate_hessian(j, x, u, p, lambda.data(), 0.8, H_coarse));
+    ASSERT_TRUE(rk_one->evaluate_hessian(j, x, u, p, lambda.data(), 0.8, H_one));
+    const double scale = H_own.cwiseAbs().maxCoeff();
+    ASSERT_GT(scale, 0.0) << file;
+    EXPECT_LT((H_coarse - H_one).cwiseAbs().maxCoeff(), 1e-10 * scale) << file;
+    EXPECT_GT((H_coarse - H_own).cwiseAbs().maxCoeff(), 1e-6 * scale) << file;
+    Eigen::MatrixXd J_own(nx + 1, nz), J_coarse(nx + 1, nz);
+    Eigen::VectorXd xn_own(nx), xn_coarse(nx);
+    double c_own, c_coarse;
+    ASSERT_TRUE(rk_own->evaluate_jacobian(j, x, u, p, xn_own.data(), &c_own, J_own));
+    ASSERT_TRUE(rk_coarse->evaluate_jacobian(j, x, u, p, xn_coarse.data(), &c_coarse, J_coarse));
+    EXPECT_EQ(J_own, J_coarse) << file;
+    EXPECT_EQ(xn_own, xn_coarse) << file;
+    EXPECT_EQ(c_own, c_coarse) << file;
+  }
+}

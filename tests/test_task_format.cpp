@@ -436,6 +436,37 @@ TEST(TaskFormatErrors, SwitchToExactNeedsIpoptLimitedMemoryAndRk4) {
             "solver.switch_to_exact_tol");
 }
 
+// solver.hessian_substeps: the exact Hessian's RK4 substeps, 1..integrator.substeps, with an exact
+// Hessian (or Ipopt's switch to it) and rk4 only.
+TEST(TaskFormatErrors, HessianSubstepsNeedAnExactHessianAndStayWithinTheIntegratorsSubsteps) {
+  auto solver_of = [](const char* patch) { return parse_task(with(minimal(), json::parse(patch)), ".").problem.solver; };
+  EXPECT_EQ(solver_of("{}").hessian_substeps, 0);
+  SolverOptions s = solver_of(R"({"solver": {"hessian": "exact", "hessian_substeps": 1}})");
+  EXPECT_EQ(s.hessian_substeps, 1);
+  EXPECT_EQ(s.method, NlpMethod::kSqp);
+  EXPECT_EQ(s.hessian, HessianApproximation::kExact);
+  s = solver_of(R"({"integrator": {"type": "rk4", "substeps": 4}, "solver": {"method": "ipopt", "hessian": "exact", "hessian_substeps": 4}})");
+  EXPECT_EQ(s.hessian_substeps, 4);
+  EXPECT_EQ(solver_of(R"({"solver": {"switch_to_exact_tol": 0.1, "hessian_substeps": 2}})").hessian_substeps, 2);
+  std::string msg;
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"solver": {"hessian_substeps": 1}})")), &msg),
+            "solver.hessian_substeps");
+  EXPECT_NE(msg.find("exact"), std::string::npos) << msg;
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"solver": {"hessian": "gauss-newton", "hessian_substeps": 1}})"))),
+            "solver.hessian_substeps");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"solver": {"hessian": "exact", "hessian_substeps": 0}})"))),
+            "solver.hessian_substeps");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(
+                R"({"integrator": {"type": "rk4", "substeps": 2}, "solver": {"hessian": "exact", "hessian_substeps": 3}})")), &msg),
+            "solver.hessian_substeps");
+  EXPECT_NE(msg.find("1..2"), std::string::npos) << msg;
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"solver": {"hessian": "exact", "hessian_substeps": 1.5}})"))),
+            "solver.hessian_substeps");
+  EXPECT_EQ(error_field(with(minimal(), json::parse(
+                R"({"integrator": {"type": "cvodes"}, "solver": {"method": "ipopt", "hessian_substeps": 1}})"))),
+            "solver.hessian_substeps");
+}
+
 // solver.coarse_intervals: a divisor of horizon.intervals below it, with switch_to_exact_tol only.
 TEST(TaskFormatErrors, CoarseIntervalsDivideTheGridAndNeedTheSwitch) {
   auto solver_of = [](const char* patch) { return parse_task(with(minimal(), json::parse(patch)), ".").problem.solver; };
