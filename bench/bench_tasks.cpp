@@ -11,7 +11,9 @@
 //   reference-cvodes  the same tasks with the CVODES integrator (rtol = atol = 1e-8), vs CasADi
 //              with CVODES.
 // Methods: ipopt-lbfgs (the task files' setting), ipopt-exact, sqp-gn (qtraj's SQP, Gauss-Newton
-// Hessian, Riccati interior-point QPs), sqp-bfgs (block-wise damped BFGS).
+// Hessian, Riccati interior-point QPs), sqp-bfgs (block-wise damped BFGS), sqp-exact (the exact
+// Hessian, taped), sqp-exact-1 (the exact Hessian of one RK4 substep per interval:
+// solver.hessian_substeps 1).
 #include <algorithm>
 #include <cstdio>
 #include <cstring>
