@@ -358,6 +358,8 @@ static Solution solve_nlp(const OcpProblem& problem, const SolveCallbacks& callb
     msg << "Ipopt: " << static_cast<int>(app_status);
     if (nlp->evaluation_failed()) msg << " (an integration failed during the solve)";
     if (relax) msg << "; obstacle relaxation: " << rounds << " relaxed round(s), final exact round";
+    if (problem.solver.hessian == HessianApproximation::kExact && problem.solver.hessian_substeps > 0)
+      msg << "; exact Hessian of " << problem.solver.hessian_substeps << " RK4 substep(s) per interval";
     sol.message = msg.str();
   } catch (const std::exception& e) {
     sol.status = SolveStatus::kInternalError;
