@@ -167,7 +167,15 @@ TEST_P(SqpReference, MatchesIpoptAndPassesTheCheck) {
   std::printf("[ sqp      ] %-12s iter %3d  %.4f s  obj %.10e   ipopt-exact: iter %3d  %.4f s  obj %.10e\n",
               GetParam(), s.iterations, s.solve_time_s, s.objective, ref.iterations, ref.solve_time_s,
               ref.objective);
-  EXPECT_NEAR(s.objective, ref.objective, 1e-6 * std::abs(ref.objective));
+  // The reference's own stop: Ipopt's L-BFGS on v10obs ends anywhere within about 1e-6 of the
+  // optimum, depending on rounding (1.30402714e-3 in the x86-64-v4 build, 1.30402826e-3 in the
+  // sanitizers' build), and a feasible answer below it is closer, not wrong. So: at most 1e-6
+  // (relative) above the reference, and not far below it (the check asserts feasibility).
+  auto same_optimum = [&](const Solution& a, const char* what) {
+    EXPECT_LE(a.objective, ref.objective + 1e-6 * std::abs(ref.objective)) << what;
+    EXPECT_GE(a.objective, ref.objective - 1e-5 * std::abs(ref.objective)) << what;
+  };
+  same_optimum(s, "gauss-newton");
   const CheckReport r = check_solution(task.problem, s);
   ASSERT_TRUE(r.ok) << r.message;
   EXPECT_LT(r.max_continuity_error, 1e-4);
@@ -187,7 +195,7 @@ TEST_P(SqpReference, MatchesIpoptAndPassesTheCheck) {
   EXPECT_NE(x1.message.find("exact Hessian of 1 RK4 substep"), std::string::npos) << x1.message;
   std::printf("[ sqp      ] %-12s exact Hessian of 1 substep: iter %3d  %.4f s  obj %.10e\n", GetParam(),
               x1.iterations, x1.solve_time_s, x1.objective);
-  EXPECT_NEAR(x1.objective, ref.objective, 1e-6 * std::abs(ref.objective));
+  same_optimum(x1, "exact Hessian of 1 substep");
   const CheckReport r1 = check_solution(task.problem, x1);
   ASSERT_TRUE(r1.ok) << r1.message;
   EXPECT_LT(r1.max_continuity_error, 1e-4);
