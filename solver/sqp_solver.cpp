@@ -189,6 +189,7 @@ void SqpSolver::update_damping(double alpha) {
 
 void SqpSolver::build_qp(const Eigen::VectorXd& w, HessianApproximation mode) {
   const bool exact = mode != HessianApproximation::kGaussNewton;
+  hessian_failed_ = -1;
   const auto& c = ocp_.cost;
   const double T = ocp_.free_horizon_index() >= 0 ? w[p_index() + ocp_.free_horizon_index()]
                                                   : ocp_.horizon;
@@ -301,9 +302,10 @@ void SqpSolver::build_qp(const Eigen::VectorXd& w, HessianApproximation mode) {
     const double* p = w.data() + p_index();
     for (int j = 0; j < J_; ++j) {
       if (mode == HessianApproximation::kBfgs) hess_ = bfgs_[j];
-      else
-        integ_.evaluate_hessian(j, w.data() + x_index(j), w.data() + u_index(j), p, pi_[j].data(),
-                                1.0, hess_);
+      else if (!integ_.evaluate_hessian(j, w.data() + x_index(j), w.data() + u_index(j), p, pi_[j].data(),
+                                        1.0, hess_) &&
+               hessian_failed_ < 0)
+        hessian_failed_ = j;  // iterate() stops: no QP on a Hessian that is not finite
       // z = [x, u, p] -> QP order [x, p | u].
       const int nxu = nx_ + nu_;
       Eigen::MatrixXd Hb(nxt_ + nu_, nxt_ + nu_);
@@ -426,6 +428,7 @@ bool SqpSolver::prepare(Solution* failure) {
 
 bool SqpSolver::prepare_step(const std::function<bool()>& interrupted) {
   if (!prepared_ || advanced_) return advanced_;
+  if (hessian_failed_ >= 0) return false;  // feedback() reports it
   bool fixed_x0 = np_ == 0;
   for (int i = 0; i < nx_ && fixed_x0; ++i) fixed_x0 = ocp_.initial_lower[i] == ocp_.initial_upper[i];
   if (!fixed_x0 || (interrupted && interrupted())) return false;
@@ -622,6 +625,15 @@ Solution SqpSolver::iterate(const SolveCallbacks& callbacks, std::chrono::steady
   for (; it < opt.max_iter; ++it) {
     const bool use_prepared = prepared && it == 0;  // the QP was built by prepare()
     if (!use_prepared) build_qp(w, mode);
+    if (hessian_failed_ >= 0) {
+      // Second derivatives that overflow where the values and first derivatives are finite
+      // (e.g. 1 / cos(pitch)^3 near pitch = +-pi/2): a clear failure at the last iterate, never
+      // a QP on them.
+      stop = SolveStatus::kSolverFailure;
+      note = "the exact Hessian is not finite on interval " + std::to_string(hessian_failed_) +
+             " (the gauss-newton Hessian needs no second derivatives)";
+      break;
+    }
     // The advanced step's first QP solution is given (feedback()); its gains are the prepared ones.
     const bool given = use_prepared && step_given_;
     // A hard failure (factorisation) leaves the solution untouched: clear it first, so that a

@@ -96,6 +96,7 @@ class SqpSolver {
   TerminalPoints terminal_;
   int nx_, nu_, np_, J_, nobs_, nxt_;
   int ntp_ = 0;                             // terminal point rows
+  int hessian_failed_ = -1;                 // build_qp: first interval whose exact Hessian is not finite
   std::vector<std::pair<int, double>> prow_;  // parameter rows of stage 0: (constraint, +1 lower / -1 upper)
   int x_index(int j) const { return j * (nx_ + nu_); }
   int u_index(int j) const { return j * (nx_ + nu_) + nx_; }

@@ -6,12 +6,15 @@
 
 #include <chrono>
 #include <cstdio>
+#include <limits>
+#include <memory>
 #include <random>
 #include <string>
 
 #include "solver/autodiff.hpp"
 #include "solver/hessian_tape.hpp"
 #include "solver/model_registry.hpp"
+#include "solver/sqp_solver.hpp"
 #include "task/task.hpp"
 
 using namespace qtraj;
@@ -185,5 +188,67 @@ TEST(HessianTape, FewerHessianSubstepsGiveTheExactHessianOfThatManyStepsAndLeave
     EXPECT_EQ(J_own, J_coarse) << file;
     EXPECT_EQ(xn_own, xn_coarse) << file;
     EXPECT_EQ(c_own, c_coarse) << file;
+  }
+}
+
+namespace {
+
+// The task's RK4 integrator, but for a Hessian that is not finite on one interval (as where
+// second derivatives overflow and first ones do not).
+class NonFiniteHessianOn final : public ShootingIntegrator {
+ public:
+  NonFiniteHessianOn(std::unique_ptr<ShootingIntegrator> in, int bad) : in_(std::move(in)), bad_(bad) {}
+  int nx() const override { return in_->nx(); }
+  int nu() const override { return in_->nu(); }
+  int np() const override { return in_->np(); }
+  std::string name() const override { return in_->name(); }
+  bool supports_hessian() const override { return true; }
+  bool evaluate(int j, const double* x, const double* u, const double* p, double* xn, double* c) override {
+    return in_->evaluate(j, x, u, p, xn, c);
+  }
+  bool evaluate_jacobian(int j, const double* x, const double* u, const double* p, double* xn, double* c,
+                         Eigen::Ref<Eigen::MatrixXd> jac) override {
+    return in_->evaluate_jacobian(j, x, u, p, xn, c, jac);
+  }
+  bool evaluate_hessian(int j, const double* x, const double* u, const double* p, const double* lambda,
+                        double sigma, Eigen::Ref<Eigen::MatrixXd> H) override {
+    const bool ok = in_->evaluate_hessian(j, x, u, p, lambda, sigma, H);
+    if (j != bad_) return ok;
+    H(3, 4) = H(4, 3) = std::numeric_limits<double>::infinity();
+    return false;
+  }
+  bool running_cost_gauss_newton(int j, const double* x, const double* u, const double* p,
+                                 Eigen::Ref<Eigen::MatrixXd> H) override {
+    return in_->running_cost_gauss_newton(j, x, u, p, H);
+  }
+
+ private:
+  std::unique_ptr<ShootingIntegrator> in_;
+  int bad_;
+};
+
+}  // namespace
+
+// An exact Hessian that is not finite stops the SQP with SOLVER_FAILURE naming the interval, at
+// its last finite iterate; no QP is solved on it. The same solve through the same wrapper with a
+// Hessian that stays finite converges (the wrapper is otherwise transparent).
+TEST(HessianTape, AnExactHessianThatIsNotFiniteStopsTheSqpClearly) {
+  Task task = load_task_file(std::string(QTRAJ_SOURCE_DIR) + "/examples/reference/h10.json");
+  OcpProblem& p = task.problem;
+  p.solver.method = NlpMethod::kSqp;
+  p.solver.hessian = HessianApproximation::kExact;
+  p.solver.levenberg_marquardt = false;
+  for (int bad : {7, -1}) {
+    NonFiniteHessianOn integ(make_integrator(p), bad);
+    SqpSolver sqp(p, integ);
+    const Solution s = sqp.solve({}, std::chrono::steady_clock::now());
+    if (bad < 0) {
+      EXPECT_EQ(s.status, SolveStatus::kOk) << s.message;
+      continue;
+    }
+    EXPECT_EQ(s.status, SolveStatus::kSolverFailure) << s.message;
+    EXPECT_NE(s.message.find("the exact Hessian is not finite on interval 7"), std::string::npos) << s.message;
+    EXPECT_EQ(s.iterations, 0);
+    EXPECT_TRUE(s.x.allFinite() && s.u.allFinite());
   }
 }
