@@ -171,19 +171,20 @@ TEST_P(SqpReference, MatchesIpoptAndPassesTheCheck) {
   // optimum, depending on rounding (1.30402714e-3 in the x86-64-v4 build, 1.30402826e-3 in the
   // sanitizers' build), and a feasible answer below it is closer, not wrong. So: at most 1e-6
   // (relative) above the reference, and not far below it (the check asserts feasibility).
-  auto same_optimum = [&](const Solution& a, const char* what) {
+  // Then the independent check of the answer.
+  auto same_optimum_and_checked = [&](const Solution& a, const char* what) {
     EXPECT_LE(a.objective, ref.objective + 1e-6 * std::abs(ref.objective)) << what;
     EXPECT_GE(a.objective, ref.objective - 1e-5 * std::abs(ref.objective)) << what;
+    const CheckReport r = check_solution(task.problem, a);
+    ASSERT_TRUE(r.ok) << what << ": " << r.message;
+    EXPECT_LT(r.max_continuity_error, 1e-4) << what;
+    EXPECT_LT(r.max_bound_violation, 1e-9) << what;
+    EXPECT_LT(r.max_boundary_violation, 1e-9) << what;
+    if (!task.problem.obstacles.empty()) {
+      EXPECT_GT(r.min_obstacle_margin, -1e-7) << what;
+    }
   };
-  same_optimum(s, "gauss-newton");
-  const CheckReport r = check_solution(task.problem, s);
-  ASSERT_TRUE(r.ok) << r.message;
-  EXPECT_LT(r.max_continuity_error, 1e-4);
-  EXPECT_LT(r.max_bound_violation, 1e-9);
-  EXPECT_LT(r.max_boundary_violation, 1e-9);
-  if (!task.problem.obstacles.empty()) {
-    EXPECT_GT(r.min_obstacle_margin, -1e-7);
-  }
+  same_optimum_and_checked(s, "gauss-newton");
   // The exact Hessian of one RK4 substep per interval (solver.hessian_substeps 1): the same
   // optimum, checked the same way. On h30, whose small control weight leaves the Gauss-Newton
   // Hessian nearly flat, the constraints' curvature it carries cuts the iterations to at most half.
@@ -195,15 +196,7 @@ TEST_P(SqpReference, MatchesIpoptAndPassesTheCheck) {
   EXPECT_NE(x1.message.find("exact Hessian of 1 RK4 substep"), std::string::npos) << x1.message;
   std::printf("[ sqp      ] %-12s exact Hessian of 1 substep: iter %3d  %.4f s  obj %.10e\n", GetParam(),
               x1.iterations, x1.solve_time_s, x1.objective);
-  same_optimum(x1, "exact Hessian of 1 substep");
-  const CheckReport r1 = check_solution(task.problem, x1);
-  ASSERT_TRUE(r1.ok) << r1.message;
-  EXPECT_LT(r1.max_continuity_error, 1e-4);
-  EXPECT_LT(r1.max_bound_violation, 1e-9);
-  EXPECT_LT(r1.max_boundary_violation, 1e-9);
-  if (!task.problem.obstacles.empty()) {
-    EXPECT_GT(r1.min_obstacle_margin, -1e-7);
-  }
+  same_optimum_and_checked(x1, "exact Hessian of 1 substep");
   if (std::string(GetParam()) == "h30.json") {
     EXPECT_LE(2 * x1.iterations, s.iterations);
   }

@@ -76,23 +76,32 @@ TEST(HessianTape, ConstantsAndUnusedInputsGiveZeroRows) {
 
 namespace {
 
+// A point near the guess of interval j (states and controls perturbed by 5 %, free parameters
+// as guessed) and random multipliers of the interval's end state.
+void random_point(const OcpProblem& p, const ShootingIntegrator& rk, int j, unsigned seed, Eigen::VectorXd& z,
+                  Eigen::VectorXd& lambda) {
+  const int nx = rk.nx(), nu = rk.nu(), np = rk.np();
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> U(-1.0, 1.0);
+  z.resize(nx + nu + np);
+  z.head(nx) = p.guess.x.row(j).transpose();
+  z.segment(nx, nu) = p.guess.u.row(j).transpose();
+  if (np > 0) z.tail(np) = p.guess.free_parameters;
+  for (int i = 0; i < nx + nu; ++i) z[i] += 0.05 * U(rng) * std::max(1.0, std::abs(z[i]));
+  lambda.resize(nx);
+  for (int i = 0; i < nx; ++i) lambda[i] = U(rng);
+}
+
 void check_task(const std::string& file) {
   const Task task = load_task_file(std::string(QTRAJ_SOURCE_DIR) + "/examples/" + file);
   OcpProblem p = task.problem;
   p.integrator.type = IntegratorType::kRk4;
   std::unique_ptr<ShootingIntegrator> rk = make_integrator(p);
   ASSERT_TRUE(rk->supports_hessian());
-  const int nx = rk->nx(), nu = rk->nu(), np = rk->np(), nz = rk->nz();
-  std::mt19937 rng(11);
-  std::uniform_real_distribution<double> U(-1.0, 1.0);
+  const int nx = rk->nx(), nu = rk->nu(), nz = rk->nz();
   const int j = p.intervals / 3;
-  Eigen::VectorXd z(nz);
-  z.head(nx) = p.guess.x.row(j).transpose();
-  z.segment(nx, nu) = p.guess.u.row(j).transpose();
-  if (np > 0) z.tail(np) = p.guess.free_parameters;
-  for (int i = 0; i < nx + nu; ++i) z[i] += 0.05 * U(rng) * std::max(1.0, std::abs(z[i]));
-  Eigen::VectorXd lambda(nx);
-  for (int i = 0; i < nx; ++i) lambda[i] = U(rng);
+  Eigen::VectorXd z, lambda;
+  random_point(p, *rk, j, 11, z, lambda);
   const double sigma = 0.8;
   Eigen::MatrixXd H(nz, nz);
   ASSERT_TRUE(rk->evaluate_hessian(j, z.data(), z.data() + nx, z.data() + nx + nu, lambda.data(), sigma, H));
@@ -158,17 +167,10 @@ TEST(HessianTape, FewerHessianSubstepsGiveTheExactHessianOfThatManyStepsAndLeave
     OcpProblem one_step = own;
     one_step.integrator.substeps = 1;
     auto rk_own = make_integrator(own), rk_coarse = make_integrator(coarse), rk_one = make_integrator(one_step);
-    const int nx = rk_own->nx(), nu = rk_own->nu(), np = rk_own->np(), nz = rk_own->nz();
-    std::mt19937 rng(5);
-    std::uniform_real_distribution<double> U(-1.0, 1.0);
+    const int nx = rk_own->nx(), nu = rk_own->nu(), nz = rk_own->nz();
     const int j = own.intervals / 2;
-    Eigen::VectorXd z(nz);
-    z.head(nx) = own.guess.x.row(j).transpose();
-    z.segment(nx, nu) = own.guess.u.row(j).transpose();
-    if (np > 0) z.tail(np) = own.guess.free_parameters;
-    for (int i = 0; i < nx + nu; ++i) z[i] += 0.05 * U(rng) * std::max(1.0, std::abs(z[i]));
-    Eigen::VectorXd lambda(nx);
-    for (int i = 0; i < nx; ++i) lambda[i] = U(rng);
+    Eigen::VectorXd z, lambda;
+    random_point(own, *rk_own, j, 5, z, lambda);
     Eigen::MatrixXd H_own(nz, nz), H_coarse(nz, nz), H_one(nz, nz);
     const double* x = z.data();
     const double* u = z.data() + nx;
