@@ -3,7 +3,10 @@
 // Ipopt measurements of the reference formulation on this machine kind), and what the path-safety
 // refinement costs against node-only constraints (the same solve with path_safety disabled).
 //
-//   bench_tasks [--reps N] [--only SUBSTRING] [--method ipopt|...]
+//   bench_tasks [--reps N] [--only SUBSTRING] [--method VARIANT]
+//
+// --method keeps the rows of one variant only: ipopt, exact, sqp, sqp-exact, sqp-exact-1,
+// sqp-bfgs, cvodes, cvodes-sqp (the paper's group, whose tasks keep their own settings, has none).
 //
 // Groups:
 //   paper      examples/paper/*.json as written (RK4, qtraj's SQP or Ipopt), vs the paper (ACADO).
@@ -44,8 +47,13 @@ struct Entry {
 
 int main(int argc, char** argv) {
   int reps = 5;
-  std::string only;
-  if (!bench::parse_args(argc, argv, "bench_tasks", &reps, &only)) return 2;
+  std::string only, variant;
+  std::vector<char*> args{argv[0]};
+  for (int i = 1; i < argc; ++i) {
+    if (std::string(argv[i]) == "--method" && i + 1 < argc) variant = argv[++i];
+    else args.push_back(argv[i]);
+  }
+  if (!bench::parse_args(static_cast<int>(args.size()), args.data(), "bench_tasks", &reps, &only)) return 2;
   const std::vector<Entry> entries = {
       {"paper", "paper/quadrotor_horizontal_10m.json", "quadrotor 10 m", 0.35, 4, "paper", ""},
       {"paper", "paper/quadrotor_horizontal_30m.json", "quadrotor 30 m", 0.46, 5, "paper", ""},
@@ -98,6 +106,7 @@ int main(int argc, char** argv) {
   for (const Entry& e : entries) {
     const std::string id = e.group + "/" + e.label + (e.variant.empty() ? "" : "/" + e.variant);
     if (!only.empty() && id.find(only) == std::string::npos) continue;
+    if (!variant.empty() && e.variant != variant) continue;
     Task task;
     try {
       task = load_task_file(std::string(QTRAJ_SOURCE_DIR) + "/examples/" + e.file);

@@ -33,9 +33,9 @@ bool ReferenceSimulator::init() {
     return fail("rtol and atol must be finite and > 0");
   if (!ctx_.ok()) return fail("SUNContext_Create failed");
   u_ = Eigen::VectorXd::Zero(model_.nu);
+  y_old_ = f_old_ = f_new_ = Eigen::VectorXd::Zero(model_.nx);
   y_ = sun::make_serial_vector(model_.nx, ctx_);
-  dky_ = sun::make_serial_vector(model_.nx, ctx_);
-  if (!y_ || !dky_) return fail("N_VNew_Serial failed");
+  if (!y_) return fail("N_VNew_Serial failed");
   N_VConst(0.0, y_.get());
   if (!sun::use_optimized_serial_ops(y_.get())) return fail("use_optimized_serial_ops failed");
   mem_.reset(ERKStepCreate(&ReferenceSimulator::rhs, 0.0, y_.get(), ctx_));
@@ -115,7 +115,7 @@ bool ReferenceSimulator::state_finite() {
 
 bool ReferenceSimulator::simulate(const Eigen::VectorXd& x0, const Eigen::VectorXd& u, double t0,
                                   double t1, const std::vector<double>& sample_times,
-                                  Eigen::MatrixXd* samples, Eigen::VectorXd* x_end) {
+                                  Eigen::MatrixXd* samples, Eigen::VectorXd* x_end, double first_step) {
   handler_message_.clear();
   callback_failed_ = false;
   last_steps_ = 0;
@@ -151,6 +151,13 @@ bool ReferenceSimulator::simulate(const Eigen::VectorXd& x0, const Eigen::Vector
   if (!sun::check(ERKStepReInit(mem, &ReferenceSimulator::rhs, t0, y_.get()),
                        "ERKStepReInit", &message_))
     return false;
+  // The first step: the caller's (the step the error control of the trajectory's previous
+  // interval would have taken next, say), else ARKODE's estimate from scratch (0). The error
+  // control accepts or shrinks it as any other step.
+  if (!sun::check(ERKStepSetInitStep(mem, first_step > 0.0 && std::isfinite(first_step) ? first_step : 0.0),
+                  "ERKStepSetInitStep", &message_))
+    return false;
+  h_next_ = 0.0;
   if (samples) samples->resize(static_cast<Eigen::Index>(sample_times.size()), nx);
   if (dense_ && samples && t1 > t0) {
     if (!sample_dense(x0, t0, t1, sample_times, samples)) return false;
@@ -165,37 +172,70 @@ bool ReferenceSimulator::simulate(const Eigen::VectorXd& x0, const Eigen::Vector
   }
   if (x_end) *x_end = Eigen::Map<const Eigen::VectorXd>(y, nx);
   ERKStepGetNumSteps(mem, &last_steps_);
+  double h = 0.0;
+  if (ERKStepGetCurrentStep(mem, &h) == ARK_SUCCESS && std::isfinite(h) && h > 0.0) h_next_ = h;
+  return true;
+}
+
+bool ReferenceSimulator::slope(double t, const double* x, double* f) {
+  try {
+    model_.dynamics(x, u_.data(), p_.data(), t, f);
+  } catch (const std::exception& e) {
+    message_ = std::string("dynamics evaluation failed: ") + e.what();
+    return false;
+  }
+  for (int i = 0; i < model_.nx; ++i)
+    if (!std::isfinite(f[i])) {
+      message_ = "non-finite dynamics at t = " + std::to_string(t);
+      return false;
+    }
   return true;
 }
 
 bool ReferenceSimulator::sample_dense(const Eigen::VectorXd& x0, double t0, double t1,
                                       const std::vector<double>& sample_times, Eigen::MatrixXd* samples) {
-  // The error control's own steps up to t1 (a stop time there), the samples they pass read from
-  // the dense output of the step that contains them.
+  // The error control's own steps up to t1 (a stop time there); the samples a step passes are
+  // read from the cubic Hermite interpolant of its end values and slopes (ARKODE's degree-3
+  // interpolant, the same polynomial), evaluated here: a slope per step instead of an
+  // ERKStepGetDky call per sample.
   void* mem = mem_.get();
   const int nx = model_.nx;
   const double* y = sun::data(y_);
-  const double* d = sun::data(dky_);
   size_t k = 0;
   for (; k < sample_times.size() && sample_times[k] <= t0; ++k) samples->row(static_cast<Eigen::Index>(k)) = x0.transpose();
   if (!sun::check(ERKStepSetStopTime(mem, t1), "ERKStepSetStopTime", &message_) ||
       !sun::check(ERKStepSetMaxStep(mem, kDenseMaxStep), "ERKStepSetMaxStep", &message_))
     return false;
-  double tcur = t0;
+  y_old_ = x0;
+  if (!slope(t0, y_old_.data(), f_old_.data())) return false;
+  double told = t0, tcur = t0;
   while (tcur < t1) {
     double tret = tcur;
     const int flag = ERKStepEvolve(mem, t1, y_.get(), &tret, ARK_ONE_STEP);
     if (flag < 0 || !(tret > tcur)) return evolve_failed(flag);
     tcur = tret;
+    if (!state_finite()) return false;
+    const bool sampled = k < sample_times.size() && sample_times[k] <= tcur;
+    if (sampled && !slope(tcur, y, f_new_.data())) return false;
+    const double h = tcur - told;
     for (; k < sample_times.size() && sample_times[k] <= tcur; ++k) {
-      const double* from = y;
-      if (sample_times[k] != tcur) {
-        if (!sun::check(ERKStepGetDky(mem, sample_times[k], 0, dky_.get()), "ERKStepGetDky", &message_))
-          return false;
-        from = d;
+      auto row = samples->row(static_cast<Eigen::Index>(k));
+      if (sample_times[k] == tcur) {
+        row = Eigen::Map<const Eigen::RowVectorXd>(y, nx);
+        continue;
       }
-      samples->row(static_cast<Eigen::Index>(k)) = Eigen::Map<const Eigen::RowVectorXd>(from, nx);
+      const double s = (sample_times[k] - told) / h, r = 1.0 - s;
+      const double a0 = (1.0 + 2.0 * s) * r * r, b0 = h * s * r * r;   // y_old, f_old
+      const double a1 = s * s * (3.0 - 2.0 * s), b1 = -h * s * s * r;  // y_new, f_new
+      for (int i = 0; i < nx; ++i) row[i] = a0 * y_old_[i] + b0 * f_old_[i] + a1 * y[i] + b1 * f_new_[i];
     }
+    y_old_ = Eigen::Map<const Eigen::VectorXd>(y, nx);
+    if (sampled) {
+      f_old_.swap(f_new_);
+    } else if (k < sample_times.size() && !slope(tcur, y, f_old_.data())) {
+      return false;  // the next step has samples only when any are left
+    }
+    told = tcur;
   }
   if (tcur != t1) {
     message_ = "ERKStepEvolve stopped at t = " + std::to_string(tcur) + " before " + std::to_string(t1);

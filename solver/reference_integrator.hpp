@@ -29,14 +29,18 @@ class ReferenceSimulator {
   //   x0 (nx), u (nu); sample_times ascending, within [t0, t1];
   //   *samples (may be nullptr) becomes sample_times.size() x nx, row k = x(sample_times[k]);
   //   *x_end (may be nullptr) becomes x(t1) (nx).
+  //   first_step > 0: the size of the first step to try (the error control accepts or shrinks
+  //   it), e.g. next_step() after the previous interval of the same trajectory; 0: ARKODE's
+  //   estimate. The result depends on the call's arguments only.
   // Returns false with message() on bad input or integration failure.
   bool simulate(const Eigen::VectorXd& x0, const Eigen::VectorXd& u, double t0, double t1,
                 const std::vector<double>& sample_times, Eigen::MatrixXd* samples,
-                Eigen::VectorXd* x_end);
+                Eigen::VectorXd* x_end, double first_step = 0.0);
 
-  // Dense output: samples inside (t0, t1) interpolated (ARKODE's cubic Hermite interpolant of
-  // the step that contains them, ERKStepGetDky) from the error control's steps, at most
-  // kDenseMaxStep long, instead of a stop at every sample time: at 1 kHz a tenth of the steps.
+  // Dense output: samples inside (t0, t1) interpolated (the cubic Hermite interpolant of the
+  // end values and slopes of the step that contains them, the polynomial of ARKODE's degree-3
+  // interpolant) from the error control's steps, at most kDenseMaxStep long, instead of a stop
+  // at every sample time: at 1 kHz a tenth of the steps.
   // The interpolant's error is below h^4/384 max|x''''| (2.6e-11 |x''''| at 10 ms), far below
   // the path check's 1e-6 m (tests/test_integrators.cpp compares both ways on aggressive
   // flights). x(t0) and x(t1) stay exact.
@@ -46,6 +50,9 @@ class ReferenceSimulator {
   bool ok() const { return ok_; }
   const std::string& message() const { return message_; }
   long last_num_steps() const { return last_steps_; }
+  // The step size the last successful simulate()'s error control would have taken next; 0 when
+  // there is none.
+  double next_step() const { return h_next_; }
 
  private:
   static int rhs(double t, N_Vector y, N_Vector ydot, void* user_data);
@@ -57,6 +64,7 @@ class ReferenceSimulator {
   bool sample_dense(const Eigen::VectorXd& x0, double t0, double t1, const std::vector<double>& sample_times,
                     Eigen::MatrixXd* samples);
   bool evolve_failed(int flag);  // message_ for a failed ERKStepEvolve; false
+  bool slope(double t, const double* x, double* f);  // f = dynamics(x, u_, t), finite, else message_
   bool state_finite();           // y_ finite, else message_; whether it is
 
   ModelInfo model_;
@@ -67,11 +75,13 @@ class ReferenceSimulator {
   bool callback_failed_ = false;
   bool dense_ = false;
   long last_steps_ = 0;
+  double h_next_ = 0.0;  // next_step()
+  Eigen::VectorXd y_old_, f_old_, f_new_;  // the dense output's step: start value, end slopes
   std::string message_;
   std::string handler_message_;
   // SUNDIALS objects; the context first so that it is destroyed last.
   sun::Context ctx_;
-  sun::Vector y_, dky_;
+  sun::Vector y_;
   sun::ErkStepMemory mem_;
 };
 

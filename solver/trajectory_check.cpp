@@ -46,32 +46,32 @@ PathReport scan_path(const OcpProblem& ocp, const Solution& s, double rate) {
   std::vector<double> r_min(K);
   for (int k = 0; k < K; ++k) r_min[k] = ocp.obstacles[k].min_semi_axis();
   std::vector<double> pts(3 * npts);
-  // q - 1 and the metric margin of obstacle k for state x at time t.
-  auto margins = [&](const Eigen::VectorXd& x, double t, int k, double* h) {
+  // q - 1 of obstacle k for state x (nx values) at time t (pts: the model's points at x), and the
+  // metric margin for it, which grows with q: the least margin is where q is least.
+  auto excess = [&](const double* x, double t, int k) {
     const auto& o = ocp.obstacles[k];
-    Eigen::Vector3d pos = x.head<3>();
+    Eigen::Vector3d pos(x[0], x[1], x[2]);
     if (o.point >= 0) pos = Eigen::Vector3d(pts[3 * o.point], pts[3 * o.point + 1], pts[3 * o.point + 2]);
     const Eigen::Vector3d d = pos - o.center_at(t);
-    const double q = d.dot(o.A * d);
-    *h = q - 1.0;
-    return (std::sqrt(std::max(0.0, q)) - 1.0) * r_min[k];
+    return d.dot(o.A * d) - 1.0;
   };
+  auto metric = [&](double h, int k) { return (std::sqrt(std::max(0.0, h + 1.0)) - 1.0) * r_min[k]; };
   const double T = s.horizon;
   for (int j = 0; j <= J && K > 0; ++j) {
     const Eigen::VectorXd xj = s.x.row(j).transpose();
     if (npts > 0) model->point_positions(xj.data(), s.model_parameters.data(), pts.data());
     for (int k = 0; k < K; ++k) {
-      double h = 0.0;
-      const double m = margins(xj, T * j / J, k, &h);
+      const double h = excess(xj.data(), T * j / J, k);
       r.node_h(j, k) = h;
-      r.obstacles[k].min_margin_nodes_m = std::min(r.obstacles[k].min_margin_nodes_m, m);
+      r.obstacles[k].min_margin_nodes_m = std::min(r.obstacles[k].min_margin_nodes_m, metric(h, k));
     }
   }
   ReferenceSimulator sim(*model, s.model_parameters, r.rtol, r.rtol);
   sim.set_dense_output(true);  // the 1 kHz samples from the steps' dense output
   std::vector<double> times;
   Eigen::MatrixXd xs;
-  Eigen::VectorXd x_end(nx);
+  Eigen::VectorXd x_end(nx), xj(nx), uj(nu), xi(nx);
+  std::vector<double> dense_min_h(K, kInf);  // the least q - 1 of each obstacle over the samples
   for (int j = 0; j < J; ++j) {
     const double t0 = T * j / J, t1 = T * (j + 1) / J;
     times.clear();
@@ -79,29 +79,37 @@ PathReport scan_path(const OcpProblem& ocp, const Solution& s, double rate) {
       const int n = std::max(1, static_cast<int>(std::ceil((t1 - t0) * rate - 1e-9)));
       for (int i = 0; i <= n; ++i) times.push_back(i == n ? t1 : t0 + (t1 - t0) * i / n);
     }
-    if (!sim.simulate(s.x.row(j).transpose(), s.u.row(j).transpose(), t0, t1, times,
-                      K > 0 ? &xs : nullptr, &x_end)) {
+    xj = s.x.row(j).transpose();
+    uj = s.u.row(j).transpose();
+    // The first step: the one the previous interval's error control would have taken next (a
+    // third fewer steps than ARKODE's estimate from scratch on the reference tasks). Where that
+    // start fails (a first step that the error test keeps rejecting; seen at rtol 1e-11 on h30),
+    // the interval is integrated again from ARKODE's own estimate.
+    const double first = j > 0 ? sim.next_step() : 0.0;
+    if (!sim.simulate(xj, uj, t0, t1, times, K > 0 ? &xs : nullptr, &x_end, first) &&
+        (first == 0.0 || !sim.simulate(xj, uj, t0, t1, times, K > 0 ? &xs : nullptr, &x_end))) {
       r.message = "reference integration failed on interval " + std::to_string(j) + ": " + sim.message();
       return r;
     }
-    const Eigen::VectorXd next = s.x.row(j + 1).transpose();
+    const auto next = s.x.row(j + 1).transpose();
     const double e = (x_end - next).cwiseAbs().maxCoeff() / std::max(1.0, next.cwiseAbs().maxCoeff());
     r.interval_defect[j] = e;
     r.max_continuity_defect = std::max(r.max_continuity_defect, e);
     for (int i = 0; i < static_cast<int>(times.size()); ++i) {
-      const Eigen::VectorXd xi = xs.row(i).transpose();
+      xi = xs.row(i).transpose();
       if (npts > 0) model->point_positions(xi.data(), s.model_parameters.data(), pts.data());
       for (int k = 0; k < K; ++k) {
-        double h = 0.0;
-        const double m = margins(xi, times[i], k, &h);
+        const double h = excess(xi.data(), times[i], k);
         r.interval_min_h(j, k) = std::min(r.interval_min_h(j, k), h);
-        if (m < r.obstacles[k].min_margin_dense_m) {
-          r.obstacles[k].min_margin_dense_m = m;
+        if (h < dense_min_h[k]) {
+          dense_min_h[k] = h;
           r.obstacles[k].worst_time_s = times[i];
         }
       }
     }
   }
+  for (int k = 0; k < K; ++k)
+    if (dense_min_h[k] < kInf) r.obstacles[k].min_margin_dense_m = metric(dense_min_h[k], k);
   for (const auto& o : r.obstacles) {
     r.min_margin_nodes_m = std::min(r.min_margin_nodes_m, o.min_margin_nodes_m);
     r.min_margin_dense_m = std::min(r.min_margin_dense_m, o.min_margin_dense_m);

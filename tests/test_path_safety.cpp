@@ -288,6 +288,43 @@ TEST(PathSafety, DenseOutputSamplesMatchTheStoppedIntegration) {
   }
 }
 
+// The path check starts each interval with the step its previous interval's error control would
+// have taken next (ReferenceSimulator::simulate's first_step, next_step()) instead of ARKODE's
+// estimate from scratch. On h10 and the flip, at the check's 1e-9: the same x(t1) as a start from
+// the estimate to far below the check's promise, at least a fifth fewer steps, and the same
+// answer for the same call (the simulator keeps no history).
+TEST(PathSafety, EachIntervalStartsFromThePreviousIntervalsStepWithTheSameEndState) {
+  for (const char* file : {"reference/h10.json", "paper/quadrotor_flip.json"}) {
+    const Task task = load_task_file(std::string(QTRAJ_SOURCE_DIR) + "/examples/" + file);
+    const Solution s = solve(task.problem);
+    ASSERT_TRUE(is_success(s.status)) << file << ": " << s.message;
+    const auto model = model_for(task.problem);
+    ASSERT_NE(model, nullptr);
+    ReferenceSimulator carried(*model, s.model_parameters, 1e-9, 1e-9), fresh(*model, s.model_parameters, 1e-9, 1e-9);
+    const int J = task.problem.intervals;
+    long steps_carried = 0, steps_fresh = 0;
+    double worst = 0.0;
+    Eigen::VectorXd a, b, again;
+    for (int j = 0; j < J; ++j) {
+      const double t0 = s.horizon * j / J, t1 = s.horizon * (j + 1) / J;
+      const Eigen::VectorXd x0 = s.x.row(j).transpose(), u = s.u.row(j).transpose();
+      const double first = carried.next_step();
+      EXPECT_EQ(first > 0.0, j > 0);
+      ASSERT_TRUE(carried.simulate(x0, u, t0, t1, {}, nullptr, &a, first)) << carried.message();
+      steps_carried += carried.last_num_steps();
+      ASSERT_TRUE(fresh.simulate(x0, u, t0, t1, {}, nullptr, &b)) << fresh.message();
+      steps_fresh += fresh.last_num_steps();
+      worst = std::max(worst, (a - b).cwiseAbs().maxCoeff() / std::max(1.0, b.cwiseAbs().maxCoeff()));
+      ASSERT_TRUE(fresh.simulate(x0, u, t0, t1, {}, nullptr, &again)) << fresh.message();
+      EXPECT_EQ(again, b) << file << " interval " << j;  // the same call, the same answer
+    }
+    std::printf("%s: first step carried over: %ld steps (from ARKODE's estimate: %ld), x(t1) differs by %.2e\n",
+                file, steps_carried, steps_fresh, worst);
+    EXPECT_LT(worst, 1e-7) << file;  // the check's promise is 1e-4 (its tolerance 1e-9)
+    EXPECT_LT(steps_carried, 0.8 * steps_fresh) << file;
+  }
+}
+
 // The path check's tolerance follows the accuracy the task promises (path_check_tolerance): 1e-9
 // at the default 1e-4, tighter for a stricter promise. The defects it then reports agree with a
 // re-integration at 1e-11 (check_solution, this test's own) to far below the promise, on a gentle
