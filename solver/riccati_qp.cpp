@@ -191,7 +191,13 @@ double RiccatiIpm::row_value(const OcpQp& qp, const Row& w, const std::vector<Ei
   switch (w.kind) {
     case 0: return w.sign * x[w.stage][w.index];
     case 1: return w.sign * u[w.stage][w.index];
-    default: return qp.G[w.stage].row(w.index).dot(x[w.stage]);
+    default: {
+      const Eigen::MatrixXd& G = qp.G[w.stage];
+      const Eigen::VectorXd& xs = x[w.stage];
+      double v = 0.0;
+      for (int k = w.nz0; k < w.nz0 + w.nnz; ++k) v += G(w.index, nz_[k]) * xs[nz_[k]];
+      return v;
+    }
   }
 }
 
@@ -357,8 +363,12 @@ bool RiccatiIpm::factorize(const OcpQp& qp, double reg) {
     if (w.kind == 0) Qb_[w.stage](w.index, w.index) += s;
     else if (w.kind == 1) Rb_[w.stage](w.index, w.index) += s;
     else {
-      const auto g = qp.G[w.stage].row(w.index);
-      Qb_[w.stage].noalias() += s * g.transpose() * g;
+      const Eigen::MatrixXd& G = qp.G[w.stage];
+      Eigen::MatrixXd& Q = Qb_[w.stage];
+      for (int a = w.nz0; a < w.nz0 + w.nnz; ++a) {
+        const double ga = s * G(w.index, nz_[a]);
+        for (int b = w.nz0; b < w.nz0 + w.nnz; ++b) Q(nz_[b], nz_[a]) += ga * G(w.index, nz_[b]);
+      }
     }
   }
   if (kernel_ == 1) {
@@ -679,6 +689,7 @@ bool RiccatiIpm::solve_from(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIp
                             bool allow_warm, bool* warm_used) {
   // Inequality rows and equality sets.
   rows_.clear();
+  nz_.clear();
   fixed0_.clear();
   free0_.clear();
   fixedN_.clear();
@@ -699,7 +710,12 @@ bool RiccatiIpm::solve_from(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIp
       }
     for (int g = 0; g < qp.G[j].rows(); ++g) {
       const double rho = g < qp.gpen[j].size() && qp.gpen[j][g] > 0.0 ? qp.gpen[j][g] : 0.0;
-      rows_.push_back({j, 2, g, 1.0, rho});
+      // Its non-zero columns: an obstacle's row acts on 3 positions (or a point's few states),
+      // so its products below run over those only. A NaN entry counts as non-zero.
+      const int nz0 = static_cast<int>(nz_.size());
+      for (int c = 0; c < nx_; ++c)
+        if (!(qp.G[j](g, c) == 0.0)) nz_.push_back(c);
+      rows_.push_back({j, 2, g, 1.0, rho, nz0, static_cast<int>(nz_.size()) - nz0});
     }
   }
   const int m = static_cast<int>(rows_.size());
@@ -750,7 +766,8 @@ bool RiccatiIpm::solve_from(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIp
       const Row& w = rows_[i];
       if (w.kind == 0) qt_[w.stage][w.index] -= w.sign * vv[i];
       else if (w.kind == 1) rt_[w.stage][w.index] -= w.sign * vv[i];
-      else qt_[w.stage].noalias() -= vv[i] * qp.G[w.stage].row(w.index).transpose();
+      else
+        for (int k = w.nz0; k < w.nz0 + w.nnz; ++k) qt_[w.stage][nz_[k]] -= vv[i] * qp.G[w.stage](w.index, nz_[k]);
     }
   };
   auto set_gradients = [&](const Eigen::VectorXd& vv) { set_gradients_from(vv, qp.q, qp.r); };

@@ -89,6 +89,7 @@ class RiccatiIpm {
     int stage, kind, index;  // kind 0: state box, 1: control box, 2: general row
     double sign;             // +1 lower bound, -1 upper bound (boxes)
     double rho = 0.0;        // > 0: elastic row with this l1 penalty
+    int nz0 = 0, nnz = 0;    // general rows: their non-zero columns, nz_[nz0 .. nz0 + nnz)
   };
   double row_value(const OcpQp& qp, const Row& w, const std::vector<Eigen::VectorXd>& x,
                    const std::vector<Eigen::VectorXd>& u) const;
@@ -159,6 +160,7 @@ class RiccatiIpm {
   Eigen::MatrixXd PA_, PB_, Pt_;      // factorisation scratch
   Eigen::MatrixXd Pm_, W_, BtW_;      // terminal basis scratch (nx x nE, nu x nE)
   std::vector<Eigen::MatrixXd> Qb_, Rb_, P_, K_, Se_;
+  std::vector<int> nz_;  // the general rows' non-zero columns (an obstacle row: the position's)
   std::vector<Eigen::MatrixXd> Lr_;   // Cholesky factors (lower) of Re_j = L L^T
   Eigen::LLT<Eigen::MatrixXd> P0chol_;
   Eigen::MatrixXd D_;
