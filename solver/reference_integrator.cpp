@@ -37,7 +37,13 @@ bool ReferenceSimulator::init() {
   y_ = sun::make_serial_vector(model_.nx, ctx_);
   if (!y_) return fail("N_VNew_Serial failed");
   N_VConst(0.0, y_.get());
-  if (!sun::use_optimized_serial_ops(y_.get())) return fail("use_optimized_serial_ops failed");
+  // The vector kernels at compile-time size for the models' state sizes (the quadrotor 16, with
+  // the pendulum 20, with the arm 24): a tenth less time in the path check than at run-time size.
+  const bool kernels = model_.nx == 16   ? sun::use_optimized_serial_ops<16>(y_.get())
+                       : model_.nx == 20 ? sun::use_optimized_serial_ops<20>(y_.get())
+                       : model_.nx == 24 ? sun::use_optimized_serial_ops<24>(y_.get())
+                                         : sun::use_optimized_serial_ops(y_.get());
+  if (!kernels) return fail("use_optimized_serial_ops failed");
   mem_.reset(ERKStepCreate(&ReferenceSimulator::rhs, 0.0, y_.get(), ctx_));
   void* mem = mem_.get();
   if (!mem) return fail("ERKStepCreate failed");
