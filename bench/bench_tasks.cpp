@@ -1,7 +1,8 @@
 // bench_tasks: solves example tasks several times and prints, per task, the median solve time,
 // iterations and objective beside the published figures (the paper's Table I, and the CasADi +
 // Ipopt measurements of the reference formulation on this machine kind), and what the path-safety
-// refinement costs against node-only constraints (the same solve with path_safety disabled).
+// refinement costs against node-only constraints (the same solve with path_safety disabled) and
+// the independent path check of the answer alone (scan_path, "check").
 //
 //   bench_tasks [--reps N] [--only SUBSTRING] [--method VARIANT]
 //
@@ -18,6 +19,7 @@
 // Hessian, taped), sqp-exact-1 (the exact Hessian of one RK4 substep per interval:
 // solver.hessian_substeps 1).
 #include <algorithm>
+#include <chrono>
 #include <cstdio>
 #include <cstring>
 #include <string>
@@ -146,6 +148,15 @@ int main(int argc, char** argv) {
     bare.path_safety.enabled = false;
     for (int r = 0; r < reps; ++r) node_only.push_back(solve(bare).solve_time_s);
     const CheckReport check = check_solution(task.problem, s);
+    // The independent path check of the answer alone (scan_path: the reference re-integration
+    // from every node and the 1 kHz obstacle samples), as solve() ends with it.
+    std::vector<double> scans;
+    for (int r = 0; r < reps; ++r) {
+      const auto c0 = std::chrono::steady_clock::now();
+      const PathReport rep = scan_path(task.problem, s, task.problem.path_safety.rate);
+      scans.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - c0).count());
+      if (!rep.ok) break;
+    }
     const double t = bench::median(times);
     const double t_bare = bench::median(node_only);
     const auto& so = task.problem.solver;
@@ -163,8 +174,8 @@ int main(int argc, char** argv) {
                 e.published.c_str(), e.published_s,
                 e.published_iter < 0 ? "-" : std::to_string(e.published_iter).c_str(),
                 e.published_s > 0 ? e.published_s / t : 0.0, is_success(s.status) ? "" : to_string(s.status));
-    std::printf("%-17s %-26s path safety: node-only %.4f s, overhead %+.0f %%, %d round(s), dense margin %s m, defect %.1e\n",
-                "", "", t_bare, 100.0 * (t / t_bare - 1.0), s.path.refinement_rounds,
+    std::printf("%-17s %-26s path safety: node-only %.4f s, overhead %+.0f %%, check %.2f ms, %d round(s), dense margin %s m, defect %.1e\n",
+                "", "", t_bare, 100.0 * (t / t_bare - 1.0), 1e3 * bench::median(scans), s.path.refinement_rounds,
                 s.path.obstacles.empty() ? "-" : std::to_string(s.path.min_margin_dense_m).c_str(),
                 s.path.max_continuity_defect);
     if (task.problem.free_horizon_index() >= 0)
