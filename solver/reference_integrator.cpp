@@ -189,6 +189,9 @@ bool ReferenceSimulator::slope(double t, const double* x, double* f) {
   } catch (const std::exception& e) {
     message_ = std::string("dynamics evaluation failed: ") + e.what();
     return false;
+  } catch (...) {
+    message_ = "dynamics evaluation failed";
+    return false;
   }
   for (int i = 0; i < model_.nx; ++i)
     if (!std::isfinite(f[i])) {

@@ -53,7 +53,8 @@ PathReport scan_path(const OcpProblem& ocp, const Solution& s, double rate) {
     Eigen::Vector3d pos(x[0], x[1], x[2]);
     if (o.point >= 0) pos = Eigen::Vector3d(pts[3 * o.point], pts[3 * o.point + 1], pts[3 * o.point + 2]);
     const Eigen::Vector3d d = pos - o.center_at(t);
-    return d.dot(o.A * d) - 1.0;
+    const double h = d.dot(o.A * d) - 1.0;
+    return std::isnan(h) ? -1.0 : h;  // a point that cannot be placed counts as at the centre
   };
   auto metric = [&](double h, int k) { return (std::sqrt(std::max(0.0, h + 1.0)) - 1.0) * r_min[k]; };
   const double T = s.horizon;
