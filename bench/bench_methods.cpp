@@ -28,11 +28,7 @@ using namespace qtraj;
 int main(int argc, char** argv) {
   int reps = 1;
   std::string only, pick;
-  std::vector<char*> args{argv[0]};
-  for (int i = 1; i < argc; ++i) {
-    if (std::string(argv[i]) == "--methods" && i + 1 < argc) pick = argv[++i];
-    else args.push_back(argv[i]);
-  }
+  std::vector<char*> args = bench::take_option(argc, argv, "--methods", &pick);
   if (!bench::parse_args(static_cast<int>(args.size()), args.data(), "bench_methods", &reps, &only)) return 2;
   const std::string root = QTRAJ_SOURCE_DIR;
   std::vector<std::string> files;

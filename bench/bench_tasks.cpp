@@ -50,11 +50,7 @@ struct Entry {
 int main(int argc, char** argv) {
   int reps = 5;
   std::string only, variant;
-  std::vector<char*> args{argv[0]};
-  for (int i = 1; i < argc; ++i) {
-    if (std::string(argv[i]) == "--method" && i + 1 < argc) variant = argv[++i];
-    else args.push_back(argv[i]);
-  }
+  std::vector<char*> args = bench::take_option(argc, argv, "--method", &variant);
   if (!bench::parse_args(static_cast<int>(args.size()), args.data(), "bench_tasks", &reps, &only)) return 2;
   const std::vector<Entry> entries = {
       {"paper", "paper/quadrotor_horizontal_10m.json", "quadrotor 10 m", 0.35, 4, "paper", ""},
