@@ -175,7 +175,7 @@ RiccatiIpm::RiccatiIpm(int N, int nx, int nu) : N_(N), nx_(nx), nu_(nu) {
   PA_.resize(nx, nx);
   Pt_.resize(nx, nx);
   PB_.resize(nx, nu);
-  kernel_ = nu != 4 ? 0 : nx == 16 ? 1 : nx == 17 ? 2 : 0;
+  kernel_ = nu != 4 ? 0 : nx == 16 ? 1 : nx == 17 ? 2 : nx == 20 ? 3 : nx == 21 ? 4 : 0;
   rt_ = u_;
   k_ = u_;
   Qb_.assign(N + 1, Eigen::MatrixXd::Zero(nx, nx));
@@ -371,13 +371,13 @@ bool RiccatiIpm::factorize(const OcpQp& qp, double reg) {
       }
     }
   }
-  if (kernel_ == 1) {
-    if (!factorize_fixed<16, 4>(qp)) return false;
-  } else if (kernel_ == 2) {
-    if (!factorize_fixed<17, 4>(qp)) return false;
-  } else if (!factorize_stages<Eigen::Dynamic, Eigen::Dynamic>(qp)) {
-    return false;
-  }
+  bool factorized = false;
+  with_kernel([&](auto nx, auto nu) {
+    constexpr int NX = decltype(nx)::value, NU = decltype(nu)::value;
+    if constexpr (NX == Eigen::Dynamic) factorized = this->template factorize_stages<NX, NU>(qp);
+    else factorized = this->template factorize_fixed<NX, NU>(qp);
+  });
+  if (!factorized) return false;
   const int nE = static_cast<int>(E_.rows());
   if (!free0_.empty()) {
     Eigen::MatrixXd Pff(free0_.size(), free0_.size());
@@ -454,9 +454,9 @@ void RiccatiIpm::feedback_gains(const OcpQp& qp, std::vector<Eigen::MatrixXd>& K
 
 void RiccatiIpm::backward_vectors(const OcpQp& qp, const std::vector<Eigen::VectorXd>& gq,
                                   const std::vector<Eigen::VectorXd>& gr, bool offsets) {
-  if (kernel_ == 1) backward_vectors_t<16, 4>(qp, gq, gr, offsets);
-  else if (kernel_ == 2) backward_vectors_t<17, 4>(qp, gq, gr, offsets);
-  else backward_vectors_t<Eigen::Dynamic, Eigen::Dynamic>(qp, gq, gr, offsets);
+  with_kernel([&](auto nx, auto nu) {
+    this->template backward_vectors_t<decltype(nx)::value, decltype(nu)::value>(qp, gq, gr, offsets);
+  });
 }
 
 template <int NX, int NU>
@@ -500,9 +500,9 @@ void RiccatiIpm::forward(const OcpQp& qp, bool offsets, std::vector<Eigen::Vecto
     const Eigen::VectorXd xf = P0chol_.solve(rhs);
     for (size_t a = 0; a < free0_.size(); ++a) x[0][free0_[a]] = xf[a];
   }
-  if (kernel_ == 1) forward_t<16, 4>(qp, offsets, x, u);
-  else if (kernel_ == 2) forward_t<17, 4>(qp, offsets, x, u);
-  else forward_t<Eigen::Dynamic, Eigen::Dynamic>(qp, offsets, x, u);
+  with_kernel([&](auto nx, auto nu) {
+    this->template forward_t<decltype(nx)::value, decltype(nu)::value>(qp, offsets, x, u);
+  });
 }
 
 template <int NX, int NU>
@@ -596,18 +596,18 @@ void RiccatiIpm::solve_general(const OcpQp& qp, const std::vector<Eigen::VectorX
     if (offsets) res += oe_;
     nu = Dlu_.solve(res);
     if (free0_.empty()) {
-      if (kernel_ == 1) terminal_correction_t<16, 4>(qp, nu, x, u);
-      else if (kernel_ == 2) terminal_correction_t<17, 4>(qp, nu, x, u);
-      else terminal_correction_t<Eigen::Dynamic, Eigen::Dynamic>(qp, nu, x, u);
+      with_kernel([&](auto nx, auto nu_) {
+        this->template terminal_correction_t<decltype(nx)::value, decltype(nu_)::value>(qp, nu, x, u);
+      });
     } else {
       for (int j = 0; j <= N_; ++j) x[j].noalias() += Xb_[j] * nu;
       for (int j = 0; j < N_; ++j) u[j].noalias() += Ub_[j] * nu;
     }
   }
   // Multipliers of the dynamics from the stationarity of the barrier-modified problem in x.
-  if (kernel_ == 1) dynamics_multipliers_t<16, 4>(qp, gq, x, u, nu, pi);
-  else if (kernel_ == 2) dynamics_multipliers_t<17, 4>(qp, gq, x, u, nu, pi);
-  else dynamics_multipliers_t<Eigen::Dynamic, Eigen::Dynamic>(qp, gq, x, u, nu, pi);
+  with_kernel([&](auto nx, auto nu_) {
+    this->template dynamics_multipliers_t<decltype(nx)::value, decltype(nu_)::value>(qp, gq, x, u, nu, pi);
+  });
 }
 
 void RiccatiIpm::point_offsets(const OcpQp& qp) {
@@ -651,9 +651,10 @@ void RiccatiIpm::solve_kkt(const OcpQp& qp) {
   double scale = 0.0;
   for (int j = 0; j < N_; ++j) scale = std::max(scale, rt_[j].cwiseAbs().maxCoeff());
   for (int pass = 0; pass < 1; ++pass) {
-    double worst = kernel_ == 1   ? control_residuals_t<16, 4>(qp)
-                   : kernel_ == 2 ? control_residuals_t<17, 4>(qp)
-                                  : control_residuals_t<Eigen::Dynamic, Eigen::Dynamic>(qp);
+    double worst = 0.0;
+    with_kernel([&](auto nx, auto nu) {
+      worst = this->template control_residuals_t<decltype(nx)::value, decltype(nu)::value>(qp);
+    });
     for (int j = 0; j <= N_; ++j) cq_[j].setZero();
     if (!free0_.empty()) {
       w_.noalias() = Qb_[0] * xs_[0];
@@ -964,12 +965,13 @@ bool RiccatiIpm::solve_from(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIp
       rcs_[i] = soft(i) ? s_[i] * ls_[i] + ds_aff[i] * dls_aff[i] - sigma * mu : 0.0;
     }
     step(rc_, rcs_);
-    // Fraction to the boundary: 0.995 of the largest step on the dynamic path (as before); on the
-    // fixed-size path tau = max(0.995, min(0.9999, 1 - 10 mu / mu0)), closer to the boundary as
-    // the complementarity falls (Ipopt's rule in spirit), so that a step near the solution removes
-    // more than 99.5 % of the residuals: 6.8 -> 5.8 factorisations per QP on h10. The dynamic path
-    // keeps 0.995: the pendulum's time-optimal task ends ACCEPTABLE instead of OK with the rule.
-    const double tau = kernel_ != 0 ? std::max(0.995, std::min(0.9999, 1.0 - 10.0 * mu / mu0)) : 0.995;
+    // Fraction to the boundary: 0.995 of the largest step (as before); at the quadrotor's sizes
+    // tau = max(0.995, min(0.9999, 1 - 10 mu / mu0)), closer to the boundary as the
+    // complementarity falls (Ipopt's rule in spirit), so that a step near the solution removes
+    // more than 99.5 % of the residuals: 6.8 -> 5.8 factorisations per QP on h10. Every other size
+    // (the pendulum's too, at compile-time sizes or not) keeps 0.995: the pendulum's time-optimal
+    // task ends ACCEPTABLE instead of OK with the rule.
+    const double tau = quadrotor_kernels() ? std::max(0.995, std::min(0.9999, 1.0 - 10.0 * mu / mu0)) : 0.995;
     const double alpha = tau * max_step(dt_, dlam_, ds_, 1.0);
     for (int j = 0; j <= N_; ++j) x_[j] += alpha * xs_[j];
     for (int j = 0; j < N_; ++j) u_[j] += alpha * us_[j];

@@ -16,6 +16,7 @@
 // elsewhere they stay narrow boxes.
 // All memory is sized in the constructor.
 #include <functional>
+#include <type_traits>
 #include <vector>
 
 #include <Eigen/Dense>
@@ -81,8 +82,11 @@ class RiccatiIpm {
   // terminal equalities (fixed components of x_N, CN) stay satisfied; near the end, where the
   // remaining controls cannot meet them all, in the least-squares sense (a pseudo-inverse).
   void feedback_gains(const OcpQp& qp, std::vector<Eigen::MatrixXd>& K) const;
-  // True when the kernels run at compile-time sizes (the quadrotor's nx = 16, nu = 4).
+  // True when the kernels run at compile-time sizes (nu = 4 and nx = 16 or 17, the quadrotor's;
+  // 20 or 21, with the pendulum).
   bool fixed_size_kernels() const { return kernel_ != 0; }
+  // True for the quadrotor's sizes (nx = 16 or 17, nu = 4).
+  bool quadrotor_kernels() const { return kernel_ == 1 || kernel_ == 2; }
 
  private:
   struct Row {   // a^T [x_j; u_j] >= d
@@ -155,8 +159,21 @@ class RiccatiIpm {
   Eigen::VectorXd ox0_, oe_;
   std::vector<Eigen::VectorXd> rdyn_, gx_, gu_;  // the step's offsets and base gradients
   Eigen::VectorXd w_, re_, dnu_;
-  int kernel_ = 0;  // at compile time: 1 the quadrotor's nx = 16, nu = 4; 2 nx = 17 (with its
-                    // free time T, a QP state); 0: dynamic sizes
+  int kernel_ = 0;  // at compile time, nu = 4: 1 the quadrotor's nx = 16; 2 nx = 17 (with its
+                    // free time T, a QP state); 3, 4 the pendulum's 20, 21; 0: dynamic sizes
+  // Calls f(std::integral_constant<int, NX>, std::integral_constant<int, NU>) with the kernel's
+  // compile-time sizes (Eigen::Dynamic for kernel_ 0).
+  template <class F> void with_kernel(F&& f) const {
+    using D = std::integral_constant<int, Eigen::Dynamic>;
+    using U = std::integral_constant<int, 4>;
+    switch (kernel_) {
+      case 1: f(std::integral_constant<int, 16>{}, U{}); break;
+      case 2: f(std::integral_constant<int, 17>{}, U{}); break;
+      case 3: f(std::integral_constant<int, 20>{}, U{}); break;
+      case 4: f(std::integral_constant<int, 21>{}, U{}); break;
+      default: f(D{}, D{}); break;
+    }
+  }
   Eigen::MatrixXd PA_, PB_, Pt_;      // factorisation scratch
   Eigen::MatrixXd Pm_, W_, BtW_;      // terminal basis scratch (nx x nE, nu x nE)
   std::vector<Eigen::MatrixXd> Qb_, Rb_, P_, K_, Se_;

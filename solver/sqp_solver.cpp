@@ -640,9 +640,9 @@ Solution SqpSolver::iterate(const SolveCallbacks& callbacks, std::chrono::steady
     // previous iteration's step is never taken again. (Not converged but finite: still used.)
     if (!given) qps_.x.clear();
     // From the second QP on, the interior point starts from the last QP's multipliers
-    // (RiccatiIpmOptions::warm_start), on the fixed-size path only: elsewhere the pendulum's
+    // (RiccatiIpmOptions::warm_start), at the quadrotor's sizes only: with the pendulum its
     // time-optimal tasks, chaotic in their rounding, change status (docs/performance.md).
-    qp_opt.warm_start = it > 0 && ipm_->fixed_size_kernels() ? RiccatiIpmOptions::WarmStart::kZero
+    qp_opt.warm_start = it > 0 && ipm_->quadrotor_kernels() ? RiccatiIpmOptions::WarmStart::kZero
                                                                : RiccatiIpmOptions::WarmStart::kCold;
     bool qp_converged = given || ipm_->solve(qp_, qps_, qp_opt);
     if (!qp_converged && nobs_ > 0) {

@@ -292,20 +292,23 @@ TEST(RiccatiIpm, TerminalEqualitiesWithAFixedInitialStateMatchTheDenseKktSolutio
   check_terminal_equalities_against_dense_kkt(false);
 }
 
-// nx = 16, nu = 4 (the quadrotor's sizes) and nx = 17 (with its free time T as a QP state; odd:
-// unaligned columns) run the kernels at compile-time sizes instead of the dynamic ones above: the
-// same dense-KKT comparison, both paths of the terminal basis.
+// nx = 16, nu = 4 (the quadrotor's sizes), nx = 17 (with its free time T as a QP state; odd:
+// unaligned columns) and the pendulum's 20 and 21 run the kernels at compile-time sizes instead
+// of the dynamic ones above: the same dense-KKT comparison, both paths of the terminal basis.
 TEST(RiccatiIpm, FixedSizeKernelsMatchTheDenseKktSolution) {
-  for (int nx : {16, 17}) {
+  for (int nx : {16, 17, 20, 21}) {
     check_terminal_equalities_against_dense_kkt(true, nx, 4);
     check_terminal_equalities_against_dense_kkt(false, nx, 4);
   }
 }
 
 // The fixed-size kernels with every component of x_N fixed (16 terminal equalities, the basis's
-// response D at the full 16 x 16: the Table I tasks' case), against the dense KKT solution.
+// response D at the full 16 x 16: the Table I tasks' case; 20 with the pendulum), against the
+// dense KKT solution.
 TEST(RiccatiIpm, FixedSizeKernelsWithTheWholeTerminalStateFixedMatchTheDenseKktSolution) {
-  const int N = 7, nx = 16, nu = 4;
+  for (int nx : {16, 20}) {
+  SCOPED_TRACE("nx = " + std::to_string(nx));
+  const int N = 7, nu = 4;
   OcpQp qp = random_qp(N, nx, nu, 41, false);
   qp.xl[0][nx - 1] = qp.xu[0][nx - 1] = 0.4;  // x_0 fixed in full
   for (int i = 0; i < nx; ++i) qp.xl[N][i] = qp.xu[N][i] = 0.05 * i - 0.2;
@@ -345,21 +348,24 @@ TEST(RiccatiIpm, FixedSizeKernelsWithTheWholeTerminalStateFixedMatchTheDenseKktS
     EXPECT_LT((s.pi[j] - sol.segment(nz + j * nx, nx)).cwiseAbs().maxCoeff(),
               1e-6 * (1.0 + sol.segment(nz, N * nx).cwiseAbs().maxCoeff()))
         << "pi at " << j;
+  }
 }
 
 // The fixed-size path's interior-point iteration (its own fraction-to-the-boundary rule) on QPs
 // with active bounds: the KKT conditions of the test above, stationarity to 1e-6 (1e-4 .. 2e-3
 // with the solves of the point before the residual form).
 TEST(RiccatiIpm, FixedSizeInequalityConstrainedQpsSatisfyKkt) {
-  for (int nx : {16, 17})
+  for (int nx : {16, 17, 20, 21})
   for (unsigned seed = 1; seed <= 4; ++seed) {
-    OcpQp qp = random_qp(12, 16, 4, seed, true);
+    const int n = nx % 2 == 0 ? nx : nx - 1;  // 17, 21: the even size with a parameter state
+    OcpQp qp = random_qp(12, n, 4, seed, true);
     // Dynamics as well conditioned as at the 6 x 3 size above: A = I + 0.2 randn scaled by
-    // sqrt(6 / 16) (the spectral spread of a random matrix grows with the square root of its size).
+    // sqrt(6 / n) (the spectral spread of a random matrix grows with the square root of its size).
     for (int j = 0; j < qp.N; ++j)
-      qp.A[j] = Eigen::MatrixXd::Identity(16, 16) + std::sqrt(6.0 / 16) * (qp.A[j] - Eigen::MatrixXd::Identity(16, 16));
-    if (nx == 17) qp = with_parameter_state(qp, seed);
+      qp.A[j] = Eigen::MatrixXd::Identity(n, n) + std::sqrt(6.0 / n) * (qp.A[j] - Eigen::MatrixXd::Identity(n, n));
+    if (nx != n) qp = with_parameter_state(qp, seed);
     RiccatiIpm ipm(qp.N, qp.nx, qp.nu);
+    ASSERT_TRUE(ipm.fixed_size_kernels()) << nx;  // the compile-time path, not the dynamic one
     OcpQpSolution s;
     ASSERT_TRUE(ipm.solve(qp, s)) << "seed " << seed;
     std::printf("[ ipm      ] %d x 4 seed %u: %d interior-point iterations\n", nx, seed, s.iterations);
