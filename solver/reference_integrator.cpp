@@ -151,36 +151,46 @@ bool ReferenceSimulator::simulate(const Eigen::VectorXd& x0, const Eigen::Vector
     }
   }
   u_ = u;
-  double* y = sun::data(y_);
-  for (int i = 0; i < nx; ++i) y[i] = x0[i];
-  void* mem = mem_.get();
-  if (!sun::check(ERKStepReInit(mem, &ReferenceSimulator::rhs, t0, y_.get()),
-                       "ERKStepReInit", &message_))
-    return false;
   // The first step: the caller's (the step the error control of the trajectory's previous
   // interval would have taken next, say), else ARKODE's estimate from scratch (0). The error
-  // control accepts or shrinks it as any other step.
-  if (!sun::check(ERKStepSetInitStep(mem, first_step > 0.0 && std::isfinite(first_step) ? first_step : 0.0),
-                  "ERKStepSetInitStep", &message_))
-    return false;
-  h_next_ = 0.0;
-  if (samples) samples->resize(static_cast<Eigen::Index>(sample_times.size()), nx);
-  if (dense_ && samples && t1 > t0) {
-    if (!sample_dense(x0, t0, t1, sample_times, samples)) return false;
-  } else {
-    if (!sun::check(ERKStepSetMaxStep(mem, 0.0), "ERKStepSetMaxStep", &message_)) return false;  // no limit
-    for (size_t k = 0; k < sample_times.size(); ++k) {
-      if (!advance(sample_times[k])) return false;
-      if (samples)
-        for (int i = 0; i < nx; ++i) (*samples)(static_cast<Eigen::Index>(k), i) = y[i];
-    }
-    if (!advance(t1)) return false;
+  // control accepts or shrinks it as any other step; where it keeps rejecting it until ARKODE
+  // gives up (seen at rtol 1e-11 on h30), the interval is integrated again from the estimate.
+  const double h0 = first_step > 0.0 && std::isfinite(first_step) ? first_step : 0.0;
+  if (!integrate(x0, t0, t1, sample_times, samples, h0)) {
+    if (h0 == 0.0) return false;
+    handler_message_.clear();
+    callback_failed_ = false;
+    if (!integrate(x0, t0, t1, sample_times, samples, 0.0)) return false;
   }
+  void* mem = mem_.get();
+  const double* y = sun::data(y_);
   if (x_end) *x_end = Eigen::Map<const Eigen::VectorXd>(y, nx);
   ERKStepGetNumSteps(mem, &last_steps_);
   double h = 0.0;
   if (ERKStepGetCurrentStep(mem, &h) == ARK_SUCCESS && std::isfinite(h) && h > 0.0) h_next_ = h;
   return true;
+}
+
+bool ReferenceSimulator::integrate(const Eigen::VectorXd& x0, double t0, double t1,
+                                   const std::vector<double>& sample_times, Eigen::MatrixXd* samples,
+                                   double h0) {
+  const int nx = model_.nx;
+  double* y = sun::data(y_);
+  for (int i = 0; i < nx; ++i) y[i] = x0[i];
+  void* mem = mem_.get();
+  h_next_ = 0.0;
+  if (!sun::check(ERKStepReInit(mem, &ReferenceSimulator::rhs, t0, y_.get()), "ERKStepReInit", &message_) ||
+      !sun::check(ERKStepSetInitStep(mem, h0), "ERKStepSetInitStep", &message_))
+    return false;
+  if (samples) samples->resize(static_cast<Eigen::Index>(sample_times.size()), nx);
+  if (dense_ && samples && t1 > t0) return sample_dense(x0, t0, t1, sample_times, samples);
+  if (!sun::check(ERKStepSetMaxStep(mem, 0.0), "ERKStepSetMaxStep", &message_)) return false;  // no limit
+  for (size_t k = 0; k < sample_times.size(); ++k) {
+    if (!advance(sample_times[k])) return false;
+    if (samples)
+      for (int i = 0; i < nx; ++i) (*samples)(static_cast<Eigen::Index>(k), i) = y[i];
+  }
+  return advance(t1);
 }
 
 bool ReferenceSimulator::slope(double t, const double* x, double* f) {

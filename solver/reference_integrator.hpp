@@ -30,8 +30,9 @@ class ReferenceSimulator {
   //   *samples (may be nullptr) becomes sample_times.size() x nx, row k = x(sample_times[k]);
   //   *x_end (may be nullptr) becomes x(t1) (nx).
   //   first_step > 0: the size of the first step to try (the error control accepts or shrinks
-  //   it), e.g. next_step() after the previous interval of the same trajectory; 0: ARKODE's
-  //   estimate. The result depends on the call's arguments only.
+  //   it; a start that fails is integrated again from ARKODE's estimate), e.g. next_step()
+  //   after the previous interval of the same trajectory; 0: ARKODE's estimate. The result
+  //   depends on the call's arguments only.
   // Returns false with message() on bad input or integration failure.
   bool simulate(const Eigen::VectorXd& x0, const Eigen::VectorXd& u, double t0, double t1,
                 const std::vector<double>& sample_times, Eigen::MatrixXd* samples,
@@ -60,6 +61,10 @@ class ReferenceSimulator {
                             void* user_data);
   bool init();
   bool advance(double t);  // to t, stopping there
+  // simulate()'s integration from x0 at t0 with first step h0 (0: ARKODE's estimate), its
+  // arguments checked; leaves the integrator at t1.
+  bool integrate(const Eigen::VectorXd& x0, double t0, double t1, const std::vector<double>& sample_times,
+                 Eigen::MatrixXd* samples, double h0);
   // set_dense_output's sampling of (t0, t1]; leaves the integrator at t1.
   bool sample_dense(const Eigen::VectorXd& x0, double t0, double t1, const std::vector<double>& sample_times,
                     Eigen::MatrixXd* samples);

@@ -175,7 +175,7 @@ RiccatiIpm::RiccatiIpm(int N, int nx, int nu) : N_(N), nx_(nx), nu_(nu) {
   PA_.resize(nx, nx);
   Pt_.resize(nx, nx);
   PB_.resize(nx, nu);
-  kernel_ = nu != 4 ? 0 : nx == 16 ? 1 : nx == 17 ? 2 : nx == 20 ? 3 : nx == 21 ? 4 : 0;
+  kernel_ = nu == 4 && (nx == 16 || nx == 17 || nx == 20 || nx == 21) ? nx : 0;
   rt_ = u_;
   k_ = u_;
   Qb_.assign(N + 1, Eigen::MatrixXd::Zero(nx, nx));

@@ -86,7 +86,7 @@ class RiccatiIpm {
   // 20 or 21, with the pendulum).
   bool fixed_size_kernels() const { return kernel_ != 0; }
   // True for the quadrotor's sizes (nx = 16 or 17, nu = 4).
-  bool quadrotor_kernels() const { return kernel_ == 1 || kernel_ == 2; }
+  bool quadrotor_kernels() const { return kernel_ == 16 || kernel_ == 17; }
 
  private:
   struct Row {   // a^T [x_j; u_j] >= d
@@ -159,18 +159,18 @@ class RiccatiIpm {
   Eigen::VectorXd ox0_, oe_;
   std::vector<Eigen::VectorXd> rdyn_, gx_, gu_;  // the step's offsets and base gradients
   Eigen::VectorXd w_, re_, dnu_;
-  int kernel_ = 0;  // at compile time, nu = 4: 1 the quadrotor's nx = 16; 2 nx = 17 (with its
-                    // free time T, a QP state); 3, 4 the pendulum's 20, 21; 0: dynamic sizes
+  int kernel_ = 0;  // the compile-time nx of the kernels, with nu = 4: the quadrotor's 16, 17
+                    // (with its free time T, a QP state), the pendulum's 20, 21; 0: dynamic sizes
   // Calls f(std::integral_constant<int, NX>, std::integral_constant<int, NU>) with the kernel's
   // compile-time sizes (Eigen::Dynamic for kernel_ 0).
   template <class F> void with_kernel(F&& f) const {
     using D = std::integral_constant<int, Eigen::Dynamic>;
     using U = std::integral_constant<int, 4>;
     switch (kernel_) {
-      case 1: f(std::integral_constant<int, 16>{}, U{}); break;
-      case 2: f(std::integral_constant<int, 17>{}, U{}); break;
-      case 3: f(std::integral_constant<int, 20>{}, U{}); break;
-      case 4: f(std::integral_constant<int, 21>{}, U{}); break;
+      case 16: f(std::integral_constant<int, 16>{}, U{}); break;
+      case 17: f(std::integral_constant<int, 17>{}, U{}); break;
+      case 20: f(std::integral_constant<int, 20>{}, U{}); break;
+      case 21: f(std::integral_constant<int, 21>{}, U{}); break;
       default: f(D{}, D{}); break;
     }
   }

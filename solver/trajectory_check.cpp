@@ -58,8 +58,9 @@ PathReport scan_path(const OcpProblem& ocp, const Solution& s, double rate) {
   };
   auto metric = [&](double h, int k) { return (std::sqrt(std::max(0.0, h + 1.0)) - 1.0) * r_min[k]; };
   const double T = s.horizon;
+  Eigen::VectorXd x_end(nx), xj(nx), uj(nu), xi(nx);
   for (int j = 0; j <= J && K > 0; ++j) {
-    const Eigen::VectorXd xj = s.x.row(j).transpose();
+    xj = s.x.row(j).transpose();
     if (npts > 0) model->point_positions(xj.data(), s.model_parameters.data(), pts.data());
     for (int k = 0; k < K; ++k) {
       const double h = excess(xj.data(), T * j / J, k);
@@ -71,7 +72,6 @@ PathReport scan_path(const OcpProblem& ocp, const Solution& s, double rate) {
   sim.set_dense_output(true);  // the 1 kHz samples from the steps' dense output
   std::vector<double> times;
   Eigen::MatrixXd xs;
-  Eigen::VectorXd x_end(nx), xj(nx), uj(nu), xi(nx);
   std::vector<double> dense_min_h(K, kInf);  // the least q - 1 of each obstacle over the samples
   for (int j = 0; j < J; ++j) {
     const double t0 = T * j / J, t1 = T * (j + 1) / J;
@@ -83,12 +83,8 @@ PathReport scan_path(const OcpProblem& ocp, const Solution& s, double rate) {
     xj = s.x.row(j).transpose();
     uj = s.u.row(j).transpose();
     // The first step: the one the previous interval's error control would have taken next (a
-    // third fewer steps than ARKODE's estimate from scratch on the reference tasks). Where that
-    // start fails (a first step that the error test keeps rejecting; seen at rtol 1e-11 on h30),
-    // the interval is integrated again from ARKODE's own estimate.
-    const double first = j > 0 ? sim.next_step() : 0.0;
-    if (!sim.simulate(xj, uj, t0, t1, times, K > 0 ? &xs : nullptr, &x_end, first) &&
-        (first == 0.0 || !sim.simulate(xj, uj, t0, t1, times, K > 0 ? &xs : nullptr, &x_end))) {
+    // third fewer steps than ARKODE's estimate from scratch on the reference tasks).
+    if (!sim.simulate(xj, uj, t0, t1, times, K > 0 ? &xs : nullptr, &x_end, j > 0 ? sim.next_step() : 0.0)) {
       r.message = "reference integration failed on interval " + std::to_string(j) + ": " + sim.message();
       return r;
     }
