@@ -22,6 +22,8 @@ class Quadrotor {
   static constexpr int nx = 16;
   static constexpr int nu = 4;
   static constexpr bool kHasPointKinematics = false;
+  // xdot[0..2] = x[6..8]; nothing else depends on the positions or the velocities (no drag).
+  static constexpr bool kDoubleIntegratorTranslation = true;
   enum Param { kMass, kArm, kJxx, kJyy, kJzz, kCf, kCm, kGravityParam, kFx, kFy, kFz, kNumParams };
 
   const std::vector<std::string>& state_names() const {

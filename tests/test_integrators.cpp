@@ -709,6 +709,95 @@ TEST(Rk4Integrator, FourthOrderAgainstReference) {
                            << err[k - 1] << " " << err[k];
   }
 }
+
+// The quadrotor declares its translation a double integrator (models/quadrotor.hpp): the RK4
+// Jacobian then runs forward AD over 14 of its 20 directions and writes the six others in closed
+// form (solver/rk4_integrator.hpp). First the property itself, on the model: the derivatives but
+// xdot[0..2] = x[6..8] do not move when the positions and velocities do.
+TEST(Rk4Jacobian, QuadrotorTranslationIsADoubleIntegrator) {
+  static_assert(has_double_integrator_translation<Quadrotor>::value);
+  static_assert(!has_double_integrator_translation<QuadrotorPendulum>::value);
+  const Quadrotor model;
+  const Eigen::VectorXd p = default_parameters(model);
+  std::mt19937 rng(71);
+  std::uniform_real_distribution<double> uni(-3.0, 3.0);
+  for (int trial = 0; trial < 20; ++trial) {
+    Eigen::VectorXd x = random_state(model, p, rng), y = x;
+    for (int i : {0, 1, 2, 6, 7, 8}) y[i] += uni(rng);
+    const Eigen::VectorXd u = random_control(4, rng);
+    Eigen::VectorXd fx(16), fy(16);
+    model.dynamics(x.data(), u.data(), p.data(), 0.3, fx.data());
+    model.dynamics(y.data(), u.data(), p.data(), 0.3, fy.data());
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_EQ(fx[i], x[6 + i]);
+      EXPECT_EQ(fy[i], y[6 + i]);
+    }
+    EXPECT_EQ(fx.tail(13), fy.tail(13)) << "trial " << trial;
+  }
+}
+
+// Then the Jacobian: the same as forward AD over every direction (to rounding) and as central
+// differences, with a running cost on every state (positions and velocities included, which the
+// closed form carries by hand), with and without a free horizon, with an interval of its own
+// substeps.
+template <int NZ>
+void check_reduced_jacobian(const IntervalSetup& s, const Eigen::VectorXd& pf, unsigned seed) {
+  const Quadrotor model;
+  Rk4Integrator<Quadrotor, NZ> rk(model, s);
+  std::mt19937 rng(seed);
+  constexpr int nx = 16, nu = 4, nz = NZ;
+  for (int j : {0, 3, 7}) {
+    Eigen::VectorXd z(nz);
+    z << random_state(model, s.model_parameters, rng), random_control(nu, rng), pf;
+    Eigen::MatrixXd J(nx + 1, nz), Jall(nx + 1, nz);
+    Eigen::VectorXd xn(nx), xall(nx);
+    double c = 0.0, call = 0.0;
+    ASSERT_TRUE(rk.evaluate_jacobian(j, z.data(), z.data() + nx, z.data() + nx + nu, xn.data(), &c, J));
+    ASSERT_TRUE(rk.evaluate_jacobian_all_directions(j, z.data(), z.data() + nx, z.data() + nx + nu,
+                                                    xall.data(), &call, Jall));
+    EXPECT_LT((xn - xall).cwiseAbs().maxCoeff(), 1e-13 * (1.0 + xall.cwiseAbs().maxCoeff()));
+    EXPECT_NEAR(c, call, 1e-13 * (1.0 + std::abs(call)));
+    const double scale = std::max(1.0, Jall.cwiseAbs().maxCoeff());
+    EXPECT_LT((J - Jall).cwiseAbs().maxCoeff(), 1e-12 * scale) << "interval " << j << "\nreduced\n"
+                                                               << J << "\nall\n" << Jall;
+    // The cost row along the positions and velocities is not zero here: the hand-written part ran.
+    EXPECT_GT(J.row(nx).segment(0, 3).cwiseAbs().maxCoeff(), 1e-6);
+    EXPECT_GT(J.row(nx).segment(6, 3).cwiseAbs().maxCoeff(), 1e-6);
+    for (int k = 0; k < nz; ++k) {
+      const double d = 1e-6 * std::max(1.0, std::abs(z[k]));
+      Eigen::VectorXd zp = z, zm = z, fp(nx + 1), fm(nx + 1);
+      zp[k] += d;
+      zm[k] -= d;
+      ASSERT_TRUE(rk.evaluate(j, zp.data(), zp.data() + nx, zp.data() + nx + nu, fp.data(), &fp[nx]));
+      ASSERT_TRUE(rk.evaluate(j, zm.data(), zm.data() + nx, zm.data() + nx + nu, fm.data(), &fm[nx]));
+      const Eigen::VectorXd fd = (fp - fm) / (2.0 * d);
+      EXPECT_LT((J.col(k) - fd).lpNorm<Eigen::Infinity>() / std::max(1.0, fd.lpNorm<Eigen::Infinity>()), 1e-6)
+          << "interval " << j << " column " << k << "\n jac: " << J.col(k).transpose()
+          << "\n fd:  " << fd.transpose();
+    }
+  }
+}
+
+TEST(Rk4Jacobian, QuadrotorClosedFormTranslationMatchesFullAdAndFiniteDifferences) {
+  const Quadrotor model;
+  IntervalSetup s = make_setup(model, 20, 8.0, 1e-8);
+  s.integrator.type = IntegratorType::kRk4;
+  s.integrator.substeps = 4;
+  s.integrator.interval_substeps = std::vector<int>(20, 4);
+  s.integrator.interval_substeps[3] = 7;
+  std::mt19937 rng(73);
+  add_running_cost<Quadrotor>(s, rng);
+  std::uniform_real_distribution<double> w(0.1, 2.0), r(-1.0, 1.0);
+  for (int i = 12; i < 16; ++i) {  // every state weighted
+    s.cost.state_weights[i] = 1e-4 * w(rng);
+    s.cost.state_reference[i] = 400.0 + 10.0 * r(rng);
+  }
+  check_reduced_jacobian<20>(s, Eigen::VectorXd(0), 74);
+  s.free_model_index = {FreeParameter::kHorizon};
+  check_reduced_jacobian<21>(s, Eigen::VectorXd::Constant(1, 6.5), 75);
+  s.integrator.interval_substeps.clear();  // uniform substeps: the times as h (j M + s)
+  check_reduced_jacobian<21>(s, Eigen::VectorXd::Constant(1, 6.5), 76);
+}
 #endif
 
 }  // namespace
