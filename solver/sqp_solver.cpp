@@ -622,6 +622,7 @@ Solution SqpSolver::iterate(const SolveCallbacks& callbacks, std::chrono::steady
   dw.resize(n_);
   wt.resize(n_);
   std::string note;
+  int full_steps = 2;  // the line search's last steps not cut, in a row (as if two before the first)
   for (; it < opt.max_iter; ++it) {
     const bool use_prepared = prepared && it == 0;  // the QP was built by prepare()
     if (!use_prepared) build_qp(w, mode);
@@ -736,11 +737,20 @@ Solution SqpSolver::iterate(const SolveCallbacks& callbacks, std::chrono::steady
     bool accepted = false;
     // The last iteration (a real-time iteration in MPC) needs no derivatives at its end point.
     const bool last_iteration = it + 1 >= opt.max_iter;
+    // The first trial is evaluated with its derivatives when the last two steps were taken in
+    // full: accepted again (every step of h10), it spares the values-only pass; rejected, its
+    // derivatives are computed again at the point the search accepts (jac_ and grad_ are read
+    // only after that). After one full step only, a run of cut and full steps (v10obs) would
+    // waste the derivatives of every other trial.
+    bool held = false;
     for (int ls = 0; ls < 16; ++ls) {
       wt = w + alpha * dw;
       if (use_prepared) clamp_initial_state(wt);  // x_0 = the measured state exactly, not to rounding
       // Values only: a rejected trial costs no derivatives (they follow once a point is accepted).
-      const bool ok = evaluate(wt, false, &ft, &vt);
+      const bool speculate = ls == 0 && full_steps >= 2 && !last_iteration;
+      bool ok = speculate && evaluate(wt, true, &ft, &vt);
+      held = ok;
+      if (!ok) ok = evaluate(wt, false, &ft, &vt);  // also where only the derivatives failed
       // Armijo on the merit function, or (a filter's second door) a clear gain in feasibility
       // for a negligible loss in the objective, which rounding in the merit can otherwise refuse.
       const bool armijo = merit(ft, mu) <= phi0 + 1e-4 * alpha * std::min(D, 0.0);
@@ -749,8 +759,10 @@ Solution SqpSolver::iterate(const SolveCallbacks& callbacks, std::chrono::steady
         accepted = true;
         break;
       }
+      held = false;
       alpha *= 0.5;
     }
+    full_steps = accepted && alpha == alpha_cap ? full_steps + 1 : 0;
     if (!accepted) {
       // No decrease left to find: feasible points stop as ACCEPTABLE, others fail.
       // (An inexact Jacobian, e.g. CVODES sensitivities at the integrator's tolerance, ends here.)
@@ -771,7 +783,7 @@ Solution SqpSolver::iterate(const SolveCallbacks& callbacks, std::chrono::steady
     w = wt;
     f = ft;
     viol = vt;
-    if (!last_iteration && !evaluate(w, true, &f, &viol)) {
+    if (!last_iteration && !held && !evaluate(w, true, &f, &viol)) {
       // The values integrated but the derivatives did not (e.g. CVODES sensitivities): no QP
       // can be built at the accepted point.
       stop = SolveStatus::kSolverFailure;
