@@ -14,6 +14,9 @@
 //   void point_positions(const double* x, const double* p, double* out) const;  3 per point
 //
 // Every model keeps the vehicle's position in x[0..2] (world frame, m): obstacles act there.
+// Optional: static constexpr bool kDoubleIntegratorTranslation = true when x[6..8] are the
+// velocities, xdot[0..2] = x[6..8], and no other derivative depends on x[0..2] or x[6..8] (the
+// RK4 Jacobian then takes those six directions in closed form, solver/rk4_integrator.hpp).
 #include <string>
 #include <vector>
 
