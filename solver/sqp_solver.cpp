@@ -746,7 +746,8 @@ Solution SqpSolver::iterate(const SolveCallbacks& callbacks, std::chrono::steady
     for (int ls = 0; ls < 16; ++ls) {
       wt = w + alpha * dw;
       if (use_prepared) clamp_initial_state(wt);  // x_0 = the measured state exactly, not to rounding
-      // Values only: a rejected trial costs no derivatives (they follow once a point is accepted).
+      // Values only but for that first trial: a rejected trial costs no derivatives (they follow
+      // once a point is accepted).
       const bool speculate = ls == 0 && full_steps >= 2 && !last_iteration;
       bool ok = speculate && evaluate(wt, true, &ft, &vt);
       held = ok;
