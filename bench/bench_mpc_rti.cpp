@@ -1,7 +1,10 @@
 // bench_mpc_rti: the MPC session's real-time iteration in-process (no DDS, no pipe): the
 // preparation and the feedback phase of each update of the paper's MPC task, closed loop on the
 // model's own prediction (the plant is the plan), the gusts' task by default. Prints medians and
-// p99 of each phase; asserts nothing.
+// p99 of each phase; asserts nothing. After each update, untimed, the independent path check
+// (scan_path: ARKODE from every node, the obstacles on 1 kHz samples) of the update's window,
+// which the service runs only on converged answers: the updates' statuses say MAX_ITERATIONS
+// (one SQP iteration), so it prints what a vehicle flying them would fly.
 //   --disturb V     the measured state is the prediction plus V m/s sideways and V/2 up (a gust's
 //                   difference, so that the feedback has something to answer; default 0.02)
 //   --feedback F    the task's mpc.feedback: advanced-step (its default) or qp
@@ -20,6 +23,7 @@
 #include <vector>
 
 #include "server/mpc_session.hpp"
+#include "solver/trajectory_check.hpp"
 
 using Clock = std::chrono::steady_clock;
 
@@ -72,6 +76,11 @@ int main(int argc, char** argv) {
   std::vector<double> prep_ms, feed_ms;
   int ok = 0, prepared = 0, sensitivity = 0, total = 0;
   std::map<std::string, int> statuses;
+  // The independent check of each update's window: its largest continuity defect, that of the
+  // first interval (flown until the next update), the least dense obstacle margin (m).
+  std::vector<double> defect_window, defect_first;
+  double least_margin = qtraj::kInf;
+  int checked = 0, check_failed = 0, first_inside = 0;
   for (int r = 0; r < rounds; ++r) {
     qtraj::MpcStep first;
     qtraj::MpcSession s(text, "", 0.0, {}, 0.0, 0, {}, &first);
@@ -96,6 +105,20 @@ int main(int argc, char** argv) {
       prepared += step.prepared;
       sensitivity += step.sensitivity;
       ++total;
+      if (step.solution.x.rows() > 1) {
+        const qtraj::PathReport rep = qtraj::scan_path(s.task().problem, step.solution, 1000.0);
+        if (!rep.ok) {
+          ++check_failed;
+        } else {
+          ++checked;
+          defect_window.push_back(rep.max_continuity_defect);
+          if (!rep.interval_defect.empty()) defect_first.push_back(rep.interval_defect[0]);
+          least_margin = std::min(least_margin, rep.min_margin_dense_m);
+          bool inside = false;
+          for (int k = 0; k < rep.interval_min_h.cols(); ++k) inside = inside || rep.interval_min_h(0, k) < 0.0;
+          first_inside += inside;
+        }
+      }
     }
   }
   std::printf("bench_mpc_rti %s (mpc.feedback %s, measured = predicted + %.3g m/s): %d updates (%d prepared, "
@@ -104,5 +127,14 @@ int main(int argc, char** argv) {
   for (const auto& [name, n] : statuses) std::printf("  status %s: %d\n", name.c_str(), n);
   std::printf("  preparation  p50 %.3f ms  p99 %.3f ms\n", pct(prep_ms, 0.5), pct(prep_ms, 0.99));
   std::printf("  feedback     p50 %.3f ms  p99 %.3f ms\n", pct(feed_ms, 0.5), pct(feed_ms, 0.99));
+  std::printf("  independent check of %d windows (%d failed to integrate): continuity defect p50 %.2e max %.2e, "
+              "first interval p50 %.2e max %.2e; ",
+              checked, check_failed, pct(defect_window, 0.5), pct(defect_window, 1.0), pct(defect_first, 0.5),
+              pct(defect_first, 1.0));
+  if (least_margin < qtraj::kInf)
+    std::printf("least dense obstacle margin %.4f m, first interval inside an obstacle in %d\n", least_margin,
+                first_inside);
+  else
+    std::printf("no obstacles\n");
   return 0;
 }
