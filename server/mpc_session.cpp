@@ -80,10 +80,11 @@ MpcSession::MpcSession(const std::string& task_text, const std::string& base_dir
   OcpProblem cold = p;
   if (time_budget_s > 0) cold.solver.max_wall_time = time_budget_s;
   // The cold OPEN plan gets the full path-safety refinement. An UPDATE must answer within the
-  // control period: its converged answers are still checked densely when there are obstacles
-  // (UNSAFE_PATH instead of OK when the window's path enters one), but not refined.
+  // control period: its converged answers are still checked (UNSAFE_PATH instead of OK when the
+  // window's path enters an obstacle or leaves the dynamics beyond the accuracy), but not
+  // refined. The check runs on OK answers only, so a real-time iteration's update
+  // (MAX_ITERATIONS) costs nothing more; a converged one about 0.3 ms for the gusts' window.
   p.path_safety.max_rounds = 0;
-  p.path_safety.enabled = p.path_safety.enabled && !p.obstacles.empty();
   *first = finish(solve(cold, callbacks));
   // The persistent split real-time iteration of the updates (integrator, QP memory).
   if (p.solver.method == NlpMethod::kSqp) {

@@ -127,6 +127,34 @@ TEST(MpcRti, AConvergedFeedbackIsPathCheckedAsTheWholeUpdate) {
   EXPECT_GE(ok, 1);
 }
 
+// Without obstacles too: an update that says OK (a converged feedback, or a converged update of
+// several iterations) has had the independent re-integration of its window, its defect within the
+// task's accuracy. (Before, MpcSession checked updates only when the task had obstacles.)
+TEST(MpcRti, AnOkUpdateWithoutObstaclesIsPathCheckedToo) {
+  nlohmann::json j = nlohmann::json::parse(task_text());
+  ASSERT_TRUE(j.value("obstacles", nlohmann::json::array()).empty());
+  j["initial_state"]["position"] = j["terminal_state"]["position"];
+  j["mpc"]["control_period"] = j["horizon"]["T"].get<double>() / j["horizon"]["intervals"].get<double>();
+  MpcStep first;
+  auto s = open(j.dump(), &first);
+  ASSERT_EQ(first.solution.status, SolveStatus::kOk) << first.message;
+  const double accuracy = s->task().problem.path_safety.accuracy;
+  int ok = 0;
+  for (int k = 1; k <= 5; ++k) {
+    const bool prepared = s->prepare();
+    const double t = prepared ? s->prepared_time() : 0.4 * k;
+    const MpcStep a = s->update(t, vec(s->predicted_state()), k == 5 ? 20 : 0, 0.0, {});
+    if (a.solution.status != SolveStatus::kOk) continue;
+    ++ok;
+    EXPECT_TRUE(a.solution.path.ok) << a.solution.path.message;  // the check ran
+    EXPECT_TRUE(a.solution.path.safe);
+    EXPECT_EQ(a.solution.path.interval_defect.size(), static_cast<size_t>(s->task().problem.intervals));
+    EXPECT_LE(a.solution.path.max_continuity_defect, accuracy);
+  }
+  std::printf("hovering at the goal without obstacles: %d of 5 updates OK and path-checked\n", ok);
+  EXPECT_GE(ok, 1);
+}
+
 TEST(MpcRti, FeedbackTakesTheMeasuredStateNotThePrediction) {
   const std::string text = task_text();
   MpcStep first;
