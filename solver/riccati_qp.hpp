@@ -85,8 +85,6 @@ class RiccatiIpm {
   // True when the kernels run at compile-time sizes (nu = 4 and nx = 16 or 17, the quadrotor's;
   // 20 or 21, with the pendulum).
   bool fixed_size_kernels() const { return kernel_ != 0; }
-  // True for the quadrotor's sizes (nx = 16 or 17, nu = 4).
-  bool quadrotor_kernels() const { return kernel_ == 16 || kernel_ == 17; }
 
  private:
   struct Row {   // a^T [x_j; u_j] >= d

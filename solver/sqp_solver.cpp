@@ -641,10 +641,11 @@ Solution SqpSolver::iterate(const SolveCallbacks& callbacks, std::chrono::steady
     // previous iteration's step is never taken again. (Not converged but finite: still used.)
     if (!given) qps_.x.clear();
     // From the second QP on, the interior point starts from the last QP's multipliers
-    // (RiccatiIpmOptions::warm_start), at the quadrotor's sizes only: with the pendulum its
-    // time-optimal tasks, chaotic in their rounding, change status (docs/performance.md).
-    qp_opt.warm_start = it > 0 && ipm_->quadrotor_kernels() ? RiccatiIpmOptions::WarmStart::kZero
-                                                               : RiccatiIpmOptions::WarmStart::kCold;
+    // (RiccatiIpmOptions::warm_start). At every size since 25 December 2026: first the quadrotor's
+    // alone, because the pendulum's time-optimal task once changed status with it; measured again
+    // on every paper task, the statuses hold and the pendulum's and arm's solves are 5-46 % faster
+    // (docs/performance.md).
+    qp_opt.warm_start = it > 0 ? RiccatiIpmOptions::WarmStart::kZero : RiccatiIpmOptions::WarmStart::kCold;
     bool qp_converged = given || ipm_->solve(qp_, qps_, qp_opt);
     if (!qp_converged && nobs_ > 0) {
       // Elastic mode: the linearised obstacle rows cannot all be met (a guess through an
