@@ -39,25 +39,20 @@ int main(int argc, char** argv) {
   double disturb = 0.02;
   std::string feedback;
   for (int i = 1; i < argc; i += 2) {
-    const bool known = !std::strcmp(argv[i], "--task") || !std::strcmp(argv[i], "--updates") ||
-                       !std::strcmp(argv[i], "--rounds") || !std::strcmp(argv[i], "--disturb") ||
-                       !std::strcmp(argv[i], "--feedback");
-    if (known && i + 1 >= argc) {
-      std::fprintf(stderr, "bench_mpc_rti: %s needs a value\n", argv[i]);
-      return 2;
-    }
-    if (!known) {  // a misspelt option must not measure another task than the one asked for
+    const char* opt = argv[i];
+    const char* val = i + 1 < argc ? argv[i + 1] : nullptr;
+    if (val && !std::strcmp(opt, "--task")) task = val;
+    else if (val && !std::strcmp(opt, "--updates")) updates = std::atoi(val);
+    else if (val && !std::strcmp(opt, "--rounds")) rounds = std::atoi(val);
+    else if (val && !std::strcmp(opt, "--disturb")) disturb = std::atof(val);
+    else if (val && !std::strcmp(opt, "--feedback")) feedback = val;
+    else {  // a misspelt option must not measure another task than the one asked for
       std::fprintf(stderr,
-                   "bench_mpc_rti: unknown argument %s\nusage: bench_mpc_rti [--task FILE] [--updates N] "
-                   "[--rounds N] [--disturb V] [--feedback advanced-step|qp]\n",
-                   argv[i]);
+                   "bench_mpc_rti: %s: unknown, or without its value\nusage: bench_mpc_rti [--task FILE] "
+                   "[--updates N] [--rounds N] [--disturb V] [--feedback advanced-step|qp]\n",
+                   opt);
       return 2;
     }
-    if (!std::strcmp(argv[i], "--task")) task = argv[i + 1];
-    else if (!std::strcmp(argv[i], "--updates")) updates = std::atoi(argv[i + 1]);
-    else if (!std::strcmp(argv[i], "--rounds")) rounds = std::atoi(argv[i + 1]);
-    else if (!std::strcmp(argv[i], "--disturb")) disturb = std::atof(argv[i + 1]);
-    else if (!std::strcmp(argv[i], "--feedback")) feedback = argv[i + 1];
   }
   if (updates < 1 || rounds < 1) {
     std::fprintf(stderr, "bench_mpc_rti: --updates and --rounds must be at least 1\n");

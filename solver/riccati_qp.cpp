@@ -968,9 +968,7 @@ bool RiccatiIpm::solve_from(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIp
     // Fraction to the boundary: tau = max(0.995, min(0.9999, 1 - 10 mu / mu0)) of the largest
     // step, closer to the boundary as the complementarity falls (Ipopt's rule in spirit), so that
     // a step near the solution removes more than 99.5 % of the residuals: 6.8 -> 5.8
-    // factorisations per QP on h10. At every size since 25 December 2026 (it was the quadrotor's
-    // alone, the others 0.995, after the pendulum's time-optimal task once ended ACCEPTABLE with
-    // it; measured again on every paper task, the statuses hold).
+    // factorisations per QP on h10 (at every size; docs/performance.md).
     const double tau = std::max(0.995, std::min(0.9999, 1.0 - 10.0 * mu / mu0));
     const double alpha = tau * max_step(dt_, dlam_, ds_, 1.0);
     for (int j = 0; j <= N_; ++j) x_[j] += alpha * xs_[j];

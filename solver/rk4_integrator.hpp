@@ -244,6 +244,7 @@ class Rk4Integrator final : public ShootingIntegrator {
   bool evaluate_jacobian_reduced(int j, const double* x, const double* u, const double* pf, double* x_next,
                                  double* cost, Eigen::Ref<Eigen::MatrixXd> jac) {
     constexpr int nz = NZ, nzr = kNzr;
+    static_assert(nzr >= NZ - 6, "the reduced directions fit");
     std::array<AdR, kNx> xa;
     std::array<AdR, kNu> ua;
     std::array<AdR, kSeedParams> pa;
@@ -259,23 +260,19 @@ class Rk4Integrator final : public ShootingIntegrator {
     TranslationCostGradient g{&setup_.cost};
     propagate<AdR>(j, xa.data(), ua.data(), pa.data(), xn.data(), c, 0, g);
     // The interval's length, as propagate takes it (T / J, T possibly a free parameter).
-    double T = setup_.horizon;
-    for (size_t k = 0; k < setup_.free_model_index.size(); ++k)
-      if (setup_.free_model_index[k] == FreeParameter::kHorizon) T = pf[k];
+    std::array<double, kMaxParams> pm;
+    double T = 0.0;
+    bind_parameters(setup_, pf, T, pm.data());
     const double hj = T / static_cast<double>(setup_.intervals);
     for (int i = 0; i <= kNx; ++i) {
       const AdR& y = i < kNx ? xn[i] : c;
       if (i < kNx) x_next[i] = y.value();
-      auto row = jac.row(i);
-      if (y.derivatives().size() != nzr) {
-        row.setZero();
-      } else {
-        for (int a = 0; a < kNx; ++a) {
-          const int d = reduced_direction(a);
-          if (d >= 0) row[a] = y.derivatives()[d];
-        }
-        row.segment(kNx, nz - kNx) = y.derivatives().segment(kNx - 6, nz - kNx).transpose();
+      auto row = jac.row(i);  // fixed-size AD: every output has all nzr derivatives
+      for (int a = 0; a < kNx; ++a) {
+        const int d = reduced_direction(a);
+        if (d >= 0) row[a] = y.derivatives()[d];
       }
+      row.segment(kNx, nz - kNx) = y.derivatives().segment(kNx - 6, nz - kNx).transpose();
       for (int a = 0; a < 3; ++a) {
         if (i < kNx) {
           row[a] = i == a ? 1.0 : 0.0;

@@ -641,10 +641,8 @@ Solution SqpSolver::iterate(const SolveCallbacks& callbacks, std::chrono::steady
     // previous iteration's step is never taken again. (Not converged but finite: still used.)
     if (!given) qps_.x.clear();
     // From the second QP on, the interior point starts from the last QP's multipliers
-    // (RiccatiIpmOptions::warm_start). At every size since 25 December 2026: first the quadrotor's
-    // alone, because the pendulum's time-optimal task once changed status with it; measured again
-    // on every paper task, the statuses hold and the pendulum's and arm's solves are 5-46 % faster
-    // (docs/performance.md).
+    // (RiccatiIpmOptions::warm_start), at every size (docs/performance.md: the pendulum's and
+    // the arm's solves 5-46 % faster than cold, the paper tasks' statuses unchanged).
     qp_opt.warm_start = it > 0 ? RiccatiIpmOptions::WarmStart::kZero : RiccatiIpmOptions::WarmStart::kCold;
     bool qp_converged = given || ipm_->solve(qp_, qps_, qp_opt);
     if (!qp_converged && nobs_ > 0) {
