@@ -77,6 +77,8 @@ int main(int argc, char** argv) {
       OcpProblem p = task.problem;
       p.solver.method = m.method;
       p.solver.hessian = m.hessian;
+      p.solver.switch_to_exact_violation = 0.0;  // each column that method alone
+      p.solver.hessian_substeps = 0;
       p.solver.max_wall_time = 120.0;
       if (m.hessian == HessianApproximation::kExact && p.integrator.type != IntegratorType::kRk4) {
         std::printf(" | %-28s", "- (exact needs rk4)");

@@ -79,6 +79,7 @@ int main(int argc, char** argv) {
       {"reference", "reference/h30.json", "h30", 0.051, 14, "CasADi", "sqp-exact"},
       {"reference", "reference/h30.json", "h30", 0.051, 14, "CasADi", "sqp-exact-1"},
       {"reference", "reference/h30.json", "h30", 0.051, 14, "CasADi", "sqp-bfgs"},
+      {"reference", "reference/h30.json", "h30", 0.051, 14, "CasADi", "sqp-gn"},
       {"reference", "reference/v10obs.json", "v10obs", 0.113, 25, "CasADi(L-BFGS)", "ipopt"},
       {"reference", "reference/v10obs.json", "v10obs", 0.113, 25, "CasADi(L-BFGS)", "sqp"},
       {"reference", "reference/v10obs.json", "v10obs", 0.113, 25, "CasADi(L-BFGS)", "sqp-exact"},
@@ -111,6 +112,12 @@ int main(int argc, char** argv) {
     } catch (const std::exception& ex) {
       std::printf("%-17s %-26s cannot load: %s\n", e.group.c_str(), e.label.c_str(), ex.what());
       continue;
+    }
+    // A variant is that method alone: the task's switch from Gauss-Newton to the exact Hessian
+    // (and its substeps) is the "sqp" variant's only, "sqp-gn" is Gauss-Newton to the end.
+    if (!e.variant.empty() && e.variant != "sqp") {
+      task.problem.solver.switch_to_exact_violation = 0.0;
+      task.problem.solver.hessian_substeps = 0;
     }
     if (e.variant == "ipopt" || e.variant == "exact" || e.variant == "cvodes") {
       task.problem.solver.method = NlpMethod::kIpopt;
@@ -156,7 +163,10 @@ int main(int argc, char** argv) {
     const double t = bench::median(times);
     const double t_bare = bench::median(node_only);
     const auto& so = task.problem.solver;
+    const bool switches = so.method == NlpMethod::kSqp && so.hessian == HessianApproximation::kGaussNewton &&
+                          so.switch_to_exact_violation > 0.0;
     const char* hess = so.hessian == HessianApproximation::kExact         ? "exact"
+                       : switches                                          ? "gn>exact"
                        : so.hessian == HessianApproximation::kGaussNewton ? "gn"
                        : so.hessian == HessianApproximation::kBfgs        ? "bfgs"
                                                                           : "lbfgs";

@@ -207,6 +207,12 @@ struct SolverOptions {
   // raised when the line search cuts a step, lowered after full steps (sqp_solver.hpp). Off by
   // default: it halves the iterations past obstacles but doubles them on other tasks.
   bool levenberg_marquardt = false;
+  // SQP with the Gauss-Newton Hessian (rk4): the exact Hessian (of hessian_substeps) from the
+  // first iterate whose constraint violation is at most this and at least a quarter of the
+  // previous iterate's, i.e. where Gauss-Newton has the violation and converges only linearly
+  // (a small control weight, curved dynamics). 0: Gauss-Newton to the end. Other methods and
+  // Hessians ignore it (a retry by Ipopt); the task format refuses it with them.
+  double switch_to_exact_violation = 0.0;
   // The exact Hessian (hessian kExact, and Ipopt's exact phase of switch_to_exact_tol) as the
   // second derivatives of the interval map integrated with this many RK4 substeps (at most the
   // interval's own), not the integrator's: an inexact Newton Hessian, cheaper in proportion. The

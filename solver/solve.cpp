@@ -60,6 +60,10 @@ std::string check_problem(const OcpProblem& ocp, const ModelInfo& model) {
   if (ocp.solver.hessian_substeps < 0 ||
       (ocp.solver.hessian_substeps > 0 && ocp.integrator.type != IntegratorType::kRk4))
     err << "solver.hessian_substeps must be >= 0, and > 0 with the rk4 integrator only; ";
+  // (Other methods and Hessians ignore it, as a retry by Ipopt must: the task format refuses the
+  // combination in a task.)
+  if (!(ocp.solver.switch_to_exact_violation >= 0.0) || !std::isfinite(ocp.solver.switch_to_exact_violation))
+    err << "solver.switch_to_exact_violation must be finite and >= 0; ";
   if (ocp.solver.hessian == HessianApproximation::kExact &&
       ocp.integrator.type != IntegratorType::kRk4)
     err << "the exact Hessian needs the rk4 integrator (CVODES gives first-order sensitivities "

@@ -298,6 +298,15 @@ void SqpSolver::build_qp(const Eigen::VectorXd& w, HessianApproximation mode) {
       }
       if (c.control_sum_weights.size() == nu_) qp_.R[j].diagonal() += 2.0 * c.control_sum_weights;
     }
+    static const bool gn_obs = std::getenv("QTRAJ_GN_OBS") != nullptr;
+    if (gn_obs && nobs_ > 0)
+      for (int j = 0; j <= J_; ++j) {
+        Eigen::MatrixXd Hq = Eigen::MatrixXd::Zero(nx_, nx_);
+        obstacles_.add_hessian(j, w.data() + x_index(j), lam_obs_.data() + j * nobs_, -1.0, Hq);
+        Hq += qp_.Q[j].topLeftCorner(nx_, nx_);
+        make_positive_definite(Hq, 0.0);
+        qp_.Q[j].topLeftCorner(nx_, nx_) = Hq;
+      }
   } else {
     const double* p = w.data() + p_index();
     for (int j = 0; j < J_; ++j) {
@@ -610,8 +619,16 @@ Solution SqpSolver::iterate(const SolveCallbacks& callbacks, std::chrono::steady
                             bool prepared) {
   Solution sol;
   const auto& opt = ocp_.solver;
-  const HessianApproximation mode = opt.hessian;
-  const bool exact = mode == HessianApproximation::kExact;
+  HessianApproximation mode = opt.hessian;
+  bool exact = mode == HessianApproximation::kExact;
+  // SolverOptions::switch_to_exact_violation: Gauss-Newton until it converges only linearly on a
+  // nearly feasible iterate, the exact Hessian from there (switched_at: that iteration, or -1).
+  const bool may_switch = mode == HessianApproximation::kGaussNewton && opt.switch_to_exact_violation > 0.0 &&
+                          integ_.supports_hessian();
+  int switched_at = -1;
+  bool switch_spent = false;
+  double previous_viol = 0.0;  // the violation at iteration previous_it
+  int previous_it = -1;
   Eigen::VectorXd& w = w_;
   double &f = f_, &viol = viol_, mu = 0.0;
   bool converged = false;
@@ -625,7 +642,28 @@ Solution SqpSolver::iterate(const SolveCallbacks& callbacks, std::chrono::steady
   int full_steps = 2;  // the line search's last steps not cut, in a row (as if two before the first)
   for (; it < opt.max_iter; ++it) {
     const bool use_prepared = prepared && it == 0;  // the QP was built by prepare()
+    if (may_switch && !switch_spent && previous_it == it - 1 && it > 0 &&
+        viol <= opt.switch_to_exact_violation && viol > 0.25 * previous_viol) {
+      mode = HessianApproximation::kExact;
+      exact = true;
+      lm_ = 0.0;  // the damping is Gauss-Newton's
+      switched_at = it;
+      switch_spent = true;
+    }
+    if (previous_it != it) {  // not the same iterate again (an undamped QP, below)
+      previous_viol = viol;
+      previous_it = it;
+    }
     if (!use_prepared) build_qp(w, mode);
+    if (hessian_failed_ >= 0 && switched_at >= 0) {
+      // Switched, but the second derivatives overflow here: Gauss-Newton again, to the end.
+      mode = HessianApproximation::kGaussNewton;
+      exact = false;
+      note = "the exact Hessian is not finite on interval " + std::to_string(hessian_failed_) +
+             " at iteration " + std::to_string(it) + ": Gauss-Newton from there";
+      switched_at = -1;
+      build_qp(w, mode);
+    }
     if (hessian_failed_ >= 0) {
       // Second derivatives that overflow where the values and first derivatives are finite
       // (e.g. 1 / cos(pitch)^3 near pitch = +-pi/2): a clear failure at the last iterate, never
@@ -760,6 +798,7 @@ Solution SqpSolver::iterate(const SolveCallbacks& callbacks, std::chrono::steady
         break;
       }
       held = false;
+      if (trace_kkt) std::fprintf(stderr, "   reject alpha %.3g ft %.6e vt %.3e merit %.6e phi0 %.6e D %.3e cont %.3e obs %.3e\n", alpha, ft, vt, merit(ft, mu), phi0, D, cont_l1_, obs_l1_);
       alpha *= 0.5;
     }
     full_steps = accepted && alpha == alpha_cap ? full_steps + 1 : 0;
@@ -856,11 +895,13 @@ Solution SqpSolver::iterate(const SolveCallbacks& callbacks, std::chrono::steady
   } else if (!qps_.x.empty()) {
     store_gains(sol);  // the last QP's factorisation
   }
+  const std::string exact_name = opt.hessian_substeps > 0 ? "exact Hessian of " + std::to_string(opt.hessian_substeps) +
+                                                               " RK4 substep(s) per interval"
+                                                         : std::string("exact Hessian");
   sol.message = std::string("SQP (") +
-                (!exact                         ? (mode == HessianApproximation::kBfgs ? "block BFGS" : "Gauss-Newton")
-                 : opt.hessian_substeps > 0     ? "exact Hessian of " + std::to_string(opt.hessian_substeps) +
-                                                  " RK4 substep(s) per interval"
-                                                : std::string("exact Hessian")) +
+                (switched_at >= 0 ? "Gauss-Newton, " + exact_name + " from iteration " + std::to_string(switched_at)
+                 : !exact         ? (mode == HessianApproximation::kBfgs ? "block BFGS" : "Gauss-Newton")
+                                  : exact_name) +
                 ", Riccati interior-point QP)" + (note.empty() ? "" : ": " + note) +
                 (elastic_qps_ > 0 ? "; elastic mode in " + std::to_string(elastic_qps_) + " QP(s)" : "") +
                 (step_given_ ? "; feedback by the prepared QP's sensitivity (advanced step)" : "");

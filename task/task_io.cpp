@@ -1058,7 +1058,7 @@ class TaskParser {
     static const std::vector<std::string> allowed{
         "method", "tol", "constr_viol_tol", "acceptable_tol", "max_iter", "hessian",
         "limited_memory_max_history", "max_wall_time", "print_level", "mu_strategy", "switch_to_exact_tol",
-        "coarse_intervals", "damping", "hessian_substeps"};
+        "coarse_intervals", "damping", "hessian_substeps", "switch_to_exact_violation"};
     for (auto it = v->begin(); it != v->end(); ++it) {
       const std::string f = child("solver", it.key());
       if (it.key() == "linear_solver")
@@ -1115,14 +1115,23 @@ class TaskParser {
       if (ocp().integrator.type != IntegratorType::kRk4)
         fail("solver.switch_to_exact_tol", "the exact Hessian needs the rk4 integrator");
     }
+    if (const json* t = find(*v, "switch_to_exact_violation")) {
+      s.switch_to_exact_violation = positive(*t, "solver.switch_to_exact_violation");
+      if (s.method != NlpMethod::kSqp || s.hessian != HessianApproximation::kGaussNewton)
+        fail("solver.switch_to_exact_violation", "switches the sqp method's Gauss-Newton Hessian to the exact "
+                                                 "one: needs method sqp with hessian gauss-newton");
+      if (ocp().integrator.type != IntegratorType::kRk4)
+        fail("solver.switch_to_exact_violation", "the exact Hessian needs the rk4 integrator");
+    }
     if (const json* t = find(*v, "hessian_substeps")) {
       const auto& in = ocp().integrator;
       if (in.type != IntegratorType::kRk4)
         fail("solver.hessian_substeps", "the exact Hessian's RK4 substeps: needs the rk4 integrator");
       s.hessian_substeps = static_cast<int>(integer(*t, "solver.hessian_substeps", 1, in.substeps));
-      if (s.hessian != HessianApproximation::kExact && !(s.switch_to_exact_tol > 0.0))
+      if (s.hessian != HessianApproximation::kExact && !(s.switch_to_exact_tol > 0.0) &&
+          !(s.switch_to_exact_violation > 0.0))
         fail("solver.hessian_substeps", "sets the exact Hessian's substeps: needs hessian exact (or Ipopt's "
-                                        "switch_to_exact_tol)");
+                                        "switch_to_exact_tol, or the sqp method's switch_to_exact_violation)");
     }
     if (const json* t = find(*v, "coarse_intervals")) {
       const int J = ocp().intervals;

@@ -162,6 +162,9 @@ TEST_P(SqpReference, MatchesIpoptAndPassesTheCheck) {
   task.problem.solver.method = NlpMethod::kSqp;
   task.problem.solver.hessian = HessianApproximation::kGaussNewton;
   task.problem.solver.max_iter = 500;
+  const SolverOptions as_given = task.problem.solver;  // h30 names switch_to_exact_violation
+  task.problem.solver.switch_to_exact_violation = 0.0;  // Gauss-Newton to the end
+  task.problem.solver.hessian_substeps = 0;
   const Solution s = solve(task.problem);
   ASSERT_TRUE(is_success(s.status)) << to_string(s.status) << " " << s.message;
   std::printf("[ sqp      ] %-12s iter %3d  %.4f s  obj %.10e   ipopt-exact: iter %3d  %.4f s  obj %.10e\n",
@@ -199,6 +202,30 @@ TEST_P(SqpReference, MatchesIpoptAndPassesTheCheck) {
   same_optimum_and_checked(x1, "exact Hessian of 1 substep");
   if (std::string(GetParam()) == "h30.json") {
     EXPECT_LE(2 * x1.iterations, s.iterations);
+  }
+  // Gauss-Newton, then the exact Hessian of 1 substep once Gauss-Newton converges only linearly
+  // on a nearly feasible iterate (solver.switch_to_exact_violation 0.1): the same optimum,
+  // checked the same way. On h30 (viol 1.5, 0.39, 0.079, 0.033 with Gauss-Newton) it switches at
+  // iteration 3 and takes at most a third of Gauss-Newton's iterations; on h10, where
+  // Gauss-Newton cuts the violation at least tenfold an iteration, it never switches.
+  task.problem.solver = as_given;
+  task.problem.solver.switch_to_exact_violation = 0.1;
+  task.problem.solver.hessian_substeps = 1;
+  const Solution sw = solve(task.problem);
+  ASSERT_TRUE(is_success(sw.status)) << to_string(sw.status) << " " << sw.message;
+  std::printf("[ sqp      ] %-12s Gauss-Newton, then exact: iter %3d  %.4f s  obj %.10e  (%s)\n", GetParam(),
+              sw.iterations, sw.solve_time_s, sw.objective, sw.message.c_str());
+  same_optimum_and_checked(sw, "gauss-newton, then exact");
+  const bool switched = sw.message.find("exact Hessian of 1 RK4 substep(s) per interval from iteration") !=
+                        std::string::npos;
+  if (std::string(GetParam()) == "h30.json") {
+    EXPECT_TRUE(switched) << sw.message;
+    EXPECT_LE(3 * sw.iterations, s.iterations);
+  }
+  if (std::string(GetParam()) == "h10.json") {
+    EXPECT_FALSE(switched) << sw.message;
+    EXPECT_EQ(sw.iterations, s.iterations);
+    EXPECT_EQ(sw.objective, s.objective);
   }
 }
 

@@ -162,6 +162,7 @@ TEST(HessianTape, FewerHessianSubstepsGiveTheExactHessianOfThatManyStepsAndLeave
     own.integrator.type = IntegratorType::kRk4;
     own.integrator.substeps = 4;
     own.integrator.interval_substeps.clear();
+    own.solver.hessian_substeps = 0;  // the integrator's own (h30's file names 1)
     OcpProblem coarse = own;
     coarse.solver.hessian_substeps = 1;
     OcpProblem one_step = own;

@@ -467,6 +467,44 @@ TEST(TaskFormatErrors, HessianSubstepsNeedAnExactHessianAndStayWithinTheIntegrat
             "solver.hessian_substeps");
 }
 
+// solver.switch_to_exact_violation: the sqp method's Gauss-Newton Hessian, then the exact one
+// (rk4 only); it admits hessian_substeps for the exact phase.
+TEST(TaskFormatErrors, SwitchToExactViolationNeedsTheSqpGaussNewtonHessianOnRk4) {
+  auto solver_of = [](const char* patch) { return parse_task(with(minimal(), json::parse(patch)), ".").problem.solver; };
+  EXPECT_EQ(solver_of("{}").switch_to_exact_violation, 0.0);
+  SolverOptions s = solver_of(R"({"solver": {"switch_to_exact_violation": 0.1, "hessian_substeps": 1}})");
+  EXPECT_EQ(s.method, NlpMethod::kSqp);  // the default method stays the sqp
+  EXPECT_EQ(s.hessian, HessianApproximation::kGaussNewton);
+  EXPECT_DOUBLE_EQ(s.switch_to_exact_violation, 0.1);
+  EXPECT_EQ(s.hessian_substeps, 1);
+  std::string msg;
+  for (const char* bad : {R"({"solver": {"switch_to_exact_violation": 0}})",
+                          R"({"solver": {"switch_to_exact_violation": -0.1}})",
+                          R"({"solver": {"switch_to_exact_violation": "0.1"}})",
+                          R"({"solver": {"method": "ipopt", "switch_to_exact_violation": 0.1}})",
+                          R"({"solver": {"hessian": "exact", "switch_to_exact_violation": 0.1}})",
+                          R"({"solver": {"method": "sqp", "hessian": "bfgs", "switch_to_exact_violation": 0.1}})",
+                          R"({"integrator": {"type": "cvodes"}, "solver": {"method": "sqp", "switch_to_exact_violation": 0.1}})"}) {
+    EXPECT_EQ(error_field(with(minimal(), json::parse(bad)), &msg), "solver.switch_to_exact_violation") << bad;
+  }
+  EXPECT_EQ(error_field(with(minimal(), json::parse(R"({"solver": {"method": "ipopt", "switch_to_exact_violation": 0.1}})")), &msg),
+            "solver.switch_to_exact_violation");
+  EXPECT_NE(msg.find("gauss-newton"), std::string::npos) << msg;
+  // The same rules for a problem built in code (solve() refuses what problem_errors names).
+  OcpProblem p = parse_task(minimal(), ".").problem;
+  p.solver.switch_to_exact_violation = 0.1;
+  EXPECT_EQ(problem_errors(p), "");
+  p.solver.method = NlpMethod::kIpopt;  // ignored by Ipopt (a retry of an sqp task by Ipopt)
+  p.solver.hessian = HessianApproximation::kExact;
+  EXPECT_EQ(problem_errors(p), "");
+  p.solver.method = NlpMethod::kSqp;
+  p.solver.hessian = HessianApproximation::kGaussNewton;
+  p.solver.switch_to_exact_violation = std::nan("");
+  EXPECT_NE(problem_errors(p).find("switch_to_exact_violation"), std::string::npos);
+  p.solver.switch_to_exact_violation = -1.0;
+  EXPECT_NE(problem_errors(p).find("switch_to_exact_violation"), std::string::npos);
+}
+
 // solver.coarse_intervals: a divisor of horizon.intervals below it, with switch_to_exact_tol only.
 TEST(TaskFormatErrors, CoarseIntervalsDivideTheGridAndNeedTheSwitch) {
   auto solver_of = [](const char* patch) { return parse_task(with(minimal(), json::parse(patch)), ".").problem.solver; };
