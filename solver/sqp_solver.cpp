@@ -298,15 +298,6 @@ void SqpSolver::build_qp(const Eigen::VectorXd& w, HessianApproximation mode) {
       }
       if (c.control_sum_weights.size() == nu_) qp_.R[j].diagonal() += 2.0 * c.control_sum_weights;
     }
-    static const bool gn_obs = std::getenv("QTRAJ_GN_OBS") != nullptr;
-    if (gn_obs && nobs_ > 0)
-      for (int j = 0; j <= J_; ++j) {
-        Eigen::MatrixXd Hq = Eigen::MatrixXd::Zero(nx_, nx_);
-        obstacles_.add_hessian(j, w.data() + x_index(j), lam_obs_.data() + j * nobs_, -1.0, Hq);
-        Hq += qp_.Q[j].topLeftCorner(nx_, nx_);
-        make_positive_definite(Hq, 0.0);
-        qp_.Q[j].topLeftCorner(nx_, nx_) = Hq;
-      }
   } else {
     const double* p = w.data() + p_index();
     for (int j = 0; j < J_; ++j) {
@@ -798,7 +789,9 @@ Solution SqpSolver::iterate(const SolveCallbacks& callbacks, std::chrono::steady
         break;
       }
       held = false;
-      if (trace_kkt) std::fprintf(stderr, "   reject alpha %.3g ft %.6e vt %.3e merit %.6e phi0 %.6e D %.3e cont %.3e obs %.3e\n", alpha, ft, vt, merit(ft, mu), phi0, D, cont_l1_, obs_l1_);
+      if (trace_kkt)  // QTRAJ_SQP_TRACE: each rejected trial, its merit and infeasibility terms
+        std::fprintf(stderr, "   reject alpha %.3g f %.6e viol %.3e merit %.6e phi0 %.6e D %.3e cont %.3e obs %.3e\n",
+                     alpha, ft, vt, merit(ft, mu), phi0, D, cont_l1_, obs_l1_);
       alpha *= 0.5;
     }
     full_steps = accepted && alpha == alpha_cap ? full_steps + 1 : 0;

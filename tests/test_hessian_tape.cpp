@@ -255,3 +255,33 @@ TEST(HessianTape, AnExactHessianThatIsNotFiniteStopsTheSqpClearly) {
     EXPECT_TRUE(s.x.allFinite() && s.u.allFinite());
   }
 }
+
+// Gauss-Newton, then the exact Hessian (solver.switch_to_exact_violation): an exact Hessian that
+// is not finite at the switch sends the SQP back to Gauss-Newton, which converges to the same
+// optimum as pure Gauss-Newton, and the message says so; with a finite Hessian it switches.
+TEST(HessianTape, AnExactHessianThatIsNotFiniteAfterTheSwitchFallsBackToGaussNewton) {
+  Task task = load_task_file(std::string(QTRAJ_SOURCE_DIR) + "/examples/reference/h30.json");
+  OcpProblem& p = task.problem;
+  ASSERT_GT(p.solver.switch_to_exact_violation, 0.0);  // the file names the switch
+  OcpProblem pure = p;
+  pure.solver.switch_to_exact_violation = 0.0;
+  auto rk = make_integrator(pure);
+  const Solution gn = SqpSolver(pure, *rk).solve({}, std::chrono::steady_clock::now());
+  ASSERT_EQ(gn.status, SolveStatus::kOk) << gn.message;
+  for (int bad : {7, -1}) {
+    NonFiniteHessianOn integ(make_integrator(p), bad);
+    const Solution s = SqpSolver(p, integ).solve({}, std::chrono::steady_clock::now());
+    ASSERT_EQ(s.status, SolveStatus::kOk) << s.message;
+    EXPECT_NEAR(s.objective, gn.objective, 1e-6 * gn.objective);
+    if (bad < 0) {
+      EXPECT_NE(s.message.find("from iteration"), std::string::npos) << s.message;
+      EXPECT_LT(s.iterations, gn.iterations);
+      continue;
+    }
+    EXPECT_EQ(s.message.find("from iteration"), std::string::npos) << s.message;
+    EXPECT_NE(s.message.find("the exact Hessian is not finite on interval 7 at iteration"), std::string::npos)
+        << s.message;
+    EXPECT_NE(s.message.find("Gauss-Newton from there"), std::string::npos) << s.message;
+    EXPECT_EQ(s.iterations, gn.iterations);  // Gauss-Newton throughout: the same iterates
+  }
+}
