@@ -380,20 +380,20 @@ bool RiccatiIpm::factorize(const OcpQp& qp, double reg) {
   if (!factorized) return false;
   const int nE = static_cast<int>(E_.rows());
   if (!free0_.empty()) {
-    Eigen::MatrixXd Pff(free0_.size(), free0_.size());
-    for (size_t a = 0; a < free0_.size(); ++a)
-      for (size_t c = 0; c < free0_.size(); ++c) Pff(a, c) = P_[0](free0_[a], free0_[c]);
-    P0chol_.compute(Pff);
+    const int nf = static_cast<int>(free0_.size());
+    Pff_.resize(nf, nf);  // no-ops after the first factorisation (the sizes are the QP's)
+    for (int a = 0; a < nf; ++a)
+      for (int c = 0; c < nf; ++c) Pff_(a, c) = P_[0](free0_[a], free0_[c]);
+    P0chol_.compute(Pff_);
     if (P0chol_.info() != Eigen::Success) return false;
   }
   if (nE > 0 && !free0_.empty()) {  // Pm_ is Pm_0 here
+    const int nf = static_cast<int>(free0_.size());
     Xb_[0].setZero();
-    {
-      Eigen::MatrixXd rhs(free0_.size(), nE);
-      for (size_t a = 0; a < free0_.size(); ++a) rhs.row(a) = -Pm_.row(free0_[a]);
-      const Eigen::MatrixXd xf = P0chol_.solve(rhs);
-      for (size_t a = 0; a < free0_.size(); ++a) Xb_[0].row(free0_[a]) = xf.row(a);
-    }
+    rhs0_.resize(nf, nE);
+    for (int a = 0; a < nf; ++a) rhs0_.row(a) = -Pm_.row(free0_[a]);
+    P0chol_.solveInPlace(rhs0_);
+    for (int a = 0; a < nf; ++a) Xb_[0].row(free0_[a]) = rhs0_.row(a);
     for (int j = 0; j < N_; ++j) {
       Ub_[j] = Kb_[j];
       Ub_[j].noalias() += K_[j] * Xb_[j];

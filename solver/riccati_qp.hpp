@@ -181,6 +181,7 @@ class RiccatiIpm {
   Eigen::MatrixXd D_;
   Eigen::PartialPivLU<Eigen::MatrixXd> Dlu_;
   std::vector<Eigen::MatrixXd> Xb_, Ub_, Kb_;  // basis solutions for the terminal multipliers
+  Eigen::MatrixXd Pff_, rhs0_;                 // x_0's free block of P_0, and its basis right-hand side
   Eigen::VectorXd nuE_, nu_iter_;  // terminal multipliers: last solve, iterate
   // The last converged solve, for a warm start.
   bool warm_valid_ = false;
