@@ -491,14 +491,15 @@ void RiccatiIpm::forward(const OcpQp& qp, bool offsets, std::vector<Eigen::Vecto
   if (offsets)
     for (int i : fixed0_) x[0][i] = ox0_[i];
   if (!free0_.empty()) {
-    Eigen::VectorXd rhs(free0_.size());
+    Eigen::VectorXd& rhs = xf0_;
+    rhs.resize(free0_.size());
     for (size_t a = 0; a < free0_.size(); ++a) {
       double s = p_[0][free0_[a]];
       for (int i : fixed0_) s += P_[0](free0_[a], i) * x[0][i];
       rhs[a] = -s;
     }
-    const Eigen::VectorXd xf = P0chol_.solve(rhs);
-    for (size_t a = 0; a < free0_.size(); ++a) x[0][free0_[a]] = xf[a];
+    P0chol_.solveInPlace(rhs);
+    for (size_t a = 0; a < free0_.size(); ++a) x[0][free0_[a]] = rhs[a];
   }
   with_kernel([&](auto nx, auto nu) {
     this->template forward_t<decltype(nx)::value, decltype(nu)::value>(qp, offsets, x, u);
@@ -592,7 +593,9 @@ void RiccatiIpm::solve_general(const OcpQp& qp, const std::vector<Eigen::VectorX
   const int nE = static_cast<int>(E_.rows());
   nu.setZero(nE);
   if (nE > 0) {
-    Eigen::VectorXd res = -(E_ * x[N_]);
+    Eigen::VectorXd& res = resE_;
+    res.resize(nE);
+    res.noalias() = -(E_ * x[N_]);
     if (offsets) res += oe_;
     nu = Dlu_.solve(res);
     if (free0_.empty()) {
@@ -733,9 +736,18 @@ bool RiccatiIpm::solve_from(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIp
     E_.bottomRows(ncn) = qp.CN;
     eN_.tail(ncn) = qp.dN;
   }
-  Xb_.assign(N_ + 1, Eigen::MatrixXd::Zero(nx_, nE));
-  Ub_.assign(N_, Eigen::MatrixXd::Zero(nu_, nE));
-  Kb_ = Ub_;
+  // Sized once per QP shape (an SQP's QPs share it): zeroed in place after that, no allocation.
+  if (Xb_.size() != static_cast<size_t>(N_ + 1) || Xb_[0].rows() != nx_ || Xb_[0].cols() != nE ||
+      Ub_.size() != static_cast<size_t>(N_) || Kb_.size() != static_cast<size_t>(N_) ||
+      (N_ > 0 && (Ub_[0].rows() != nu_ || Ub_[0].cols() != nE || Kb_[0].rows() != nu_ || Kb_[0].cols() != nE))) {
+    Xb_.assign(N_ + 1, Eigen::MatrixXd::Zero(nx_, nE));
+    Ub_.assign(N_, Eigen::MatrixXd::Zero(nu_, nE));
+    Kb_ = Ub_;
+  } else {
+    for (auto& m : Xb_) m.setZero();
+    for (auto& m : Ub_) m.setZero();
+    for (auto& m : Kb_) m.setZero();
+  }
   D_.resize(nE, nE);
   t_.resize(m); lam_.resize(m); sig_.resize(m); dt_.resize(m); dlam_.resize(m);
   tz_.resize(m); rp_.resize(m); rc_.resize(m); v_.resize(m); a0_.resize(m);
@@ -743,8 +755,12 @@ bool RiccatiIpm::solve_from(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIp
   int m_soft = 0;
   for (const Row& w : rows_) m_soft += w.rho > 0.0;
   auto soft = [&](int i) { return rows_[i].rho > 0.0; };
-  Eigen::VectorXd ds_aff(m), dls_aff(m);
-  Eigen::VectorXd d(m), dt_aff(m), dlam_aff(m);
+  Eigen::VectorXd &ds_aff = ds_aff_, &dls_aff = dls_aff_, &d = d_, &dt_aff = dt_aff_, &dlam_aff = dlam_aff_;
+  ds_aff.resize(m);  // members: no-ops after the first solve of a shape
+  dls_aff.resize(m);
+  d.resize(m);
+  dt_aff.resize(m);
+  dlam_aff.resize(m);
   for (int i = 0; i < m; ++i) d[i] = row_rhs(qp, rows_[i]);
 
   // Warm start: the previous solve's multipliers on the same rows (its slacks at the new primal

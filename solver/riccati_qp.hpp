@@ -182,6 +182,8 @@ class RiccatiIpm {
   Eigen::PartialPivLU<Eigen::MatrixXd> Dlu_;
   std::vector<Eigen::MatrixXd> Xb_, Ub_, Kb_;  // basis solutions for the terminal multipliers
   Eigen::MatrixXd Pff_, rhs0_;                 // x_0's free block of P_0, and its basis right-hand side
+  Eigen::VectorXd xf0_, resE_;                 // forward(): x_0's free part; the terminal rows' residual
+  Eigen::VectorXd ds_aff_, dls_aff_, d_, dt_aff_, dlam_aff_;  // solve_from()'s affine step scratch
   Eigen::VectorXd nuE_, nu_iter_;  // terminal multipliers: last solve, iterate
   // The last converged solve, for a warm start.
   bool warm_valid_ = false;

@@ -196,7 +196,7 @@ void SqpSolver::build_qp(const Eigen::VectorXd& w, HessianApproximation mode) {
   const double h = T / J_;
   const double reg = 1e-10;
   for (int j = 0; j <= J_; ++j) {
-    const Eigen::VectorXd x = w.segment(x_index(j), nx_);
+    const auto x = w.segment(x_index(j), nx_);  // a view: no copy per node
     // Bounds on the step.
     for (int i = 0; i < nx_; ++i) {
       double lo = ocp_.state_lower[i], hi = ocp_.state_upper[i];
@@ -257,7 +257,7 @@ void SqpSolver::build_qp(const Eigen::VectorXd& w, HessianApproximation mode) {
     qp_.B[j].topRows(nx_) = Jj.block(0, nx_, nx_, nu_);
     qp_.b[j].setZero();
     qp_.b[j].head(nx_) = fnext_.col(j) - w.segment(x_index(j + 1), nx_);
-    const Eigen::VectorXd u = w.segment(u_index(j), nu_);
+    const auto u = w.segment(u_index(j), nu_);
     for (int i = 0; i < nu_; ++i) {
       qp_.ul[j][i] = ocp_.control_lower[i] - u[i];
       qp_.uu[j][i] = ocp_.control_upper[i] - u[i];
@@ -359,7 +359,10 @@ void SqpSolver::kkt_residuals(double* stationarity, double* complementarity) con
   // Per stage [Q S^T; S R] [dx~; du] over the augmented state; the free parameters' rows are
   // summed over the stages (p is one variable carried as a state).
   double st = 0.0, cp = 0.0;
-  Eigen::VectorXd rp = Eigen::VectorXd::Zero(np_), rx(nxt_), ru(nu_);
+  Eigen::VectorXd &rp = kkt_rp_, &rx = kkt_rx_, &ru = kkt_ru_, &gx = kkt_gx_;  // sized once
+  rp.setZero(np_);
+  rx.resize(nxt_);
+  ru.resize(nu_);
   for (int j = 0; j <= J_; ++j) {
     rx.noalias() = qp_.Q[j] * qps_.x[j];
     if (j < J_) {
@@ -373,8 +376,11 @@ void SqpSolver::kkt_residuals(double* stationarity, double* complementarity) con
       if (!(qp_.xl[j][i] == qp_.xu[j][i])) st = std::max(st, std::abs(rx[i]));
     if (np_ > 0) rp += rx.tail(np_);
     cp = std::max(cp, (qps_.lam_xl[j] - qps_.lam_xu[j]).cwiseProduct(qps_.x[j]).cwiseAbs().maxCoeff());
-    if (qp_.G[j].rows() > 0)
-      cp = std::max(cp, qps_.lam_g[j].cwiseProduct(qp_.G[j] * qps_.x[j]).cwiseAbs().maxCoeff());
+    if (qp_.G[j].rows() > 0) {
+      gx.resize(qp_.G[j].rows());
+      gx.noalias() = qp_.G[j] * qps_.x[j];
+      cp = std::max(cp, qps_.lam_g[j].cwiseProduct(gx).cwiseAbs().maxCoeff());
+    }
   }
   if (np_ > 0) st = std::max(st, rp.cwiseAbs().maxCoeff());
   *stationarity = st;
@@ -631,6 +637,7 @@ Solution SqpSolver::iterate(const SolveCallbacks& callbacks, std::chrono::steady
   wt.resize(n_);
   std::string note;
   int full_steps = 2;  // the line search's last steps not cut, in a row (as if two before the first)
+  Eigen::VectorXd wpi(nx_ + 1);  // BFGS: [pi_j; 1]
   for (; it < opt.max_iter; ++it) {
     const bool use_prepared = prepared && it == 0;  // the QP was built by prepare()
     if (may_switch && !switch_spent && previous_it == it - 1 && it > 0 &&
@@ -743,7 +750,6 @@ Solution SqpSolver::iterate(const SolveCallbacks& callbacks, std::chrono::steady
         break;
       }
     }
-    Eigen::VectorXd wpi(nx_ + 1);
     if (mode == HessianApproximation::kBfgs)
       for (int j = 0; j < J_; ++j) {
         wpi << qps_.pi[j].head(nx_), 1.0;

@@ -147,6 +147,7 @@ class SqpSolver {
   // qps_ moved along the prepared gains to x_0 rows qp_.xl[0]; false (qps_ unusable) where the
   // moved solution leaves a row of the QP by more than rounding.
   bool sensitivity_step();
+  mutable Eigen::VectorXd kkt_rp_, kkt_rx_, kkt_ru_, kkt_gx_;  // kkt_residuals' scratch
 };
 
 }  // namespace qtraj
