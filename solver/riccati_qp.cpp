@@ -120,6 +120,25 @@ void gemm_nn(const double* __restrict a, const double* __restrict b, double* __r
   }
 }
 
+// gemm_nn for a right operand with exact zeros, the dynamics' A (the quadrotor's: its positions'
+// columns are unit vectors, its velocities' two-sparse; a free time's row is a unit row): a zero
+// of B's column skips its rank-1 update. The same sums in the same order as gemm_nn (an update by
+// an exact zero adds nothing to finite values). The factorisation's two products by A from the
+// right: topt6 9.6 -> 9.2 ms (docs/performance.md).
+template <int M, int K, bool Acc>
+void gemm_nn_skip_zeros(const double* __restrict a, const double* __restrict b, double* __restrict c, int n) {
+  constexpr int kAlign = M % 2 == 0 ? Eigen::Aligned16 : Eigen::Unaligned;
+  const Eigen::Map<const Mat<M, K>, kAlign> A(a);
+  for (int j = 0; j < n; ++j) {
+    Eigen::Map<Vec<M>, kAlign> cj(c + j * M);
+    const double* bj = b + j * K;
+    Vec<M> acc = Acc ? Vec<M>(cj) : Vec<M>(Vec<M>::Zero());
+    for (int k = 0; k < K; ++k)
+      if (bj[k] != 0.0) acc.noalias() += A.col(k) * bj[k];
+    cj = acc;
+  }
+}
+
 }  // namespace
 
 void OcpQp::resize(int N_, int nx_, int nu_, const std::vector<int>& ng) {
@@ -215,7 +234,7 @@ template <int NX, int NU> bool RiccatiIpm::factorize_fixed(const OcpQp& qp) {
   // of C stays in registers (gemm_nn), and the symmetric forms of the Schur terms: with
   // M = L^{-1} Se, Se^T K = -M^T M; with Y = L^{-1} B^T Pm_{j+1}, the terminal rows' response
   // D = -sum_j Y^T Y. The same arithmetic as factorize_stages up to rounding.
-  Mat<NX, NX> PA, At, P;
+  Mat<NX, NX> PA, PAt, At, P;
   Mat<NX, NU> PB, SeT;
   Mat<NU, NX> Bt;
   P_[N_] = Qb_[N_];
@@ -237,7 +256,7 @@ template <int NX, int NU> bool RiccatiIpm::factorize_fixed(const OcpQp& qp) {
     auto L = view<NU, NU>(Lr_[j]);
     At = A.transpose();
     Bt = B.transpose();
-    gemm_nn<NX, NX, false>(Pn.data(), A.data(), PA.data(), NX);
+    gemm_nn_skip_zeros<NX, NX, false>(Pn.data(), A.data(), PA.data(), NX);  // A's exact zeros
     gemm_nn<NX, NX, false>(Pn.data(), B.data(), PB.data(), NU);
     L = view<NU, NU>(Rb_[j]);
     gemm_nn<NU, NX, true>(Bt.data(), PB.data(), L.data(), NU);
@@ -248,7 +267,8 @@ template <int NX, int NU> bool RiccatiIpm::factorize_fixed(const OcpQp& qp) {
     lower_solve_in_place(L, K);  // K holds M = L^{-1} Se
     SeT = -K.transpose();         // -M^T
     P = view<NX, NX>(Qb_[j]);
-    gemm_nn<NX, NX, true>(At.data(), PA.data(), P.data(), NX);
+    PAt = PA.transpose();
+    gemm_nn_skip_zeros<NX, NX, true>(PAt.data(), A.data(), P.data(), NX);  // (P A)^T A = A^T P A
     gemm_nn<NX, NU, true>(SeT.data(), K.data(), P.data(), NX);
     view<NX, NX>(P_[j]) = 0.5 * (P + P.transpose());
     upper_solve_in_place(L, K);  // K = L^{-T} M = Re^{-1} Se
