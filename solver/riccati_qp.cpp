@@ -104,7 +104,12 @@ template <typename ML, typename MX> void upper_solve_in_place(const ML& L, MX& X
 
 // C (M x n) = A (M x K) B (K x n), or C += A B (Acc), column-major, M and K at compile time:
 // one column of C in registers, the rank-1 updates in the order of k (as Eigen's lazy product).
-template <int M, int K, bool Acc>
+// SkipZeros, for a right operand with exact zeros (the dynamics' A: the quadrotor's positions'
+// columns are unit vectors, its velocities' two-sparse; a free time's row is a unit row): a zero
+// of B's column skips its rank-1 update, which would add nothing to finite values (the same sums
+// in the same order). The factorisation's two products by A from the right: topt6 9.6 -> 9.2 ms
+// (docs/performance.md).
+template <int M, int K, bool Acc, bool SkipZeros = false>
 void gemm_nn(const double* __restrict a, const double* __restrict b, double* __restrict c, int n) {
   // Every operand is Eigen-allocated (16-byte aligned): with M even every column is too (aligned
   // packets); with M odd (the quadrotor with its free time, 17) neither the columns nor a local
@@ -114,27 +119,15 @@ void gemm_nn(const double* __restrict a, const double* __restrict b, double* __r
   for (int j = 0; j < n; ++j) {
     Eigen::Map<Vec<M>, kAlign> cj(c + j * M);
     const double* bj = b + j * K;
-    Vec<M> acc = Acc ? Vec<M>(cj + A.col(0) * bj[0]) : Vec<M>(A.col(0) * bj[0]);
-    for (int k = 1; k < K; ++k) acc.noalias() += A.col(k) * bj[k];
-    cj = acc;
-  }
-}
-
-// gemm_nn for a right operand with exact zeros, the dynamics' A (the quadrotor's: its positions'
-// columns are unit vectors, its velocities' two-sparse; a free time's row is a unit row): a zero
-// of B's column skips its rank-1 update. The same sums in the same order as gemm_nn (an update by
-// an exact zero adds nothing to finite values). The factorisation's two products by A from the
-// right: topt6 9.6 -> 9.2 ms (docs/performance.md).
-template <int M, int K, bool Acc>
-void gemm_nn_skip_zeros(const double* __restrict a, const double* __restrict b, double* __restrict c, int n) {
-  constexpr int kAlign = M % 2 == 0 ? Eigen::Aligned16 : Eigen::Unaligned;
-  const Eigen::Map<const Mat<M, K>, kAlign> A(a);
-  for (int j = 0; j < n; ++j) {
-    Eigen::Map<Vec<M>, kAlign> cj(c + j * M);
-    const double* bj = b + j * K;
-    Vec<M> acc = Acc ? Vec<M>(cj) : Vec<M>(Vec<M>::Zero());
-    for (int k = 0; k < K; ++k)
-      if (bj[k] != 0.0) acc.noalias() += A.col(k) * bj[k];
+    Vec<M> acc;
+    if constexpr (SkipZeros) {
+      acc = Acc ? Vec<M>(cj) : Vec<M>(Vec<M>::Zero());
+      for (int k = 0; k < K; ++k)
+        if (bj[k] != 0.0) acc.noalias() += A.col(k) * bj[k];
+    } else {
+      acc = Acc ? Vec<M>(cj + A.col(0) * bj[0]) : Vec<M>(A.col(0) * bj[0]);
+      for (int k = 1; k < K; ++k) acc.noalias() += A.col(k) * bj[k];
+    }
     cj = acc;
   }
 }
@@ -256,7 +249,7 @@ template <int NX, int NU> bool RiccatiIpm::factorize_fixed(const OcpQp& qp) {
     auto L = view<NU, NU>(Lr_[j]);
     At = A.transpose();
     Bt = B.transpose();
-    gemm_nn_skip_zeros<NX, NX, false>(Pn.data(), A.data(), PA.data(), NX);  // A's exact zeros
+    gemm_nn<NX, NX, false, true>(Pn.data(), A.data(), PA.data(), NX);  // A's exact zeros
     gemm_nn<NX, NX, false>(Pn.data(), B.data(), PB.data(), NU);
     L = view<NU, NU>(Rb_[j]);
     gemm_nn<NU, NX, true>(Bt.data(), PB.data(), L.data(), NU);
@@ -268,7 +261,7 @@ template <int NX, int NU> bool RiccatiIpm::factorize_fixed(const OcpQp& qp) {
     SeT = -K.transpose();         // -M^T
     P = view<NX, NX>(Qb_[j]);
     PAt = PA.transpose();
-    gemm_nn_skip_zeros<NX, NX, true>(PAt.data(), A.data(), P.data(), NX);  // (P A)^T A = A^T P A
+    gemm_nn<NX, NX, true, true>(PAt.data(), A.data(), P.data(), NX);  // (P A)^T A = A^T P A
     gemm_nn<NX, NU, true>(SeT.data(), K.data(), P.data(), NX);
     view<NX, NX>(P_[j]) = 0.5 * (P + P.transpose());
     upper_solve_in_place(L, K);  // K = L^{-T} M = Re^{-1} Se
