@@ -749,10 +749,9 @@ bool RiccatiIpm::solve_from(const OcpQp& qp, OcpQpSolution& sol, const RiccatiIp
     E_.bottomRows(ncn) = qp.CN;
     eN_.tail(ncn) = qp.dN;
   }
-  // Sized once per QP shape (an SQP's QPs share it): zeroed in place after that, no allocation.
-  if (Xb_.size() != static_cast<size_t>(N_ + 1) || Xb_[0].rows() != nx_ || Xb_[0].cols() != nE ||
-      Ub_.size() != static_cast<size_t>(N_) || Kb_.size() != static_cast<size_t>(N_) ||
-      (N_ > 0 && (Ub_[0].rows() != nu_ || Ub_[0].cols() != nE || Kb_[0].rows() != nu_ || Kb_[0].cols() != nE))) {
+  // Sized here only, and N_, nx_, nu_ are the solver's: allocated again only when the number of
+  // terminal rows changes (an SQP's QPs share it), else zeroed in place.
+  if (Xb_.empty() || Xb_[0].cols() != nE) {
     Xb_.assign(N_ + 1, Eigen::MatrixXd::Zero(nx_, nE));
     Ub_.assign(N_, Eigen::MatrixXd::Zero(nu_, nE));
     Kb_ = Ub_;
